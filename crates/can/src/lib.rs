@@ -1,0 +1,1 @@
+//! dct-can: see ../shared/design.md for this layer's job.

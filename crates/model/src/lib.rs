@@ -1,0 +1,1 @@
+//! dct-model: see ../shared/design.md for this layer's job.

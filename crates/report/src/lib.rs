@@ -1,0 +1,1 @@
+//! dct-report: see ../shared/design.md for this layer's job.

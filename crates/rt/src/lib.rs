@@ -1,0 +1,1 @@
+//! dct-rt: see ../shared/design.md for this layer's job.

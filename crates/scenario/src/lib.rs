@@ -1,0 +1,1 @@
+//! dct-scenario: see ../shared/design.md for this layer's job.

@@ -1,0 +1,1 @@
+//! dct-signals: see ../shared/design.md for this layer's job.

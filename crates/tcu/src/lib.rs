@@ -1,0 +1,1 @@
+//! dct-tcu: see ../shared/design.md for this layer's job.
