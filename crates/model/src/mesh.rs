@@ -1,0 +1,277 @@
+//! One gear mesh: backlash, time-varying mesh stiffness, contact damping and the oil squeeze
+//! film between unloaded teeth (paper eq. 21-29 as corrected by physics.md).
+//!
+//! Sign convention: `x = r_p θ_p − r_w θ_w` along the pitch line, pinion minus wheel.
+//! `x ≥ b`: the pinion's drive flank is in contact (pinion drives the wheel).
+//! `x ≤ −b`: back-flank contact (the wheel drives the pinion, or a rebound).
+//! The contact force `F` acts on the pinion as `−F r_p` and on the wheel as `+F r_w`.
+
+use crate::params::MeshCommon;
+use std::f64::consts::PI;
+
+/// Which flank, if any, is in contact.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Flank {
+    #[default]
+    Free,
+    Drive,
+    Back,
+}
+
+/// Geometry and tribology of one pair, derived once at build.
+#[derive(Debug, Clone)]
+pub struct Mesh {
+    pub pinion_radius_m: f64,
+    pub wheel_radius_m: f64,
+    pub pinion_teeth: u32,
+    pub half_backlash_m: f64,
+    /// Transverse base pitch `X_z = π m_t cos α`.
+    pub base_pitch_m: f64,
+    stiffness_table_n_m: Vec<f64>,
+    /// Derivative of the stiffness along X, same grid.
+    stiffness_slope_n_m2: Vec<f64>,
+    pub mean_stiffness_n_m: f64,
+    pub contact_damping_n_s_m: f64,
+    /// `3 μ Z R^1.5` of eq. 29.
+    squeeze_factor: f64,
+    reduced_radius_m: f64,
+    film_semi_length_m: f64,
+    min_film_m: f64,
+    pub impact_speed_min_m_s: f64,
+}
+
+/// Force of the mesh at one instant, from positions and velocities.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MeshContact {
+    pub flank: Flank,
+    /// Elastic plus contact-damping force along the pitch line (N), zero when free.
+    pub force_n: f64,
+    /// Force on the pinion along X from the varying stiffness (`−½ K'(X) δ²`, N): it keeps the
+    /// parametric spring conservative. Zero when free.
+    pub stiffness_force_n: f64,
+    /// Potential energy in the teeth (J).
+    pub elastic_energy_j: f64,
+}
+
+impl Mesh {
+    /// Builds a mesh from its pair geometry and the common tooth and oil parameters.
+    pub fn new(
+        common: &MeshCommon,
+        pinion_radius_m: f64,
+        wheel_radius_m: f64,
+        pinion_teeth: u32,
+        pinion_inertia_kg_m2: f64,
+        wheel_inertia_kg_m2: f64,
+    ) -> Mesh {
+        let alpha = common.pressure_angle_deg.to_radians();
+        let module_m = 2.0 * pinion_radius_m / f64::from(pinion_teeth);
+        let base_pitch_m = PI * module_m * alpha.cos();
+        let n = common.stiffness_table_points;
+        let eps = common.total_contact_ratio;
+        let stiffness = |x_in_pitch: f64| -> f64 {
+            let mut k = 0.0;
+            // Every tooth pair whose position lies inside the contact length [0, ε X_z].
+            let pairs = eps.ceil() as i32 + 1;
+            for j in 0..pairs {
+                let xj = x_in_pitch + f64::from(j) * base_pitch_m;
+                if (0.0..=eps * base_pitch_m).contains(&xj) {
+                    let u = (xj - eps * base_pitch_m / 2.0)
+                        / (1.125 * common.transverse_contact_ratio * base_pitch_m);
+                    k += common.pair_stiffness_n_m
+                        * (common.stiffness_shape_ca * u.abs().powi(3)).exp();
+                }
+            }
+            k
+        };
+        let step = base_pitch_m / n as f64;
+        let stiffness_table_n_m: Vec<f64> = (0..=n).map(|i| stiffness(i as f64 * step)).collect();
+        let stiffness_slope_n_m2: Vec<f64> = (0..n)
+            .map(|i| (stiffness_table_n_m[i + 1] - stiffness_table_n_m[i]) / step)
+            .collect();
+        let mean_stiffness_n_m = stiffness_table_n_m[..n].iter().sum::<f64>() / n as f64;
+        let m_p = pinion_inertia_kg_m2 / (pinion_radius_m * pinion_radius_m);
+        let m_w = wheel_inertia_kg_m2 / (wheel_radius_m * wheel_radius_m);
+        // A driven pinion (the rig's) has infinite inertia: the wheel alone sets the mass.
+        let m_eq = if m_p.is_finite() {
+            m_p * m_w / (m_p + m_w)
+        } else {
+            m_w
+        };
+        let contact_damping_n_s_m =
+            2.0 * common.contact_damping_ratio * (mean_stiffness_n_m * m_eq).sqrt();
+        // Flank radii of curvature at the pitch point: r_pitch sin α (the paper's cylinders).
+        let r1 = pinion_radius_m * alpha.sin();
+        let r2 = wheel_radius_m * alpha.sin();
+        let reduced_radius_m = 2.0 * r1 * r2 / (r1 + r2);
+        let squeeze_factor =
+            3.0 * common.oil_viscosity_pa_s * common.face_width_m * reduced_radius_m.powf(1.5);
+        Mesh {
+            pinion_radius_m,
+            wheel_radius_m,
+            pinion_teeth,
+            half_backlash_m: common.half_backlash_m,
+            base_pitch_m,
+            stiffness_table_n_m,
+            stiffness_slope_n_m2,
+            mean_stiffness_n_m,
+            contact_damping_n_s_m,
+            squeeze_factor,
+            reduced_radius_m,
+            film_semi_length_m: common.film_semi_length_m,
+            min_film_m: common.min_film_m,
+            impact_speed_min_m_s: common.impact_speed_min_m_s,
+        }
+    }
+
+    /// Mesh stiffness `K(X)` and its slope `dK/dX` at pinion pitch-line position `X = r_p θ_p`.
+    #[inline]
+    pub fn stiffness_at(&self, x_pinion_m: f64) -> (f64, f64) {
+        let n = self.stiffness_slope_n_m2.len();
+        let phase = x_pinion_m.rem_euclid(self.base_pitch_m) / self.base_pitch_m * n as f64;
+        let i = (phase as usize).min(n - 1);
+        let frac = phase - i as f64;
+        let slope = self.stiffness_slope_n_m2[i];
+        let k = self.stiffness_table_n_m[i]
+            + frac * (self.stiffness_table_n_m[i + 1] - self.stiffness_table_n_m[i]);
+        (k, slope)
+    }
+
+    /// Relative displacement `x` (m) and velocity `ẋ` (m/s) from the two bodies' states.
+    #[inline]
+    pub fn relative(&self, theta_p: f64, omega_p: f64, theta_w: f64, omega_w: f64) -> (f64, f64) {
+        (
+            self.pinion_radius_m * theta_p - self.wheel_radius_m * theta_w,
+            self.pinion_radius_m * omega_p - self.wheel_radius_m * omega_w,
+        )
+    }
+
+    /// Contact force when the teeth touch (eq. 21-22 with the backlash offset; never pulling).
+    #[inline]
+    pub fn contact(&self, x_pinion_m: f64, x: f64, xdot: f64, damping_on: bool) -> MeshContact {
+        let b = self.half_backlash_m;
+        let (flank, penetration) = if x >= b {
+            (Flank::Drive, x - b)
+        } else if x <= -b {
+            (Flank::Back, x + b)
+        } else {
+            return MeshContact::default();
+        };
+        let (k, dk) = self.stiffness_at(x_pinion_m);
+        let c = if damping_on {
+            self.contact_damping_n_s_m
+        } else {
+            0.0
+        };
+        let mut force = k * penetration + c * xdot;
+        // The teeth push, they never pull (Modelica ElastoBacklash does the same).
+        force = match flank {
+            Flank::Drive => force.max(0.0),
+            Flank::Back => force.min(0.0),
+            Flank::Free => 0.0,
+        };
+        MeshContact {
+            flank,
+            force_n: force,
+            stiffness_force_n: -0.5 * dk * penetration * penetration,
+            elastic_energy_j: 0.5 * k * penetration * penetration,
+        }
+    }
+
+    /// Squeeze-film damping coefficient `S(h)` (N s/m) for teeth apart at `|x| < b`, moving at
+    /// `ẋ`: `h` is the oil gap to the flank being approached, clamped to the minimum film.
+    #[inline]
+    pub fn squeeze_coefficient(&self, x: f64, xdot: f64) -> f64 {
+        let b = self.half_backlash_m;
+        let gap = if xdot > 0.0 { b - x } else { b + x };
+        let h = gap.max(self.min_film_m);
+        let a = self.film_semi_length_m;
+        let r = self.reduced_radius_m;
+        let rh = r * h;
+        let sqrt_rh = rh.sqrt();
+        let a2_rh = a * a + rh;
+        let bracket = a * (a * a - rh) * sqrt_rh + a2_rh * a2_rh * (a / sqrt_rh).atan();
+        self.squeeze_factor * bracket / (h * h.sqrt() * a2_rh * a2_rh)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    pub(crate) fn common() -> MeshCommon {
+        MeshCommon {
+            half_backlash_m: 40e-6,
+            pressure_angle_deg: 20.0,
+            transverse_contact_ratio: 1.5,
+            total_contact_ratio: 2.5,
+            stiffness_shape_ca: -3.0,
+            pair_stiffness_n_m: 2.0e8,
+            contact_damping_ratio: 0.05,
+            face_width_m: 15e-3,
+            oil_viscosity_pa_s: 0.02,
+            film_semi_length_m: 2e-3,
+            min_film_m: 0.4e-6,
+            impact_speed_min_m_s: 1e-4,
+            stiffness_table_points: 256,
+        }
+    }
+
+    fn first_gear() -> Mesh {
+        Mesh::new(&common(), 13.24e-3, 51.76e-3, 11, 1.38e-5, 1.36e-3)
+    }
+
+    #[test]
+    fn module_and_base_pitch_follow_radius_and_teeth() {
+        let m = first_gear();
+        let module = m.base_pitch_m / (PI * 20f64.to_radians().cos());
+        assert!((module - 2.407e-3).abs() < 1e-6, "module {module}");
+    }
+
+    #[test]
+    fn stiffness_is_periodic_and_between_two_and_three_pairs() {
+        let m = first_gear();
+        let (k0, _) = m.stiffness_at(0.3 * m.base_pitch_m);
+        let (k1, _) = m.stiffness_at(1.3 * m.base_pitch_m);
+        let (k2, _) = m.stiffness_at(-0.7 * m.base_pitch_m);
+        assert!((k0 - k1).abs() < 1e-3 * k0 && (k0 - k2).abs() < 1e-3 * k0);
+        // ε = 2.5: two or three pairs, the end pairs at about 0.3 k_p.
+        for i in 0..100 {
+            let (k, _) = m.stiffness_at(i as f64 / 100.0 * m.base_pitch_m);
+            assert!(k > 1.3 * 2.0e8 && k < 3.0 * 2.0e8, "K = {k}");
+        }
+    }
+
+    #[test]
+    fn contact_force_acts_on_penetration_and_never_pulls() {
+        let m = first_gear();
+        let b = m.half_backlash_m;
+        assert_eq!(m.contact(0.0, 0.5 * b, 1.0, true).flank, Flank::Free);
+        let c = m.contact(0.0, b + 1e-6, 0.0, true);
+        assert_eq!(c.flank, Flank::Drive);
+        let (k, _) = m.stiffness_at(0.0);
+        assert!((c.force_n - k * 1e-6).abs() < 1e-9 * k);
+        // Separating fast: damping would pull, the clamp forbids it.
+        let c = m.contact(0.0, b + 1e-9, -10.0, true);
+        assert_eq!(c.force_n, 0.0);
+        let c = m.contact(0.0, -b - 1e-6, 0.0, true);
+        assert!(c.force_n < 0.0 && c.flank == Flank::Back);
+    }
+
+    #[test]
+    fn squeeze_film_grows_towards_the_flank_approached_and_is_finite() {
+        let m = first_gear();
+        let b = m.half_backlash_m;
+        let mid = m.squeeze_coefficient(0.0, 1.0);
+        let near = m.squeeze_coefficient(0.9 * b, 1.0);
+        let away = m.squeeze_coefficient(0.9 * b, -1.0);
+        assert!(near > 10.0 * mid, "near {near} mid {mid}");
+        assert!(
+            away < mid,
+            "moving away from the near flank sees the far gap"
+        );
+        let at_flank = m.squeeze_coefficient(b, 1.0);
+        assert!(at_flank.is_finite() && at_flank > near);
+        // Magnitude check by hand for gear 1 at h = h_min (see physics.md): about 3.4e3 N s/m.
+        assert!((2.5e3..4.5e3).contains(&at_flank), "S(h_min) = {at_flank}");
+    }
+}
