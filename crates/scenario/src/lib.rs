@@ -1,1 +1,10 @@
-//! dct-scenario: see ../shared/design.md for this layer's job.
+//! dct-scenario: loading `bench-configs/` files (plant, rig, TCU calibration, scenarios) with
+//! errors that name the file, the key and the line; driver profiles over time.
+
+pub mod driver;
+pub mod load;
+pub mod scenario;
+
+pub use driver::{DriverProfile, DriverSample};
+pub use load::{load_toml, ConfigError};
+pub use scenario::{PlantSpec, Scenario, TcuKind};

@@ -1,0 +1,222 @@
+//! A scenario: which plant, which TCU, the driver over time, the run's length and rate, and
+//! how rattle is classified. Files it names are resolved relative to the scenario file.
+
+use crate::driver::DriverProfile;
+use crate::load::{load_toml, parse_toml, ConfigError};
+use dct_model::rattle::RattleThresholds;
+use dct_model::{DriveLineParams, InitialState, RigParams};
+use dct_tcu::{ShiftStrategy, TcuConfig};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Where the TCU runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TcuKind {
+    /// The reference TCU inside the bench process.
+    Builtin,
+    /// A TCU on a CAN interface.
+    External,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TcuSection {
+    pub kind: TcuKind,
+    /// Overrides the calibration's strategy.
+    #[serde(default)]
+    pub strategy: Option<ShiftStrategy>,
+    /// CAN interface of an external TCU.
+    #[serde(default)]
+    pub interface: Option<String>,
+}
+
+/// The scenario file as written.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// Driveline parameters (a DCT scenario).
+    #[serde(default)]
+    pub plant: Option<PathBuf>,
+    /// Rig parameters (a single-pair rig scenario), instead of `plant`.
+    #[serde(default)]
+    pub rig: Option<PathBuf>,
+    #[serde(default)]
+    pub tcu_config: Option<PathBuf>,
+    pub duration_s: f64,
+    pub rate_hz: f64,
+    #[serde(default)]
+    pub tcu: Option<TcuSection>,
+    #[serde(default)]
+    pub initial: Option<InitialState>,
+    #[serde(default)]
+    pub driver: DriverProfile,
+    pub rattle: RattleThresholds,
+}
+
+/// The plant a scenario runs.
+#[derive(Debug, Clone, Serialize)]
+pub enum PlantSpec {
+    DriveLine {
+        params: Box<DriveLineParams>,
+        initial: InitialState,
+        tcu: Box<TcuConfig>,
+        tcu_kind: TcuKind,
+        interface: Option<String>,
+    },
+    Rig {
+        params: Box<RigParams>,
+    },
+}
+
+/// A scenario with every file it names loaded and validated.
+#[derive(Debug, Clone, Serialize)]
+pub struct Scenario {
+    pub name: String,
+    pub description: String,
+    pub source: PathBuf,
+    pub duration_s: f64,
+    pub rate_hz: f64,
+    pub plant: PlantSpec,
+    pub driver: DriverProfile,
+    pub rattle: RattleThresholds,
+}
+
+impl Scenario {
+    pub fn tick_s(&self) -> f64 {
+        1.0 / self.rate_hz
+    }
+
+    pub fn ticks(&self) -> u64 {
+        (self.duration_s * self.rate_hz).round() as u64
+    }
+
+    /// Loads a scenario file and everything it names.
+    pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
+        let file: ScenarioFile = load_toml(path)?;
+        Scenario::resolve(file, path)
+    }
+
+    /// Parses a scenario from text (embedded defaults); relative paths resolve against `base`.
+    pub fn from_text(text: &str, source: &Path) -> Result<Scenario, ConfigError> {
+        let file: ScenarioFile = parse_toml(text, source)?;
+        Scenario::resolve(file, source)
+    }
+
+    fn resolve(f: ScenarioFile, path: &Path) -> Result<Scenario, ConfigError> {
+        let bad = |key: &str, msg: String| ConfigError::invalid(path, key, msg);
+        let dir = path.parent().unwrap_or(Path::new("."));
+        if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
+            return Err(bad(
+                "duration_s",
+                format!("must be a positive number of seconds, got {}", f.duration_s),
+            ));
+        }
+        if !(f.rate_hz.is_finite() && f.rate_hz >= 100.0 && f.rate_hz <= 100_000.0) {
+            return Err(bad(
+                "rate_hz",
+                format!("must be within 100..100000 Hz, got {}", f.rate_hz),
+            ));
+        }
+        f.driver.validate().map_err(|(k, m)| bad(&k, m))?;
+        let t = &f.rattle;
+        if !(t.rattle_impacts_per_s > 0.0
+            && (0.0..=1.0).contains(&t.loaded_contact_fraction)
+            && t.rattle_min_impact_speed_m_s >= 0.0)
+        {
+            return Err(bad(
+                "rattle",
+                "thresholds: impacts/s > 0, loaded fraction within 0..1, impact speed >= 0".into(),
+            ));
+        }
+        let plant = match (&f.plant, &f.rig) {
+            (Some(_), Some(_)) => {
+                return Err(bad(
+                    "rig",
+                    "a scenario names either `plant` or `rig`, not both".into(),
+                ))
+            }
+            (None, None) => return Err(bad(
+                "plant",
+                "missing: name the driveline file (`plant = ...`) or the rig file (`rig = ...`)"
+                    .into(),
+            )),
+            (None, Some(rig)) => {
+                let file = dir.join(rig);
+                let params: RigParams = load_toml(&file)?;
+                params
+                    .validate()
+                    .map_err(|e| ConfigError::invalid(&file, e.key, e.message))?;
+                PlantSpec::Rig {
+                    params: Box::new(params),
+                }
+            }
+            (Some(plant), None) => {
+                let file = dir.join(plant);
+                let params: DriveLineParams = load_toml(&file)?;
+                params
+                    .validate()
+                    .map_err(|e| ConfigError::invalid(&file, e.key, e.message))?;
+                let initial = f.initial.clone().ok_or_else(|| {
+                    bad(
+                        "initial",
+                        "missing: a driveline scenario needs [initial]".into(),
+                    )
+                })?;
+                initial
+                    .validate("initial")
+                    .map_err(|e| bad(&e.key, e.message))?;
+                let tcu_file = f.tcu_config.as_ref().ok_or_else(|| {
+                    bad(
+                        "tcu_config",
+                        "missing: name the TCU calibration file".into(),
+                    )
+                })?;
+                let tcu_path = dir.join(tcu_file);
+                let mut tcu: TcuConfig = load_toml(&tcu_path)?;
+                let section = f.tcu.clone().ok_or_else(|| {
+                    bad(
+                        "tcu",
+                        "missing: [tcu] kind = \"builtin\" or \"external\"".into(),
+                    )
+                })?;
+                if let Some(s) = section.strategy {
+                    tcu.strategy = s;
+                }
+                tcu.validate("tcu").map_err(|e| {
+                    ConfigError::invalid(
+                        &tcu_path,
+                        e.key.trim_start_matches("tcu.").to_string(),
+                        e.message,
+                    )
+                })?;
+                if section.kind == TcuKind::External && section.interface.is_none() {
+                    return Err(bad(
+                        "tcu.interface",
+                        "an external TCU needs the CAN interface it is on".into(),
+                    ));
+                }
+                PlantSpec::DriveLine {
+                    params: Box::new(params),
+                    initial,
+                    tcu: Box::new(tcu),
+                    tcu_kind: section.kind,
+                    interface: section.interface,
+                }
+            }
+        };
+        Ok(Scenario {
+            name: f.name,
+            description: f.description,
+            source: path.to_path_buf(),
+            duration_s: f.duration_s,
+            rate_hz: f.rate_hz,
+            plant,
+            driver: f.driver,
+            rattle: f.rattle,
+        })
+    }
+}
