@@ -125,6 +125,8 @@ pub struct SynchroniserParams {
     pub cone_radius_m: f64,
     pub cone_angle_deg: f64,
     pub blocker_release_speed_rad_s: f64,
+    /// Synchronism must hold this long before the blocker ring lets the sleeve through (s).
+    pub blocker_dwell_s: f64,
     pub dog_stiffness_n_m_rad: f64,
     pub dog_damping_ratio: f64,
     /// Fork travel from neutral to the blocker ring (cone contact).

@@ -76,6 +76,8 @@ pub struct MeshStats {
     back_substeps: u64,
     substeps: u64,
     max_force: f64,
+    contact_ticks: u64,
+    contact_force_sum: f64,
 }
 
 /// Rattle statistics of one mesh over a window, as `summary.json` gives them.
@@ -95,6 +97,8 @@ pub struct MeshSummary {
     pub drive_contact_fraction: f64,
     pub back_contact_fraction: f64,
     pub max_contact_force_n: f64,
+    /// Mean contact force over the ticks that end in contact (N).
+    pub mean_contact_force_n: f64,
 }
 
 impl MeshStats {
@@ -111,6 +115,10 @@ impl MeshStats {
         self.back_substeps += u64::from(t.back_contact_substeps);
         self.substeps += u64::from(t.substeps);
         self.max_force = self.max_force.max(t.max_contact_force_n);
+        if t.flank != Flank::Free {
+            self.contact_ticks += 1;
+            self.contact_force_sum += t.force_n.abs();
+        }
     }
 
     /// The window's summary; `duration_s` is the window's length.
@@ -139,6 +147,7 @@ impl MeshStats {
             drive_contact_fraction: self.drive_substeps as f64 / subs,
             back_contact_fraction: self.back_substeps as f64 / subs,
             max_contact_force_n: self.max_force,
+            mean_contact_force_n: if self.contact_ticks > 0 { self.contact_force_sum / self.contact_ticks as f64 } else { 0.0 },
         }
     }
 }
@@ -164,21 +173,24 @@ pub struct RattleThresholds {
     pub loaded_contact_fraction: f64,
     /// Mean impact speed below which impacts are too soft to count as rattle (m/s).
     pub rattle_min_impact_speed_m_s: f64,
+    /// A mesh held on a flank by less than this mean force (drag only) is quiet, not loaded (N).
+    pub loaded_min_force_n: f64,
 }
 
 impl MeshSummary {
     pub fn classify(&self, t: &RattleThresholds) -> MeshCondition {
         let one_flank = self.drive_contact_fraction.max(self.back_contact_fraction);
+        let carries = self.mean_contact_force_n >= t.loaded_min_force_n;
         if self.impacts_per_s >= t.rattle_impacts_per_s
             && self.mean_impact_speed_m_s >= t.rattle_min_impact_speed_m_s
         {
-            if one_flank >= t.loaded_contact_fraction {
+            if one_flank >= t.loaded_contact_fraction && carries {
                 // Held on a flank and only bouncing on it: loaded.
                 MeshCondition::Loaded
             } else {
                 MeshCondition::Rattling
             }
-        } else if one_flank >= t.loaded_contact_fraction {
+        } else if one_flank >= t.loaded_contact_fraction && carries {
             MeshCondition::Loaded
         } else {
             MeshCondition::Quiet
@@ -223,7 +235,10 @@ mod tests {
         };
         assert_eq!(s.classify(&th), MeshCondition::Rattling);
         s.drive_contact_fraction = 0.95;
+        s.mean_contact_force_n = 500.0;
         assert_eq!(s.classify(&th), MeshCondition::Loaded);
+        s.mean_contact_force_n = 1.0;
+        assert_eq!(s.classify(&th), MeshCondition::Rattling, "held by drag only: not loaded");
         s.impacts_per_s = 0.0;
         s.drive_contact_fraction = 0.0;
         assert_eq!(s.classify(&th), MeshCondition::Quiet);

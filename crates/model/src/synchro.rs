@@ -35,6 +35,8 @@ pub struct ShaftSynchro {
     pub dog_reference_rad: f64,
     /// The last command named a gear not on this shaft: treated as neutral.
     pub command_rejected: bool,
+    /// How long the speeds have been synchronous at the blocker (s).
+    pub synchronous_s: f64,
 }
 
 impl ShaftSynchro {
@@ -133,6 +135,7 @@ impl ShaftSynchro {
             dog_locked: true,
             dog_reference_rad: 0.0,
             command_rejected: false,
+            synchronous_s: 0.0,
         }
     }
 }
@@ -154,6 +157,7 @@ mod tests {
             cone_radius_m: 0.04,
             cone_angle_deg: 6.5,
             blocker_release_speed_rad_s: 1.0,
+            blocker_dwell_s: 1e-3,
             dog_stiffness_n_m_rad: 1e5,
             dog_damping_ratio: 0.1,
             blocker_position_mm: 4.0,

@@ -29,6 +29,11 @@ pub struct TcuConfig {
     pub upshift_rpm_light_pedal: Vec<f64>,
     /// Downshift from gear i+2 to i+1 below this engine speed (rpm); 5 entries for 2->1..6->5.
     pub downshift_rpm: Vec<f64>,
+    /// Strategy (a): start pre-selecting when the engine is predicted to reach the upshift speed
+    /// within this time, so that the crossing can begin at the upshift speed (s).
+    pub preselect_lead_s: f64,
+    /// Time constant of the engine-acceleration estimate behind that prediction (s).
+    pub acceleration_filter_s: f64,
     /// Pedal above which a kickdown (one gear down) is requested when the engine has room.
     pub kickdown_pedal: f64,
     /// After a kickdown, the engine speed in the lower gear must stay below this (rpm).

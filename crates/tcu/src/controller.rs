@@ -124,7 +124,12 @@ pub struct Tcu {
     phase: ShiftPhase,
     phase_start_s: f64,
     upshift: bool,
+    /// A scheduled upshift pre-selected early: the crossing waits for the upshift speed.
+    await_upshift_speed: bool,
     launch_force_n: f64,
+    /// Filtered engine acceleration (rpm/s) and the last speed seen (rpm, time s).
+    engine_accel_rpm_s: f64,
+    last_engine: Option<(f64, f64)>,
     paddle_up_before: bool,
     paddle_down_before: bool,
     faults: u8,
@@ -142,7 +147,10 @@ impl Tcu {
             phase: ShiftPhase::Neutral,
             phase_start_s: 0.0,
             upshift: true,
+            await_upshift_speed: false,
             launch_force_n: 0.0,
+            engine_accel_rpm_s: 0.0,
+            last_engine: None,
             paddle_up_before: false,
             paddle_down_before: false,
             faults: 0,
@@ -202,6 +210,16 @@ impl Tcu {
             faults: self.faults,
             ..TcuOutputs::default()
         };
+        if let (Some((t0, rpm0)), true) = (self.last_engine, valid) {
+            let dt = now - t0;
+            if dt > 0.0 {
+                let rate = (i.engine_speed_rad_s / RPM - rpm0) / dt;
+                self.engine_accel_rpm_s += (rate - self.engine_accel_rpm_s) * (dt / self.cfg.acceleration_filter_s).min(1.0);
+            }
+        }
+        if valid {
+            self.last_engine = Some((now, i.engine_speed_rad_s / RPM));
+        }
         let fork = self.cfg.fork_force_n;
         let pedal = if i.pedal.is_finite() {
             i.pedal.clamp(0.0, 1.0)
@@ -293,9 +311,15 @@ impl Tcu {
                     self.next_gear = 1;
                     self.launch_force_n = 0.0;
                     self.enter(ShiftPhase::Launch, now);
+                } else if let Some(next) = self.early_preselect(i, pedal) {
+                    self.next_gear = next;
+                    self.upshift = true;
+                    self.await_upshift_speed = true;
+                    self.enter(ShiftPhase::Preselect, now);
                 } else if let Some(next) = self.shift_request(i, pedal, paddle_up, paddle_down) {
                     self.next_gear = next;
                     self.upshift = next > g;
+                    self.await_upshift_speed = false;
                     let ready = i.sync[shaft_of(next)].engaged_gear == next;
                     self.enter(
                         if ready {
@@ -314,9 +338,10 @@ impl Tcu {
                     target_gear: n,
                     fork_force_n: fork,
                 };
-                if i.sync[shaft_of(n)].engaged_gear == n {
+                let speed_reached = !self.await_upshift_speed || i.engine_speed_rad_s / RPM >= self.upshift_rpm(g, pedal);
+                if i.sync[shaft_of(n)].engaged_gear == n && speed_reached {
                     self.enter(ShiftPhase::Crossing, now);
-                } else if now - self.phase_start_s > self.cfg.preselect_timeout_s {
+                } else if i.sync[shaft_of(n)].engaged_gear != n && now - self.phase_start_s > self.cfg.preselect_timeout_s {
                     self.faults |= faults::PRESELECT_TIMEOUT;
                     self.next_gear = g;
                     self.enter(ShiftPhase::Running, now);
@@ -376,6 +401,18 @@ impl Tcu {
         out.faults = self.faults;
         self.out = out;
         &self.out
+    }
+
+    /// Strategy (a), automatic mode: the next gear is pre-selected shortly before the upshift.
+    fn early_preselect(&self, i: &TcuInputs, pedal: f64) -> Option<u8> {
+        let g = self.gear;
+        let auto = i.lever == DriverLever::Drive;
+        let rpm = i.engine_speed_rad_s / RPM;
+        let upshift = self.upshift_rpm(g, pedal);
+        let ready = i.sync[shaft_of(g + 1)].engaged_gear == g + 1;
+        let predicted = rpm + self.engine_accel_rpm_s.max(0.0) * self.cfg.preselect_lead_s;
+        (auto && self.cfg.strategy == ShiftStrategy::PreselectBeforeShift && g < self.cfg.top_gear && !ready && predicted >= upshift && rpm < upshift)
+            .then_some(g + 1)
     }
 
     /// What the shaft without the active gear holds while running.

@@ -1,0 +1,203 @@
+//! Speeds over time (flywheel, clutches, shafts) with shaded shift phases: Figs. 9-10.
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::common::{
+    check_series, check_windows, draw_err, envelope, finite_range, label_windows, shade_windows,
+    tick_label, time_range, widen, PlotError, TimeWindow, FONT, SERIES_COLOURS,
+};
+
+/// Size of [`speeds_png`]'s picture, (width, height) in pixels.
+pub const SPEEDS_SIZE_PX: (u32, u32) = (1400, 700);
+
+/// Plot `series` (name, one value per `t_s` sample, in the unit `y_label` names, e.g.
+/// `"speed [rpm]"`) against time [s], with each of `windows` shaded and labelled.
+/// Series colours: first black, then blue, red, green... (flywheel, Cl1, Cl2 in that order
+/// reads like the paper).
+pub fn speeds_png(
+    path: &Path,
+    title: &str,
+    t_s: &[f64],
+    series: &[(&str, &[f64])],
+    y_label: &str,
+    windows: &[TimeWindow],
+) -> Result<(), PlotError> {
+    let (t_lo, t_hi) = time_range(t_s)?;
+    check_series(t_s.len(), series, "speed series")?;
+    check_windows(windows)?;
+    let (y_lo, y_hi) = finite_range(series.iter().flat_map(|(_, v)| v.iter().copied()))
+        .ok_or_else(|| PlotError::NoFiniteData {
+            what: "speed series".into(),
+        })?;
+    // Head room at the top for the window labels.
+    let (y_lo, y_hi) = widen(y_lo, y_hi, 0.05)?;
+    let y_hi = y_hi + 0.08 * (y_hi - y_lo);
+
+    let e = draw_err(path);
+    let root = BitMapBackend::new(path, SPEEDS_SIZE_PX).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 26))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(85)
+        .build_cartesian_2d(t_lo..t_hi, y_lo..y_hi)
+        .map_err(&e)?;
+    chart
+        .configure_mesh()
+        .x_desc("time [s]")
+        .y_desc(y_label)
+        .x_label_formatter(&|v| tick_label(*v))
+        .y_label_formatter(&|v| tick_label(*v))
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .light_line_style(RGBColor(238, 238, 238))
+        .draw()
+        .map_err(&e)?;
+    shade_windows(&mut chart, windows).map_err(&e)?;
+
+    let (plot_w_px, _) = chart.plotting_area().dim_in_pixel();
+    for (k, (name, values)) in series.iter().enumerate() {
+        let colour = SERIES_COLOURS[k % SERIES_COLOURS.len()];
+        let lines = envelope(t_s, values, t_lo, t_hi, plot_w_px as usize);
+        // Thick polylines through sharp zigzags grow miter spikes that look like speed
+        // peaks: dense (reduced) curves are drawn one pixel wide.
+        let width = if t_s.len() > plot_w_px as usize { 1 } else { 2 };
+        chart
+            .draw_series(
+                lines
+                    .into_iter()
+                    .map(move |line| PathElement::new(line, colour.stroke_width(width))),
+            )
+            .map_err(&e)?
+            .label(*name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
+            });
+    }
+    label_windows(&mut chart, windows).map_err(&e)?;
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .label_font((FONT, 16))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(&e)?;
+    root.present().map_err(&e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plots::test_png::{decode, distinct_colours, out_dir};
+
+    fn run_up(n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>) {
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 1e-4).collect();
+        let fly = t
+            .iter()
+            .map(|t| 4000.0 + 60.0 * (2.0 * std::f64::consts::PI * 133.0 * t).sin())
+            .collect();
+        let cl1 = t.iter().map(|t| (t * 2000.0).min(4000.0)).collect();
+        let cl2 = t.iter().map(|t| 1500.0 + 100.0 * t).collect();
+        (t, fly, cl1, cl2)
+    }
+
+    #[test]
+    fn writes_a_png_of_the_documented_size() {
+        let dir = out_dir();
+        let path = dir.path().join("speeds.png");
+        // 10 s at 10 kHz: the size the bench records.
+        let (t, fly, cl1, cl2) = run_up(100_000);
+        speeds_png(
+            &path,
+            "Run-up 1st -> 4th, strategy (a)",
+            &t,
+            &[("flywheel", &fly), ("Cl1", &cl1), ("Cl2", &cl2)],
+            "speed [rpm]",
+            &[(2.0, 2.3, "2nd pre-selected"), (2.3, 2.6, "Cl1 -> Cl2")],
+        )
+        .expect("plot");
+        let img = decode(&path);
+        assert_eq!((img.width, img.height), SPEEDS_SIZE_PX);
+        // White background, black axes, three curves and two tints at least.
+        assert!(distinct_colours(&img) > 20, "picture looks empty");
+    }
+
+    #[test]
+    fn nan_gaps_and_constant_data_are_drawn() {
+        let dir = out_dir();
+        let path = dir.path().join("const.png");
+        let t: Vec<f64> = (0..100).map(f64::from).collect();
+        let mut y = vec![1000.0; 100];
+        y[50] = f64::NAN;
+        speeds_png(&path, "constant", &t, &[("f", &y)], "speed [rpm]", &[]).expect("plot");
+        assert_eq!(decode(&path).width, SPEEDS_SIZE_PX.0);
+        // A single sample is a legal (if dull) plot too.
+        let one = dir.path().join("one_sample.png");
+        speeds_png(&one, "one", &[0.0], &[("f", &[1.0])], "speed [rpm]", &[]).expect("plot");
+    }
+
+    #[test]
+    fn extreme_but_finite_values_do_not_panic() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("extreme.png");
+        let t = [f64::NAN, 0.0, 1e-9, 2e-9];
+        for y in [
+            [0.0, 1e-300, 2e-300, 3e-300],
+            [0.0, 1e300, -1e300, 0.0],
+            [0.0, 1e15, 1e15 + 1.0, 1e15],
+            [0.0, f64::INFINITY, f64::NEG_INFINITY, 5.0],
+        ] {
+            // Either a picture or a clean error, never a panic.
+            match speeds_png(&path, "extreme", &t, &[("y", &y)], "y [-]", &[]) {
+                Ok(()) => assert_eq!(decode(&path).width, SPEEDS_SIZE_PX.0),
+                Err(e) => assert!(matches!(e, PlotError::Invalid(_)), "{e}"),
+            }
+        }
+    }
+
+    #[test]
+    fn bad_input_is_a_clean_error_and_writes_nothing() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("bad.png");
+        let t = [0.0, 1.0, 2.0];
+        let short = [1.0, 2.0];
+        let all_nan = [f64::NAN; 3];
+        let cases: Vec<(Result<(), PlotError>, &str)> = vec![
+            (
+                speeds_png(&path, "", &[], &[("a", &[])], "", &[]),
+                "time axis",
+            ),
+            (speeds_png(&path, "", &t, &[], "", &[]), "nothing"),
+            (
+                speeds_png(&path, "", &t, &[("a", &short)], "", &[]),
+                "expected 3",
+            ),
+            (
+                speeds_png(&path, "", &t, &[("a", &all_nan)], "", &[]),
+                "no finite",
+            ),
+            (
+                speeds_png(&path, "", &t, &[("a", &t)], "", &[(2.0, 1.0, "rev")]),
+                "t0 < t1",
+            ),
+        ];
+        for (result, needle) in cases {
+            let err = result.expect_err("must fail");
+            assert!(err.to_string().contains(needle), "{err} lacks '{needle}'");
+        }
+        assert!(!path.exists(), "no file for bad input");
+    }
+
+    #[test]
+    fn unwritable_path_is_a_draw_error() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("missing/dir/speeds.png");
+        let err = speeds_png(&path, "", &[0.0, 1.0], &[("a", &[1.0, 2.0])], "", &[])
+            .expect_err("must fail");
+        assert!(matches!(err, PlotError::Draw { .. }), "{err}");
+    }
+}

@@ -1,0 +1,315 @@
+//! Lockstep runs: plant and reference TCU on virtual time, tick by tick, as fast as the machine
+//! allows. The TCU sees the plant's sensor values of the previous tick, as it would over a bus.
+
+use crate::summary::{PhaseRecord, RunSummary, ShiftRecord};
+use dct_model::driveline::{BODY_COUNT, CL1, CL2, MESH_COUNT, MESH_NAMES};
+use dct_model::rattle::{MeshStats, RattleThresholds};
+use dct_model::{DriveLine, DriveLineInputs, DriveLineOutputs, Rig, SynchroCommand};
+use dct_scenario::{DriverProfile, DriverSample, PlantSpec, Scenario};
+use dct_tcu::{ShiftPhase, SyncFeedback, Tcu, TcuInputs, TcuOutputs};
+use std::collections::BTreeMap;
+
+/// Everything a lockstep run recorded at full rate, for series files and plots.
+#[derive(Debug, Default)]
+pub struct Recording {
+    pub t_s: Vec<f64>,
+    pub speed_rad_s: Vec<[f64; BODY_COUNT]>,
+    pub mesh_x_m: Vec<[f64; MESH_COUNT]>,
+    pub mesh_force_n: Vec<[f64; MESH_COUNT]>,
+    pub clutch_torque_nm: Vec<[f64; 2]>,
+    pub clutch_slip_rad_s: Vec<[f64; 2]>,
+    pub clutch_force_n: Vec<[f64; 2]>,
+    pub fork_mm: Vec<[f64; 2]>,
+    pub engaged_gear: Vec<[u8; 2]>,
+    pub engine_torque_nm: Vec<f64>,
+    pub output_torque_nm: Vec<f64>,
+    pub phase: Vec<ShiftPhase>,
+    pub gear: Vec<u8>,
+}
+
+impl Recording {
+    fn with_capacity(n: usize) -> Recording {
+        Recording {
+            t_s: Vec::with_capacity(n),
+            speed_rad_s: Vec::with_capacity(n),
+            mesh_x_m: Vec::with_capacity(n),
+            mesh_force_n: Vec::with_capacity(n),
+            clutch_torque_nm: Vec::with_capacity(n),
+            clutch_slip_rad_s: Vec::with_capacity(n),
+            clutch_force_n: Vec::with_capacity(n),
+            fork_mm: Vec::with_capacity(n),
+            engaged_gear: Vec::with_capacity(n),
+            engine_torque_nm: Vec::with_capacity(n),
+            output_torque_nm: Vec::with_capacity(n),
+            phase: Vec::with_capacity(n),
+            gear: Vec::with_capacity(n),
+        }
+    }
+
+    fn push(&mut self, o: &DriveLineOutputs, tcu: &TcuOutputs) {
+        self.t_s.push(o.time_s);
+        self.speed_rad_s.push(o.speed_rad_s);
+        self.mesh_x_m.push(o.mesh.map(|m| m.x_m));
+        self.mesh_force_n.push(o.mesh.map(|m| m.force_n));
+        self.clutch_torque_nm.push(o.clutch.map(|c| c.torque_nm));
+        self.clutch_slip_rad_s.push(o.clutch.map(|c| c.slip_rad_s));
+        self.clutch_force_n.push(o.clutch.map(|c| c.clamp_force_n));
+        self.fork_mm.push(o.synchro.map(|s| s.fork_position_mm));
+        self.engaged_gear.push(o.synchro.map(|s| s.engaged_gear));
+        self.engine_torque_nm.push(o.engine_torque_nm);
+        self.output_torque_nm.push(o.output_torque_nm);
+        self.phase.push(tcu.phase);
+        self.gear.push(tcu.current_gear);
+    }
+}
+
+/// Maps the plant's outputs and the driver to what the TCU reads.
+pub fn tcu_inputs(o: &DriveLineOutputs, d: &DriverSample) -> TcuInputs {
+    TcuInputs {
+        time_s: o.time_s,
+        engine_speed_rad_s: o.speed_rad_s[dct_model::driveline::F],
+        engine_torque_nm: o.engine_mean_torque_nm,
+        pedal: d.pedal,
+        brake: d.brake,
+        input_shaft_speed_rad_s: [o.speed_rad_s[CL1], o.speed_rad_s[CL2]],
+        output_speed_rad_s: o.speed_rad_s[dct_model::driveline::D],
+        vehicle_speed_m_s: o.vehicle_speed_m_s,
+        clutch_force_n: o.clutch.map(|c| c.clamp_force_n),
+        sync: o.synchro.map(|s| SyncFeedback {
+            engaged_gear: s.engaged_gear,
+            synchronising: s.state == dct_model::synchro::SyncState::Synchronising,
+        }),
+        lever: d.lever,
+        paddle_up: d.paddle_up,
+        paddle_down: d.paddle_down,
+    }
+}
+
+/// Maps the TCU's commands and the driver to the plant's inputs.
+pub fn plant_inputs(t: &TcuOutputs, d: &DriverSample) -> DriveLineInputs {
+    DriveLineInputs {
+        clutch_force_cmd_n: t.clutch_force_cmd_n,
+        synchro: t.sync.map(|s| SynchroCommand { target_gear: s.target_gear, fork_force_n: s.fork_force_n }),
+        pedal: d.pedal,
+        brake: d.brake,
+        torque_reduction_nm: t.torque_reduction_nm,
+    }
+}
+
+/// Cuts a run into phases of constant (TCU phase, gear, target gear) and keeps per-phase
+/// mesh statistics; also tracks shifts.
+struct PhaseTracker {
+    current: Option<(ShiftPhase, u8, u8, f64)>,
+    stats: [MeshStats; MESH_COUNT],
+    phases: Vec<PhaseRecord>,
+    shifts: Vec<ShiftRecord>,
+    open_shift: Option<(u8, u8, f64)>,
+    thresholds: RattleThresholds,
+    /// Trend of each input shaft's speed: oscillation is the deviation from it.
+    trend: [f64; 2],
+    trend_tau_s: f64,
+    osc_sum: f64,
+    osc_n: u64,
+}
+
+fn phase_name(phase: ShiftPhase, gear: u8, target: u8) -> String {
+    match phase {
+        ShiftPhase::Preselect => format!("preselect {target}"),
+        ShiftPhase::Crossing | ShiftPhase::Inertia => format!("{} {gear}-{target}", phase.name()),
+        _ => format!("{} {gear}", phase.name()),
+    }
+}
+
+impl PhaseTracker {
+    fn new(thresholds: RattleThresholds, speeds: [f64; 2]) -> PhaseTracker {
+        PhaseTracker {
+            current: None,
+            stats: [MeshStats::default(); MESH_COUNT],
+            phases: Vec::new(),
+            shifts: Vec::new(),
+            open_shift: None,
+            thresholds,
+            trend: speeds,
+            trend_tau_s: 0.02,
+            osc_sum: 0.0,
+            osc_n: 0,
+        }
+    }
+
+    fn close_phase(&mut self, t1: f64) {
+        if let Some((phase, gear, target, t0)) = self.current.take() {
+            let mut rec = PhaseRecord::new(phase_name(phase, gear, target), phase.name(), gear, target, t0, t1);
+            for (i, s) in self.stats.iter().enumerate() {
+                let summary = s.summary(t1 - t0);
+                rec.add_mesh(MESH_NAMES[i], &summary, &self.thresholds);
+            }
+            self.phases.push(rec);
+        }
+        self.stats = [MeshStats::default(); MESH_COUNT];
+    }
+
+    fn tick(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
+        let key = (tcu.phase, tcu.current_gear, tcu.target_gear);
+        let changed = match self.current {
+            Some((p, g, n, _)) => (p, g, n) != key,
+            None => true,
+        };
+        if changed {
+            self.close_phase(t);
+            self.current = Some((key.0, key.1, key.2, t));
+        }
+        for (i, s) in self.stats.iter_mut().enumerate() {
+            s.add(&o.mesh[i]);
+        }
+        // Shaft-speed oscillation: deviation of both input shafts from their 20 ms trend.
+        let a = (dt / self.trend_tau_s).min(1.0);
+        let speeds = [o.speed_rad_s[CL1], o.speed_rad_s[CL2]];
+        let mut dev2 = 0.0;
+        for k in 0..2 {
+            self.trend[k] += a * (speeds[k] - self.trend[k]);
+            let d = speeds[k] - self.trend[k];
+            dev2 += d * d;
+        }
+        let shifting = matches!(tcu.phase, ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia);
+        match (shifting, self.open_shift) {
+            (true, None) => {
+                self.open_shift = Some((tcu.current_gear, tcu.target_gear, t));
+                self.osc_sum = 0.0;
+                self.osc_n = 0;
+            }
+            (false, Some((from, to, t0))) => {
+                let rms = if self.osc_n > 0 { (self.osc_sum / self.osc_n as f64).sqrt() } else { 0.0 };
+                self.shifts.push(ShiftRecord { from, to, t_start_s: t0, t_end_s: t, speed_oscillation_rms_rad_s: rms });
+                self.open_shift = None;
+            }
+            _ => {}
+        }
+        if self.open_shift.is_some() {
+            self.osc_sum += dev2 / 2.0;
+            self.osc_n += 1;
+        }
+    }
+}
+
+/// Result of a lockstep run.
+pub struct LockstepRun {
+    pub summary: RunSummary,
+    pub recording: Recording,
+}
+
+/// Progress callback: fraction done in 0..1.
+pub type Progress<'a> = &'a mut dyn FnMut(f64);
+
+/// Runs a driveline scenario in lockstep with the reference TCU.
+pub fn run_driveline(scenario: &Scenario, record: bool, progress: Progress<'_>) -> Result<LockstepRun, String> {
+    let PlantSpec::DriveLine { params, initial, tcu, .. } = &scenario.plant else {
+        return Err(format!("{}: not a driveline scenario", scenario.name));
+    };
+    let started = std::time::Instant::now();
+    let mut plant = DriveLine::new(params, initial);
+    let mut controller = Tcu::new((**tcu).clone());
+    let dt = scenario.tick_s();
+    let ticks = scenario.ticks();
+    let mut rec = if record { Recording::with_capacity(ticks as usize) } else { Recording::default() };
+    let mut tracker = PhaseTracker::new(scenario.rattle, [plant.outputs().speed_rad_s[CL1], plant.outputs().speed_rad_s[CL2]]);
+    let mut whole = [MeshStats::default(); MESH_COUNT];
+    let driver: &DriverProfile = &scenario.driver;
+    let start_energy = plant.outputs().energy;
+    let report_every = (ticks / 200).max(1);
+    for k in 0..ticks {
+        let t = k as f64 * dt;
+        let d = driver.sample(t);
+        let ti = tcu_inputs(plant.outputs(), &d);
+        let cmd = *controller.step(&ti);
+        let o = plant.step(&plant_inputs(&cmd, &d), dt);
+        for (i, s) in whole.iter_mut().enumerate() {
+            s.add(&o.mesh[i]);
+        }
+        tracker.tick(t, dt, &cmd, o);
+        if record {
+            rec.push(o, &cmd);
+        }
+        if k % report_every == 0 {
+            progress(k as f64 / ticks as f64);
+        }
+    }
+    let end = ticks as f64 * dt;
+    tracker.close_phase(end);
+    let final_out = plant.outputs();
+    let mut meshes = BTreeMap::new();
+    for (i, s) in whole.iter().enumerate() {
+        meshes.insert(MESH_NAMES[i].to_string(), s.summary(end));
+    }
+    let e = final_out.energy;
+    let summary = RunSummary {
+        scenario: scenario.name.clone(),
+        duration_s: end,
+        wall_s: started.elapsed().as_secs_f64(),
+        rate_hz: scenario.rate_hz,
+        meshes,
+        phases: tracker.phases,
+        shifts: tracker.shifts,
+        final_gear: controller.step(&tcu_inputs(final_out, &driver.sample(end))).current_gear,
+        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
+        energy: crate::summary::EnergySummary::between(&start_energy, &e),
+        stats_window_s: None,
+    };
+    progress(1.0);
+    Ok(LockstepRun { summary, recording: rec })
+}
+
+/// Rig recording: time, pinion and wheel speed, x and force.
+#[derive(Debug, Default)]
+pub struct RigRecording {
+    pub t_s: Vec<f64>,
+    pub pinion_speed_rad_s: Vec<f64>,
+    pub wheel_speed_rad_s: Vec<f64>,
+    pub x_m: Vec<f64>,
+    pub force_n: Vec<f64>,
+}
+
+/// Runs the single-pair rig; statistics cover the rig's configured window.
+pub fn run_rig(scenario: &Scenario, progress: Progress<'_>) -> Result<(RunSummary, RigRecording), String> {
+    let PlantSpec::Rig { params } = &scenario.plant else {
+        return Err(format!("{}: not a rig scenario", scenario.name));
+    };
+    let started = std::time::Instant::now();
+    let mut rig = Rig::new(params);
+    let dt = scenario.tick_s();
+    let ticks = scenario.ticks();
+    let mut rec = RigRecording::default();
+    let mut stats = MeshStats::default();
+    let report_every = (ticks / 200).max(1);
+    for k in 0..ticks {
+        let o = rig.step(dt);
+        if o.time_s > params.stats_from_s && o.time_s <= params.stats_to_s + 1e-12 {
+            stats.add(&o.mesh);
+        }
+        rec.t_s.push(o.time_s);
+        rec.pinion_speed_rad_s.push(o.pinion_speed_rad_s);
+        rec.wheel_speed_rad_s.push(o.wheel_speed_rad_s);
+        rec.x_m.push(o.mesh.x_m);
+        rec.force_n.push(o.mesh.force_n);
+        if k % report_every == 0 {
+            progress(k as f64 / ticks as f64);
+        }
+    }
+    let window = (params.stats_to_s.min(ticks as f64 * dt) - params.stats_from_s).max(0.0);
+    let mut meshes = BTreeMap::new();
+    meshes.insert("g1".to_string(), stats.summary(window));
+    let summary = RunSummary {
+        scenario: scenario.name.clone(),
+        duration_s: ticks as f64 * dt,
+        wall_s: started.elapsed().as_secs_f64(),
+        rate_hz: scenario.rate_hz,
+        meshes,
+        phases: vec![],
+        shifts: vec![],
+        final_gear: 1,
+        final_vehicle_speed_km_h: 0.0,
+        energy: crate::summary::EnergySummary::default(),
+        stats_window_s: Some([params.stats_from_s, params.stats_to_s]),
+    };
+    progress(1.0);
+    Ok((summary, rec))
+}

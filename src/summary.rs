@@ -1,0 +1,102 @@
+//! `summary.json`: what a run shows about rattle, shifts and energy.
+
+use dct_model::driveline::EnergyLedger;
+use dct_model::rattle::{MeshCondition, MeshSummary, RattleThresholds};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// One phase of a run (TCU phase with constant gear and target), with the rattle map.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct PhaseRecord {
+    pub name: String,
+    pub kind: String,
+    pub gear: u8,
+    pub target_gear: u8,
+    pub t0_s: f64,
+    pub t1_s: f64,
+    pub loaded: Vec<String>,
+    pub rattling: Vec<String>,
+    pub quiet: Vec<String>,
+    /// Impacts per second of each mesh in this phase.
+    pub impacts_per_s: BTreeMap<String, f64>,
+}
+
+impl PhaseRecord {
+    pub fn new(name: String, kind: &str, gear: u8, target_gear: u8, t0_s: f64, t1_s: f64) -> PhaseRecord {
+        PhaseRecord { name, kind: kind.to_string(), gear, target_gear, t0_s, t1_s, loaded: vec![], rattling: vec![], quiet: vec![], impacts_per_s: BTreeMap::new() }
+    }
+
+    pub fn add_mesh(&mut self, mesh: &str, s: &MeshSummary, t: &RattleThresholds) {
+        let list = match s.classify(t) {
+            MeshCondition::Loaded => &mut self.loaded,
+            MeshCondition::Rattling => &mut self.rattling,
+            MeshCondition::Quiet => &mut self.quiet,
+        };
+        list.push(mesh.to_string());
+        self.impacts_per_s.insert(mesh.to_string(), s.impacts_per_s);
+    }
+
+    /// Condition of a mesh in this phase.
+    pub fn condition(&self, mesh: &str) -> Option<MeshCondition> {
+        let has = |l: &Vec<String>| l.iter().any(|m| m == mesh);
+        if has(&self.loaded) {
+            Some(MeshCondition::Loaded)
+        } else if has(&self.rattling) {
+            Some(MeshCondition::Rattling)
+        } else if has(&self.quiet) {
+            Some(MeshCondition::Quiet)
+        } else {
+            None
+        }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ShiftRecord {
+    pub from: u8,
+    pub to: u8,
+    pub t_start_s: f64,
+    pub t_end_s: f64,
+    /// RMS deviation of the two input shafts' speeds from their 20 ms trend over the shift.
+    pub speed_oscillation_rms_rad_s: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+pub struct EnergySummary {
+    pub work_in_j: f64,
+    pub kinetic_change_j: f64,
+    pub elastic_change_j: f64,
+    pub dissipated_j: f64,
+    /// (work in − kinetic change − elastic change − dissipated) / work in.
+    pub balance_error: f64,
+}
+
+impl EnergySummary {
+    /// From the ledgers at the start and the end of a run.
+    pub fn between(start: &EnergyLedger, end: &EnergyLedger) -> EnergySummary {
+        let work_in_j = end.work_in_j - start.work_in_j;
+        let kinetic_change_j = end.kinetic_j - start.kinetic_j;
+        let elastic_change_j = end.elastic_j - start.elastic_j;
+        let dissipated_j = end.dissipated_j - start.dissipated_j;
+        let residual = work_in_j - kinetic_change_j - elastic_change_j - dissipated_j;
+        let scale = work_in_j.abs().max(kinetic_change_j.abs()).max(1e-30);
+        EnergySummary { work_in_j, kinetic_change_j, elastic_change_j, dissipated_j, balance_error: residual / scale }
+    }
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub scenario: String,
+    pub duration_s: f64,
+    pub wall_s: f64,
+    pub rate_hz: f64,
+    pub meshes: BTreeMap<String, MeshSummary>,
+    pub phases: Vec<PhaseRecord>,
+    pub shifts: Vec<ShiftRecord>,
+    pub final_gear: u8,
+    pub final_vehicle_speed_km_h: f64,
+    pub energy: EnergySummary,
+    /// For the rig: the window the mesh statistics cover.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub stats_window_s: Option<[f64; 2]>,
+}
