@@ -89,7 +89,10 @@ pub fn tcu_inputs(o: &DriveLineOutputs, d: &DriverSample) -> TcuInputs {
 pub fn plant_inputs(t: &TcuOutputs, d: &DriverSample) -> DriveLineInputs {
     DriveLineInputs {
         clutch_force_cmd_n: t.clutch_force_cmd_n,
-        synchro: t.sync.map(|s| SynchroCommand { target_gear: s.target_gear, fork_force_n: s.fork_force_n }),
+        synchro: t.sync.map(|s| SynchroCommand {
+            target_gear: s.target_gear,
+            fork_force_n: s.fork_force_n,
+        }),
         pedal: d.pedal,
         brake: d.brake,
         torque_reduction_nm: t.torque_reduction_nm,
@@ -138,7 +141,14 @@ impl PhaseTracker {
 
     fn close_phase(&mut self, t1: f64) {
         if let Some((phase, gear, target, t0)) = self.current.take() {
-            let mut rec = PhaseRecord::new(phase_name(phase, gear, target), phase.name(), gear, target, t0, t1);
+            let mut rec = PhaseRecord::new(
+                phase_name(phase, gear, target),
+                phase.name(),
+                gear,
+                target,
+                t0,
+                t1,
+            );
             for (i, s) in self.stats.iter().enumerate() {
                 let summary = s.summary(t1 - t0);
                 rec.add_mesh(MESH_NAMES[i], &summary, &self.thresholds);
@@ -170,7 +180,10 @@ impl PhaseTracker {
             let d = speeds[k] - self.trend[k];
             dev2 += d * d;
         }
-        let shifting = matches!(tcu.phase, ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia);
+        let shifting = matches!(
+            tcu.phase,
+            ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia
+        );
         match (shifting, self.open_shift) {
             (true, None) => {
                 self.open_shift = Some((tcu.current_gear, tcu.target_gear, t));
@@ -178,8 +191,18 @@ impl PhaseTracker {
                 self.osc_n = 0;
             }
             (false, Some((from, to, t0))) => {
-                let rms = if self.osc_n > 0 { (self.osc_sum / self.osc_n as f64).sqrt() } else { 0.0 };
-                self.shifts.push(ShiftRecord { from, to, t_start_s: t0, t_end_s: t, speed_oscillation_rms_rad_s: rms });
+                let rms = if self.osc_n > 0 {
+                    (self.osc_sum / self.osc_n as f64).sqrt()
+                } else {
+                    0.0
+                };
+                self.shifts.push(ShiftRecord {
+                    from,
+                    to,
+                    t_start_s: t0,
+                    t_end_s: t,
+                    speed_oscillation_rms_rad_s: rms,
+                });
                 self.open_shift = None;
             }
             _ => {}
@@ -201,8 +224,18 @@ pub struct LockstepRun {
 pub type Progress<'a> = &'a mut dyn FnMut(f64);
 
 /// Runs a driveline scenario in lockstep with the reference TCU.
-pub fn run_driveline(scenario: &Scenario, record: bool, progress: Progress<'_>) -> Result<LockstepRun, String> {
-    let PlantSpec::DriveLine { params, initial, tcu, .. } = &scenario.plant else {
+pub fn run_driveline(
+    scenario: &Scenario,
+    record: bool,
+    progress: Progress<'_>,
+) -> Result<LockstepRun, String> {
+    let PlantSpec::DriveLine {
+        params,
+        initial,
+        tcu,
+        ..
+    } = &scenario.plant
+    else {
         return Err(format!("{}: not a driveline scenario", scenario.name));
     };
     let started = std::time::Instant::now();
@@ -210,8 +243,18 @@ pub fn run_driveline(scenario: &Scenario, record: bool, progress: Progress<'_>) 
     let mut controller = Tcu::new((**tcu).clone());
     let dt = scenario.tick_s();
     let ticks = scenario.ticks();
-    let mut rec = if record { Recording::with_capacity(ticks as usize) } else { Recording::default() };
-    let mut tracker = PhaseTracker::new(scenario.rattle, [plant.outputs().speed_rad_s[CL1], plant.outputs().speed_rad_s[CL2]]);
+    let mut rec = if record {
+        Recording::with_capacity(ticks as usize)
+    } else {
+        Recording::default()
+    };
+    let mut tracker = PhaseTracker::new(
+        scenario.rattle,
+        [
+            plant.outputs().speed_rad_s[CL1],
+            plant.outputs().speed_rad_s[CL2],
+        ],
+    );
     let mut whole = [MeshStats::default(); MESH_COUNT];
     let driver: &DriverProfile = &scenario.driver;
     let start_energy = plant.outputs().energy;
@@ -249,13 +292,18 @@ pub fn run_driveline(scenario: &Scenario, record: bool, progress: Progress<'_>) 
         meshes,
         phases: tracker.phases,
         shifts: tracker.shifts,
-        final_gear: controller.step(&tcu_inputs(final_out, &driver.sample(end))).current_gear,
+        final_gear: controller
+            .step(&tcu_inputs(final_out, &driver.sample(end)))
+            .current_gear,
         final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
         energy: crate::summary::EnergySummary::between(&start_energy, &e),
         stats_window_s: None,
     };
     progress(1.0);
-    Ok(LockstepRun { summary, recording: rec })
+    Ok(LockstepRun {
+        summary,
+        recording: rec,
+    })
 }
 
 /// Rig recording: time, pinion and wheel speed, x and force.
@@ -269,7 +317,10 @@ pub struct RigRecording {
 }
 
 /// Runs the single-pair rig; statistics cover the rig's configured window.
-pub fn run_rig(scenario: &Scenario, progress: Progress<'_>) -> Result<(RunSummary, RigRecording), String> {
+pub fn run_rig(
+    scenario: &Scenario,
+    progress: Progress<'_>,
+) -> Result<(RunSummary, RigRecording), String> {
     let PlantSpec::Rig { params } = &scenario.plant else {
         return Err(format!("{}: not a rig scenario", scenario.name));
     };

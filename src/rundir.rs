@@ -43,7 +43,20 @@ pub fn write_series_csv(path: &Path, r: &Recording, every: usize) -> std::io::Re
         writeln!(
             w,
             ",{:.3},{:.3},{:.4},{:.4},{:.1},{:.1},{:.3},{:.3},{},{},{:.3},{:.3},{},{}",
-            c[0], c[1], s[0], s[1], f[0], f[1], fm[0], fm[1], g[0], g[1], r.engine_torque_nm[k], r.output_torque_nm[k], r.phase[k].name(), r.gear[k]
+            c[0],
+            c[1],
+            s[0],
+            s[1],
+            f[0],
+            f[1],
+            fm[0],
+            fm[1],
+            g[0],
+            g[1],
+            r.engine_torque_nm[k],
+            r.output_torque_nm[k],
+            r.phase[k].name(),
+            r.gear[k]
         )?;
     }
     w.flush()
@@ -53,7 +66,11 @@ pub fn write_rig_csv(path: &Path, r: &RigRecording) -> std::io::Result<()> {
     let mut w = BufWriter::new(File::create(path)?);
     writeln!(w, "t_s,pinion_speed_rad_s,wheel_speed_rad_s,x_m,force_n")?;
     for k in 0..r.t_s.len() {
-        writeln!(w, "{:.6},{:.5},{:.5},{:.4e},{:.4e}", r.t_s[k], r.pinion_speed_rad_s[k], r.wheel_speed_rad_s[k], r.x_m[k], r.force_n[k])?;
+        writeln!(
+            w,
+            "{:.6},{:.5},{:.5},{:.4e},{:.4e}",
+            r.t_s[k], r.pinion_speed_rad_s[k], r.wheel_speed_rad_s[k], r.x_m[k], r.force_n[k]
+        )?;
     }
     w.flush()
 }

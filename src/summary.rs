@@ -22,8 +22,26 @@ pub struct PhaseRecord {
 }
 
 impl PhaseRecord {
-    pub fn new(name: String, kind: &str, gear: u8, target_gear: u8, t0_s: f64, t1_s: f64) -> PhaseRecord {
-        PhaseRecord { name, kind: kind.to_string(), gear, target_gear, t0_s, t1_s, loaded: vec![], rattling: vec![], quiet: vec![], impacts_per_s: BTreeMap::new() }
+    pub fn new(
+        name: String,
+        kind: &str,
+        gear: u8,
+        target_gear: u8,
+        t0_s: f64,
+        t1_s: f64,
+    ) -> PhaseRecord {
+        PhaseRecord {
+            name,
+            kind: kind.to_string(),
+            gear,
+            target_gear,
+            t0_s,
+            t1_s,
+            loaded: vec![],
+            rattling: vec![],
+            quiet: vec![],
+            impacts_per_s: BTreeMap::new(),
+        }
     }
 
     pub fn add_mesh(&mut self, mesh: &str, s: &MeshSummary, t: &RattleThresholds) {
@@ -80,7 +98,13 @@ impl EnergySummary {
         let dissipated_j = end.dissipated_j - start.dissipated_j;
         let residual = work_in_j - kinetic_change_j - elastic_change_j - dissipated_j;
         let scale = work_in_j.abs().max(kinetic_change_j.abs()).max(1e-30);
-        EnergySummary { work_in_j, kinetic_change_j, elastic_change_j, dissipated_j, balance_error: residual / scale }
+        EnergySummary {
+            work_in_j,
+            kinetic_change_j,
+            elastic_change_j,
+            dissipated_j,
+            balance_error: residual / scale,
+        }
     }
 }
 

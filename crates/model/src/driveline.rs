@@ -580,7 +580,7 @@ impl DriveLine {
         for _ in 0..self.friction_iterations {
             for k in 0..n {
                 let (a, b) = bodies[k];
-                if bound[k] <= 0.0 {
+                if !(bound[k] > 0.0) {
                     continue;
                 }
                 let slip = self.omega[a] - self.omega[b];

@@ -147,7 +147,11 @@ impl MeshStats {
             drive_contact_fraction: self.drive_substeps as f64 / subs,
             back_contact_fraction: self.back_substeps as f64 / subs,
             max_contact_force_n: self.max_force,
-            mean_contact_force_n: if self.contact_ticks > 0 { self.contact_force_sum / self.contact_ticks as f64 } else { 0.0 },
+            mean_contact_force_n: if self.contact_ticks > 0 {
+                self.contact_force_sum / self.contact_ticks as f64
+            } else {
+                0.0
+            },
         }
     }
 }
@@ -238,7 +242,11 @@ mod tests {
         s.mean_contact_force_n = 500.0;
         assert_eq!(s.classify(&th), MeshCondition::Loaded);
         s.mean_contact_force_n = 1.0;
-        assert_eq!(s.classify(&th), MeshCondition::Rattling, "held by drag only: not loaded");
+        assert_eq!(
+            s.classify(&th),
+            MeshCondition::Rattling,
+            "held by drag only: not loaded"
+        );
         s.impacts_per_s = 0.0;
         s.drive_contact_fraction = 0.0;
         assert_eq!(s.classify(&th), MeshCondition::Quiet);

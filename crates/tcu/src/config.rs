@@ -42,8 +42,12 @@ pub struct TcuConfig {
     pub fork_force_n: f64,
     /// Clamp force of a closed clutch (N).
     pub clutch_closed_force_n: f64,
-    /// Linear clutch crossing (torque phase) duration (s).
+    /// Linear clutch crossing (torque phase) duration (s): the engine torque is handed from the
+    /// off-going to the oncoming clutch along a linear ramp.
     pub crossing_time_s: f64,
+    /// The off-going clutch is clamped this much above the torque it still has to carry, so it
+    /// stays stuck until released (no flare) but lets go as the oncoming one takes over (no tie-up).
+    pub crossing_hold_margin: f64,
     /// Inertia phase: give up and flag a fault after this long (s).
     pub inertia_phase_timeout_s: f64,
     /// Pre-selection: give up and flag a fault after this long (s).
@@ -125,6 +129,7 @@ impl TcuConfig {
             ("fork_force_n", self.fork_force_n),
             ("clutch_closed_force_n", self.clutch_closed_force_n),
             ("crossing_time_s", self.crossing_time_s),
+            ("crossing_hold_margin", self.crossing_hold_margin),
             ("inertia_phase_timeout_s", self.inertia_phase_timeout_s),
             ("preselect_timeout_s", self.preselect_timeout_s),
             ("lock_slip_rad_s", self.lock_slip_rad_s),

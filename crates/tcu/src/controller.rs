@@ -214,7 +214,8 @@ impl Tcu {
             let dt = now - t0;
             if dt > 0.0 {
                 let rate = (i.engine_speed_rad_s / RPM - rpm0) / dt;
-                self.engine_accel_rpm_s += (rate - self.engine_accel_rpm_s) * (dt / self.cfg.acceleration_filter_s).min(1.0);
+                self.engine_accel_rpm_s += (rate - self.engine_accel_rpm_s)
+                    * (dt / self.cfg.acceleration_filter_s).min(1.0);
             }
         }
         if valid {
@@ -338,10 +339,13 @@ impl Tcu {
                     target_gear: n,
                     fork_force_n: fork,
                 };
-                let speed_reached = !self.await_upshift_speed || i.engine_speed_rad_s / RPM >= self.upshift_rpm(g, pedal);
+                let speed_reached = !self.await_upshift_speed
+                    || i.engine_speed_rad_s / RPM >= self.upshift_rpm(g, pedal);
                 if i.sync[shaft_of(n)].engaged_gear == n && speed_reached {
                     self.enter(ShiftPhase::Crossing, now);
-                } else if i.sync[shaft_of(n)].engaged_gear != n && now - self.phase_start_s > self.cfg.preselect_timeout_s {
+                } else if i.sync[shaft_of(n)].engaged_gear != n
+                    && now - self.phase_start_s > self.cfg.preselect_timeout_s
+                {
                     self.faults |= faults::PRESELECT_TIMEOUT;
                     self.next_gear = g;
                     self.enter(ShiftPhase::Running, now);
@@ -354,8 +358,13 @@ impl Tcu {
                     fork_force_n: fork,
                 };
                 let tau = ((now - self.phase_start_s) / self.cfg.crossing_time_s).clamp(0.0, 1.0);
-                out.clutch_force_cmd_n[s] = closed * (1.0 - tau);
-                out.clutch_force_cmd_n[shaft_of(n)] = closed * tau;
+                // Torque handover: the oncoming clutch takes tau of the engine torque, the
+                // off-going one is held just above the rest and is open when tau reaches 1.
+                let engine_nm = i.engine_torque_nm.max(0.0);
+                let per_n = self.cfg.clutch_torque_per_n_nm;
+                out.clutch_force_cmd_n[s] =
+                    ((1.0 - tau) * engine_nm * self.cfg.crossing_hold_margin / per_n).min(closed);
+                out.clutch_force_cmd_n[shaft_of(n)] = (tau * engine_nm / per_n).min(closed);
                 if tau >= 1.0 {
                     self.enter(ShiftPhase::Inertia, now);
                 }
@@ -411,7 +420,12 @@ impl Tcu {
         let upshift = self.upshift_rpm(g, pedal);
         let ready = i.sync[shaft_of(g + 1)].engaged_gear == g + 1;
         let predicted = rpm + self.engine_accel_rpm_s.max(0.0) * self.cfg.preselect_lead_s;
-        (auto && self.cfg.strategy == ShiftStrategy::PreselectBeforeShift && g < self.cfg.top_gear && !ready && predicted >= upshift && rpm < upshift)
+        (auto
+            && self.cfg.strategy == ShiftStrategy::PreselectBeforeShift
+            && g < self.cfg.top_gear
+            && !ready
+            && predicted >= upshift
+            && rpm < upshift)
             .then_some(g + 1)
     }
 

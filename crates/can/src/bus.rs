@@ -1,0 +1,42 @@
+//! The one bus trait every backend implements.
+
+use std::time::Duration;
+
+use dct_signals::Frame;
+
+use crate::error::BusError;
+
+/// Where a receive timestamp was taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum TimestampSource {
+    /// The kernel's socket timestamp (SO_TIMESTAMPNS).
+    Kernel,
+    /// Taken in user space after the read returned.
+    User,
+    /// The virtual bus's clock at the moment of sending.
+    Virtual,
+}
+
+/// A received frame with its arrival time.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RxFrame {
+    pub frame: Frame,
+    /// Nanoseconds since the UNIX epoch.
+    pub timestamp_ns: u64,
+    pub source: TimestampSource,
+}
+
+/// A CAN bus as one node sees it. Shared by an rx and a tx thread (`&self` methods),
+/// never touched by the simulation thread itself.
+pub trait Bus: Send + Sync {
+    /// Interface name, as written into candump logs.
+    fn name(&self) -> &str;
+    /// Whether CAN FD frames can be sent.
+    fn fd_capable(&self) -> bool;
+    /// Sends one frame. Frames the node sends are not received back by it.
+    fn send(&self, frame: &Frame) -> Result<(), BusError>;
+    /// Waits up to `timeout` for a frame; `Ok(None)` when none came.
+    fn recv(&self, timeout: Duration) -> Result<Option<RxFrame>, BusError>;
+    /// Tries to get a lost interface back; `Err(LinkDown)` while it is still gone.
+    fn reconnect(&self) -> Result<(), BusError>;
+}

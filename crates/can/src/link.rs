@@ -1,0 +1,517 @@
+//! The rx, tx and log threads between a [`Bus`] and the simulation thread.
+//!
+//! The simulation side ([`SimPort`]) only ever calls `try_recv`/`try_send` on bounded
+//! crossbeam queues: it never blocks and never allocates; a full queue is counted. The
+//! rx thread owns reconnection: when the interface is lost it reports it, retries, and the
+//! outage goes into the [`LinkReport`] with its duration.
+
+use std::io::Write;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
+use serde::{Deserialize, Serialize};
+
+use dct_signals::{Codec, Frame};
+
+use crate::bus::{Bus, RxFrame};
+use crate::candump::CandumpWriter;
+use crate::clock::BusClock;
+use crate::error::BusError;
+use crate::period::{PeriodReport, PeriodStats};
+
+/// Queue sizes and timings of the link threads (scenario config; unknown fields rejected).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LinkConfig {
+    /// Frames waiting for the simulation thread.
+    pub rx_queue: usize,
+    /// Frames waiting for the tx thread.
+    pub tx_queue: usize,
+    /// Frames waiting for the log writer.
+    pub log_queue: usize,
+    /// Longest wait of the rx thread in one receive call, ms (also how quickly it stops).
+    pub recv_poll_ms: f64,
+    /// Interval between reconnection attempts while the interface is lost, ms.
+    pub retry_ms: f64,
+    /// Pass frames with identifiers the DBC does not know to the simulation thread.
+    /// Off by default: the rx thread counts and logs them but keeps them off the
+    /// simulation thread's queue, so a flood of foreign traffic costs it nothing.
+    pub pass_unknown_ids: bool,
+}
+
+impl Default for LinkConfig {
+    fn default() -> Self {
+        Self {
+            rx_queue: 4096,
+            tx_queue: 1024,
+            log_queue: 65536,
+            recv_poll_ms: 5.0,
+            retry_ms: 100.0,
+            pass_unknown_ids: false,
+        }
+    }
+}
+
+fn ms(v: f64) -> Duration {
+    Duration::from_secs_f64((v.max(0.1) / 1000.0).min(60.0))
+}
+
+/// Counters of the link (all threads), readable at any time.
+#[derive(Debug, Default)]
+struct Counters {
+    rx_frames: AtomicU64,
+    tx_frames: AtomicU64,
+    rx_queue_overflow: AtomicU64,
+    tx_queue_overflow: AtomicU64,
+    log_overflow: AtomicU64,
+    log_errors: AtomicU64,
+    tx_dropped_link_down: AtomicU64,
+    tx_kernel_queue_full: AtomicU64,
+    tx_errors: AtomicU64,
+    rx_errors: AtomicU64,
+    rx_unknown_id: AtomicU64,
+    outages: AtomicU64,
+}
+
+/// A snapshot of the link's counters.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct LinkCounts {
+    pub rx_frames: u64,
+    pub tx_frames: u64,
+    /// Received frames lost because the simulation thread's queue was full.
+    pub rx_queue_overflow: u64,
+    /// Frames the simulation thread could not queue for sending.
+    pub tx_queue_overflow: u64,
+    /// Frames missing from the candump log (queue full).
+    pub log_overflow: u64,
+    pub log_errors: u64,
+    /// Frames not sent because the interface was lost.
+    pub tx_dropped_link_down: u64,
+    /// Frames the kernel refused with ENOBUFS.
+    pub tx_kernel_queue_full: u64,
+    pub tx_errors: u64,
+    pub rx_errors: u64,
+    /// Received frames with identifiers the DBC does not know.
+    pub rx_unknown_id: u64,
+    /// Times the interface was lost.
+    pub outages: u64,
+}
+
+impl Counters {
+    fn snapshot(&self) -> LinkCounts {
+        let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        LinkCounts {
+            rx_frames: l(&self.rx_frames),
+            tx_frames: l(&self.tx_frames),
+            rx_queue_overflow: l(&self.rx_queue_overflow),
+            tx_queue_overflow: l(&self.tx_queue_overflow),
+            log_overflow: l(&self.log_overflow),
+            log_errors: l(&self.log_errors),
+            tx_dropped_link_down: l(&self.tx_dropped_link_down),
+            tx_kernel_queue_full: l(&self.tx_kernel_queue_full),
+            tx_errors: l(&self.tx_errors),
+            rx_errors: l(&self.rx_errors),
+            rx_unknown_id: l(&self.rx_unknown_id),
+            outages: l(&self.outages),
+        }
+    }
+}
+
+fn inc(a: &AtomicU64) {
+    a.fetch_add(1, Ordering::Relaxed);
+}
+
+/// One loss of the interface.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Outage {
+    /// When it was noticed, seconds since the UNIX epoch.
+    pub start_s: f64,
+    /// How long until the interface was back, s.
+    pub duration_s: f64,
+}
+
+#[derive(Debug, Default)]
+struct Shared {
+    up: AtomicBool,
+    down_since_ns: AtomicU64,
+    counters: Counters,
+    outages: Mutex<Vec<Outage>>,
+    stop: AtomicBool,
+}
+
+impl Shared {
+    fn mark_down(&self, iface: &str, now_ns: u64, err: &BusError) {
+        if self.up.swap(false, Ordering::AcqRel) {
+            self.down_since_ns.store(now_ns, Ordering::Release);
+            inc(&self.counters.outages);
+            tracing::warn!(%iface, "CAN interface lost: {err}; retrying");
+        }
+    }
+
+    fn mark_up(&self, iface: &str, now_ns: u64) {
+        if !self.up.swap(true, Ordering::AcqRel) {
+            let since = self.down_since_ns.load(Ordering::Acquire);
+            let outage = Outage {
+                start_s: since as f64 / 1e9,
+                duration_s: now_ns.saturating_sub(since) as f64 / 1e9,
+            };
+            tracing::warn!(%iface, "CAN interface back after {:.3} s", outage.duration_s);
+            self.outages
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .push(outage);
+        }
+    }
+}
+
+/// The simulation thread's end of the link. Never blocks.
+pub struct SimPort {
+    rx: Receiver<RxFrame>,
+    tx: Sender<Frame>,
+    shared: Arc<Shared>,
+}
+
+impl SimPort {
+    /// The next received frame, if any.
+    pub fn try_recv(&self) -> Option<RxFrame> {
+        self.rx.try_recv().ok()
+    }
+
+    /// Queues a frame for sending; `false` when the queue is full (counted) or the link
+    /// has been stopped.
+    pub fn try_send(&self, frame: Frame) -> bool {
+        match self.tx.try_send(frame) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) => {
+                inc(&self.shared.counters.tx_queue_overflow);
+                false
+            }
+            Err(TrySendError::Disconnected(_)) => false,
+        }
+    }
+
+    /// Whether the interface is currently there.
+    pub fn link_up(&self) -> bool {
+        self.shared.up.load(Ordering::Acquire)
+    }
+}
+
+/// What the link did, for the run report.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LinkReport {
+    pub iface: String,
+    pub fd: bool,
+    #[serde(flatten)]
+    pub counts: LinkCounts,
+    pub outages: Vec<Outage>,
+    /// Total time the interface was gone, s (an outage still open at the end included).
+    pub down_total_s: f64,
+    pub down_at_end: bool,
+    /// Actual transmit periods of the periodic messages sent, measured at the socket.
+    pub periods: Vec<PeriodReport>,
+}
+
+/// The running threads; stop them to get the report.
+pub struct LinkHandle {
+    shared: Arc<Shared>,
+    bus: Arc<dyn Bus>,
+    clock: Arc<dyn BusClock>,
+    codec: Arc<Codec>,
+    rx: Option<JoinHandle<()>>,
+    tx: Option<JoinHandle<Vec<Option<PeriodStats>>>>,
+    log: Option<JoinHandle<()>>,
+}
+
+impl LinkHandle {
+    pub fn counts(&self) -> LinkCounts {
+        self.shared.counters.snapshot()
+    }
+
+    pub fn link_up(&self) -> bool {
+        self.shared.up.load(Ordering::Acquire)
+    }
+
+    /// Stops the threads, flushes the log and reports.
+    pub fn stop(mut self) -> LinkReport {
+        self.shared.stop.store(true, Ordering::Release);
+        let periods = self
+            .tx
+            .take()
+            .and_then(|t| t.join().ok())
+            .unwrap_or_default();
+        if let Some(t) = self.rx.take() {
+            let _ = t.join();
+        }
+        if let Some(t) = self.log.take() {
+            let _ = t.join();
+        }
+        let now = self.clock.now_ns();
+        let outages = self
+            .shared
+            .outages
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone();
+        let down_at_end = !self.shared.up.load(Ordering::Acquire);
+        let mut down_total_s: f64 = outages.iter().map(|o| o.duration_s).sum();
+        if down_at_end {
+            let since = self.shared.down_since_ns.load(Ordering::Acquire);
+            down_total_s += now.saturating_sub(since) as f64 / 1e9;
+        }
+        let periods = self
+            .codec
+            .messages()
+            .zip(periods)
+            .filter_map(|(m, p)| {
+                let p = p?;
+                let nominal = f64::from(m.def().cycle_time_ms?);
+                Some(p.report(m.name(), m.def().id, nominal))
+            })
+            .collect();
+        LinkReport {
+            iface: self.bus.name().to_string(),
+            fd: self.bus.fd_capable(),
+            counts: self.shared.counters.snapshot(),
+            outages,
+            down_total_s,
+            down_at_end,
+            periods,
+        }
+    }
+}
+
+impl Drop for LinkHandle {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Release);
+    }
+}
+
+struct LogEntry {
+    timestamp_ns: u64,
+    frame: Frame,
+}
+
+/// Starts the rx, tx and (with `log`) candump log threads on `bus`. `codec` names the
+/// periodic messages whose transmit periods are measured; `clock` stamps sent frames,
+/// outages and periods.
+pub fn start(
+    bus: Arc<dyn Bus>,
+    codec: Arc<Codec>,
+    clock: Arc<dyn BusClock>,
+    config: &LinkConfig,
+    log: Option<Box<dyn Write + Send>>,
+) -> std::io::Result<(SimPort, LinkHandle)> {
+    let shared = Arc::new(Shared {
+        up: AtomicBool::new(true),
+        ..Shared::default()
+    });
+    let (rx_in, rx_out) = crossbeam_channel::bounded::<RxFrame>(config.rx_queue.max(1));
+    let (tx_in, tx_out) = crossbeam_channel::bounded::<Frame>(config.tx_queue.max(1));
+    let (log_tx, log_thread) = match log {
+        Some(out) => {
+            let (log_in, log_out) = crossbeam_channel::bounded::<LogEntry>(config.log_queue.max(1));
+            let iface = bus.name().to_string();
+            let shared = shared.clone();
+            let t = std::thread::Builder::new()
+                .name("can-log".into())
+                .spawn(move || log_loop(out, &iface, &log_out, &shared))?;
+            (Some(log_in), Some(t))
+        }
+        None => (None, None),
+    };
+    let poll = ms(config.recv_poll_ms);
+    let retry = ms(config.retry_ms);
+
+    let rx_thread = {
+        let rx = Rx {
+            bus: bus.clone(),
+            clock: clock.clone(),
+            shared: shared.clone(),
+            codec: codec.clone(),
+            queue: rx_in,
+            log: log_tx.clone(),
+            pass_unknown: config.pass_unknown_ids,
+            poll,
+            retry,
+        };
+        std::thread::Builder::new()
+            .name("can-rx".into())
+            .spawn(move || rx.run())?
+    };
+    let tx_thread = {
+        let (bus, clock, shared, codec) =
+            (bus.clone(), clock.clone(), shared.clone(), codec.clone());
+        std::thread::Builder::new()
+            .name("can-tx".into())
+            .spawn(move || {
+                tx_loop(
+                    &*bus,
+                    &*clock,
+                    &shared,
+                    &codec,
+                    &tx_out,
+                    log_tx.as_ref(),
+                    poll,
+                )
+            })?
+    };
+    let port = SimPort {
+        rx: rx_out,
+        tx: tx_in,
+        shared: shared.clone(),
+    };
+    let handle = LinkHandle {
+        shared,
+        bus,
+        clock,
+        codec,
+        rx: Some(rx_thread),
+        tx: Some(tx_thread),
+        log: log_thread,
+    };
+    Ok((port, handle))
+}
+
+fn to_log(log: Option<&Sender<LogEntry>>, shared: &Shared, timestamp_ns: u64, frame: Frame) {
+    if let Some(log) = log {
+        if log
+            .try_send(LogEntry {
+                timestamp_ns,
+                frame,
+            })
+            .is_err()
+        {
+            inc(&shared.counters.log_overflow);
+        }
+    }
+}
+
+struct Rx {
+    bus: Arc<dyn Bus>,
+    clock: Arc<dyn BusClock>,
+    shared: Arc<Shared>,
+    codec: Arc<Codec>,
+    queue: Sender<RxFrame>,
+    log: Option<Sender<LogEntry>>,
+    pass_unknown: bool,
+    poll: Duration,
+    retry: Duration,
+}
+
+impl Rx {
+    fn run(self) {
+        let (bus, shared) = (&*self.bus, &*self.shared);
+        while !shared.stop.load(Ordering::Acquire) {
+            if !shared.up.load(Ordering::Acquire) {
+                std::thread::sleep(self.retry);
+                match bus.reconnect() {
+                    Ok(()) => shared.mark_up(bus.name(), self.clock.now_ns()),
+                    Err(e) if e.is_link_lost() => {}
+                    Err(e) => tracing::debug!("reconnect: {e}"),
+                }
+                continue;
+            }
+            match bus.recv(self.poll) {
+                Ok(Some(f)) => {
+                    inc(&shared.counters.rx_frames);
+                    to_log(self.log.as_ref(), shared, f.timestamp_ns, f.frame);
+                    if self.codec.lookup(f.frame.id, f.frame.extended).is_none() {
+                        inc(&shared.counters.rx_unknown_id);
+                        if !self.pass_unknown {
+                            continue;
+                        }
+                    }
+                    if let Err(TrySendError::Full(_)) = self.queue.try_send(f) {
+                        inc(&shared.counters.rx_queue_overflow);
+                    }
+                }
+                Ok(None) => {}
+                Err(e) if e.is_link_lost() => shared.mark_down(bus.name(), self.clock.now_ns(), &e),
+                Err(e) => {
+                    inc(&shared.counters.rx_errors);
+                    tracing::debug!("receive: {e}");
+                    // Do not spin on a persistent error.
+                    std::thread::sleep(self.poll);
+                }
+            }
+        }
+    }
+}
+
+fn tx_loop(
+    bus: &dyn Bus,
+    clock: &dyn BusClock,
+    shared: &Shared,
+    codec: &Codec,
+    queue: &Receiver<Frame>,
+    log: Option<&Sender<LogEntry>>,
+    poll: Duration,
+) -> Vec<Option<PeriodStats>> {
+    let mut periods: Vec<Option<PeriodStats>> = codec
+        .messages()
+        .map(|m| {
+            m.def()
+                .cycle_time_ms
+                .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
+        })
+        .collect();
+    while !shared.stop.load(Ordering::Acquire) {
+        let frame = match queue.recv_timeout(poll) {
+            Ok(f) => f,
+            Err(RecvTimeoutError::Timeout) => continue,
+            Err(RecvTimeoutError::Disconnected) => break,
+        };
+        if !shared.up.load(Ordering::Acquire) {
+            inc(&shared.counters.tx_dropped_link_down);
+            continue;
+        }
+        match bus.send(&frame) {
+            Ok(()) => {
+                let now = clock.now_ns();
+                inc(&shared.counters.tx_frames);
+                to_log(log, shared, now, frame);
+                if let Some(Some(p)) = codec
+                    .lookup(frame.id, frame.extended)
+                    .and_then(|m| periods.get_mut(m.index()))
+                {
+                    p.record(now);
+                }
+            }
+            Err(e) if e.is_link_lost() => {
+                inc(&shared.counters.tx_dropped_link_down);
+                shared.mark_down(bus.name(), clock.now_ns(), &e);
+            }
+            Err(BusError::TxQueueFull { .. }) => inc(&shared.counters.tx_kernel_queue_full),
+            Err(e) => {
+                inc(&shared.counters.tx_errors);
+                tracing::debug!("send: {e}");
+            }
+        }
+    }
+    periods
+}
+
+fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>, shared: &Shared) {
+    let mut writer = CandumpWriter::new(out);
+    // Ends when the rx and tx threads have ended and dropped their senders: every frame
+    // they logged is written.
+    loop {
+        match queue.recv_timeout(Duration::from_millis(100)) {
+            Ok(e) => {
+                if writer.write(e.timestamp_ns, iface, &e.frame).is_err() {
+                    inc(&shared.counters.log_errors);
+                }
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                let _ = writer.flush();
+            }
+            Err(RecvTimeoutError::Disconnected) => break,
+        }
+    }
+    if writer.flush().is_err() {
+        inc(&shared.counters.log_errors);
+    }
+}

@@ -1,0 +1,331 @@
+//! Receive supervision of the peer's messages: timeouts, E2E counter and CRC, and the
+//! "silent or corrupt peer" flags the watchdog reads from another thread.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use dct_signals::{Codec, CounterCheck, CounterStatus, DecodeError, Frame, MessageHandle};
+
+/// Supervision settings (part of the scenario config; unknown fields rejected).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisionConfig {
+    /// A message is missing after this many of its cycle times without a valid frame.
+    pub timeout_cycles: f64,
+    /// Extra time granted before each message's first frame, ms (the peer boots).
+    pub startup_grace_ms: f64,
+    /// Consecutive bad frames (CRC, length, repeated counter) of one message that make
+    /// the peer "corrupt".
+    pub corrupt_after: u32,
+}
+
+impl Default for SupervisionConfig {
+    fn default() -> Self {
+        Self {
+            timeout_cycles: 3.0,
+            startup_grace_ms: 500.0,
+            corrupt_after: 3,
+        }
+    }
+}
+
+/// Counts for one supervised message.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct MessageCounts {
+    /// Valid frames (CRC right, length right).
+    pub received: u64,
+    /// Transitions into timeout.
+    pub timeouts: u64,
+    pub crc_errors: u64,
+    pub wrong_length: u64,
+    pub counter_repeated: u64,
+    /// Counter jumps (events), and the frames they imply lost.
+    pub counter_skipped: u64,
+    pub frames_lost: u64,
+}
+
+/// Summary of one message, for the run report.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct MessageSupervision {
+    pub message: String,
+    pub id: u32,
+    pub timeout_ms: Option<f64>,
+    #[serde(flatten)]
+    pub counts: MessageCounts,
+    pub in_timeout: bool,
+}
+
+/// What the run summary shows of receive supervision.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SupervisionSummary {
+    pub peer: String,
+    pub messages: Vec<MessageSupervision>,
+    /// Frames with identifiers the DBC does not know.
+    pub unknown_id: u64,
+    /// Valid frames of known messages the peer is not supposed to send.
+    pub foreign: u64,
+    pub silent_events: u64,
+    pub corrupt_events: u64,
+    pub silent_now: bool,
+    pub corrupt_now: bool,
+}
+
+/// Flags the watchdog thread reads: lock-free, updated by the supervisor.
+#[derive(Debug, Default)]
+pub struct PeerHealth {
+    silent: AtomicBool,
+    corrupt: AtomicBool,
+    silent_events: AtomicU64,
+    corrupt_events: AtomicU64,
+}
+
+impl PeerHealth {
+    /// A supervised message of the peer is in timeout.
+    pub fn is_silent(&self) -> bool {
+        self.silent.load(Ordering::Acquire)
+    }
+    /// A supervised message of the peer failed E2E checks `corrupt_after` times in a row.
+    pub fn is_corrupt(&self) -> bool {
+        self.corrupt.load(Ordering::Acquire)
+    }
+    pub fn is_healthy(&self) -> bool {
+        !self.is_silent() && !self.is_corrupt()
+    }
+    /// Times the peer became silent.
+    pub fn silent_events(&self) -> u64 {
+        self.silent_events.load(Ordering::Relaxed)
+    }
+    /// Times the peer became corrupt.
+    pub fn corrupt_events(&self) -> u64 {
+        self.corrupt_events.load(Ordering::Relaxed)
+    }
+
+    fn set(flag: &AtomicBool, events: &AtomicU64, value: bool) {
+        if flag.swap(value, Ordering::AcqRel) != value && value {
+            events.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
+/// A frame the supervisor accepted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Accepted {
+    pub msg: MessageHandle,
+    /// `Repeated` means stale content: do not apply it.
+    pub counter: Option<CounterStatus>,
+}
+
+impl Accepted {
+    /// Fresh data: not a repetition of the previous frame.
+    pub fn is_fresh(&self) -> bool {
+        self.counter != Some(CounterStatus::Repeated)
+    }
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Entry {
+    supervised: bool,
+    timeout_us: Option<u64>,
+    deadline_us: Option<u64>,
+    in_timeout: bool,
+    consecutive_bad: u32,
+    counter: CounterCheck,
+    counts: MessageCounts,
+}
+
+/// Supervises the messages a peer node sends. Plain data owned by the simulation thread:
+/// call [`RxSupervisor::on_frame`] per received frame and [`RxSupervisor::poll`] per tick,
+/// both with simulated time; neither allocates.
+pub struct RxSupervisor {
+    codec: Arc<Codec>,
+    peer: String,
+    config: SupervisionConfig,
+    entries: Vec<Entry>,
+    unknown_id: u64,
+    foreign: u64,
+    health: Arc<PeerHealth>,
+}
+
+impl RxSupervisor {
+    /// Supervises every message the DBC says `peer` transmits.
+    pub fn new(codec: Arc<Codec>, peer: &str, config: SupervisionConfig) -> Self {
+        let entries = codec
+            .messages()
+            .map(|m| {
+                let d = m.def();
+                let supervised = d.transmitter.as_deref() == Some(peer);
+                let timeout_us = d
+                    .cycle_time_ms
+                    .map(|ms| (f64::from(ms) * 1000.0 * config.timeout_cycles.max(1.0)) as u64);
+                Entry {
+                    supervised,
+                    timeout_us,
+                    ..Entry::default()
+                }
+            })
+            .collect();
+        Self {
+            codec,
+            peer: peer.to_string(),
+            config,
+            entries,
+            unknown_id: 0,
+            foreign: 0,
+            health: Arc::new(PeerHealth::default()),
+        }
+    }
+
+    /// The flags for the watchdog.
+    pub fn health(&self) -> Arc<PeerHealth> {
+        self.health.clone()
+    }
+
+    fn grace_us(&self) -> u64 {
+        (self.config.startup_grace_ms.max(0.0) * 1000.0) as u64
+    }
+
+    /// Decodes and checks one received frame at simulated time `now_us`.
+    pub fn on_frame(&mut self, now_us: u64, frame: &Frame) -> Result<Accepted, DecodeError> {
+        let result = self.codec.decode(frame);
+        let msg = match &result {
+            Ok(rx) => rx.msg,
+            Err(e) => match e.message() {
+                Some(m) => m,
+                None => {
+                    self.unknown_id += 1;
+                    return Err(*e);
+                }
+            },
+        };
+        let grace = self.grace_us();
+        let Some(entry) = self.entries.get_mut(msg.index()) else {
+            return result.map(|rx| Accepted {
+                msg: rx.msg,
+                counter: None,
+            });
+        };
+        if !entry.supervised {
+            if result.is_ok() {
+                self.foreign += 1;
+            }
+            return result.map(|rx| Accepted {
+                msg: rx.msg,
+                counter: None,
+            });
+        }
+        let outcome = match result {
+            Ok(rx) => {
+                entry.counts.received += 1;
+                if let Some(t) = entry.timeout_us {
+                    entry.deadline_us = Some(now_us + t);
+                }
+                let status = rx.counter.map(|c| entry.counter.check(c));
+                let bad = match status {
+                    Some(CounterStatus::Repeated) => {
+                        entry.counts.counter_repeated += 1;
+                        true
+                    }
+                    Some(CounterStatus::Skipped { lost }) => {
+                        entry.counts.counter_skipped += 1;
+                        entry.counts.frames_lost += u64::from(lost);
+                        false
+                    }
+                    _ => false,
+                };
+                entry.consecutive_bad = if bad { entry.consecutive_bad + 1 } else { 0 };
+                entry.in_timeout = false;
+                Ok(Accepted {
+                    msg,
+                    counter: status,
+                })
+            }
+            Err(e) => {
+                match e {
+                    DecodeError::BadCrc { .. } => entry.counts.crc_errors += 1,
+                    DecodeError::WrongLength { .. } => entry.counts.wrong_length += 1,
+                    DecodeError::UnknownId { .. } => {}
+                }
+                entry.consecutive_bad += 1;
+                if entry.deadline_us.is_none() {
+                    // A bad first frame still starts the clock, with the boot grace.
+                    entry.deadline_us = entry.timeout_us.map(|t| now_us + t + grace);
+                }
+                Err(e)
+            }
+        };
+        self.update_flags();
+        outcome
+    }
+
+    /// Checks timeouts at simulated time `now_us`; call once per tick.
+    pub fn poll(&mut self, now_us: u64) {
+        let grace = self.grace_us();
+        let mut changed = false;
+        for e in self.entries.iter_mut().filter(|e| e.supervised) {
+            let Some(t) = e.timeout_us else { continue };
+            // Before the first frame the deadline counts from the first poll.
+            let deadline = *e.deadline_us.get_or_insert(now_us + t + grace);
+            if now_us >= deadline && !e.in_timeout {
+                e.in_timeout = true;
+                e.counts.timeouts += 1;
+                // After a gap the counter may continue anywhere: start afresh.
+                e.counter.reset();
+                changed = true;
+            }
+        }
+        if changed {
+            self.update_flags();
+        }
+    }
+
+    fn update_flags(&self) {
+        let corrupt_after = self.config.corrupt_after.max(1);
+        let silent = self.entries.iter().any(|e| e.supervised && e.in_timeout);
+        let corrupt = self
+            .entries
+            .iter()
+            .any(|e| e.supervised && e.consecutive_bad >= corrupt_after);
+        let h = &self.health;
+        PeerHealth::set(&h.silent, &h.silent_events, silent);
+        PeerHealth::set(&h.corrupt, &h.corrupt_events, corrupt);
+    }
+
+    /// Counts of one message.
+    pub fn counts(&self, msg: MessageHandle) -> Option<MessageCounts> {
+        self.entries.get(msg.index()).map(|e| e.counts)
+    }
+
+    /// Frames with unknown identifiers seen.
+    pub fn unknown_id(&self) -> u64 {
+        self.unknown_id
+    }
+
+    /// The run summary (allocates: call at the end, or from a non-real-time context).
+    pub fn summary(&self) -> SupervisionSummary {
+        let messages = self
+            .codec
+            .messages()
+            .zip(&self.entries)
+            .filter(|(_, e)| e.supervised)
+            .map(|(m, e)| MessageSupervision {
+                message: m.name().to_string(),
+                id: m.def().id,
+                timeout_ms: e.timeout_us.map(|t| t as f64 / 1000.0),
+                counts: e.counts,
+                in_timeout: e.in_timeout,
+            })
+            .collect();
+        SupervisionSummary {
+            peer: self.peer.clone(),
+            messages,
+            unknown_id: self.unknown_id,
+            foreign: self.foreign,
+            silent_events: self.health.silent_events(),
+            corrupt_events: self.health.corrupt_events(),
+            silent_now: self.health.is_silent(),
+            corrupt_now: self.health.is_corrupt(),
+        }
+    }
+}

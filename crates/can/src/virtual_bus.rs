@@ -1,0 +1,309 @@
+//! An in-process CAN bus: several nodes, timestamps from a [`BusClock`], broadcast to every
+//! node but the sender (as SocketCAN does by default). For tests, lockstep runs and the
+//! embedded default; it can also go "down" to exercise the lost-interface handling, and
+//! flood itself with unknown identifiers.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
+use dct_signals::Frame;
+
+use crate::bus::{Bus, RxFrame, TimestampSource};
+use crate::clock::{BusClock, SystemClock};
+use crate::error::BusError;
+
+/// Receive buffer of one virtual node, frames (the kernel's default is of this order).
+pub const DEFAULT_NODE_BUFFER: usize = 4096;
+
+struct Hub {
+    name: String,
+    fd: bool,
+    clock: Arc<dyn BusClock>,
+    link_up: AtomicBool,
+    nodes: Mutex<Vec<(usize, Sender<RxFrame>)>>,
+    next_node: AtomicU64,
+    /// Frames a node could not take because its buffer was full.
+    overruns: AtomicU64,
+}
+
+/// The bus itself: make nodes from it.
+#[derive(Clone)]
+pub struct VirtualBus {
+    hub: Arc<Hub>,
+}
+
+impl VirtualBus {
+    /// A CAN FD capable bus named `name` on the system clock.
+    pub fn new(name: &str) -> Self {
+        Self::with_clock(name, Arc::new(SystemClock::new()))
+    }
+
+    /// A bus whose timestamps come from `clock`.
+    pub fn with_clock(name: &str, clock: Arc<dyn BusClock>) -> Self {
+        Self {
+            hub: Arc::new(Hub {
+                name: name.to_string(),
+                fd: true,
+                clock,
+                link_up: AtomicBool::new(true),
+                nodes: Mutex::new(Vec::new()),
+                next_node: AtomicU64::new(0),
+                overruns: AtomicU64::new(0),
+            }),
+        }
+    }
+
+    /// A new node with a receive buffer of `buffer` frames.
+    pub fn node(&self, buffer: usize) -> VirtualNode {
+        let id = self.hub.next_node.fetch_add(1, Ordering::Relaxed) as usize;
+        let (tx, rx) = crossbeam_channel::bounded(buffer.max(1));
+        if let Ok(mut nodes) = self.hub.nodes.lock() {
+            nodes.push((id, tx));
+        }
+        VirtualNode {
+            hub: self.hub.clone(),
+            id,
+            rx,
+        }
+    }
+
+    /// Takes the whole bus down (every send and receive fails with `LinkDown`) or back up.
+    pub fn set_link_up(&self, up: bool) {
+        self.hub.link_up.store(up, Ordering::Release);
+    }
+
+    /// Frames lost because a node's receive buffer was full.
+    pub fn overruns(&self) -> u64 {
+        self.hub.overruns.load(Ordering::Relaxed)
+    }
+
+    /// Starts a thread that sends frames with identifiers the DBC does not know, at
+    /// `rate_hz`, until stopped or `duration` has passed. This is the load of the
+    /// "10,000 frames/s of unknown IDs" check.
+    pub fn spawn_flood(&self, config: FloodConfig) -> std::io::Result<FloodHandle> {
+        let node = self.node(1);
+        // The flooder never reads: leave the bus so that nobody fills its buffer.
+        node.detach();
+        let stop = Arc::new(AtomicBool::new(false));
+        let sent = Arc::new(AtomicU64::new(0));
+        let (stop2, sent2) = (stop.clone(), sent.clone());
+        let thread = std::thread::Builder::new()
+            .name("can-flood".into())
+            .spawn(move || flood(node, config, &stop2, &sent2))?;
+        Ok(FloodHandle {
+            stop,
+            sent,
+            thread: Some(thread),
+        })
+    }
+}
+
+/// One node on a [`VirtualBus`].
+pub struct VirtualNode {
+    hub: Arc<Hub>,
+    id: usize,
+    rx: Receiver<RxFrame>,
+}
+
+impl VirtualNode {
+    fn detach(&self) {
+        if let Ok(mut nodes) = self.hub.nodes.lock() {
+            nodes.retain(|(id, _)| *id != self.id);
+        }
+    }
+
+    fn down(&self) -> BusError {
+        BusError::LinkDown {
+            iface: self.hub.name.clone(),
+            what: "virtual bus set down".into(),
+        }
+    }
+}
+
+impl Drop for VirtualNode {
+    fn drop(&mut self) {
+        self.detach();
+    }
+}
+
+impl Bus for VirtualNode {
+    fn name(&self) -> &str {
+        &self.hub.name
+    }
+
+    fn fd_capable(&self) -> bool {
+        self.hub.fd
+    }
+
+    fn send(&self, frame: &Frame) -> Result<(), BusError> {
+        if !self.hub.link_up.load(Ordering::Acquire) {
+            return Err(self.down());
+        }
+        let rx = RxFrame {
+            frame: *frame,
+            timestamp_ns: self.hub.clock.now_ns(),
+            source: TimestampSource::Virtual,
+        };
+        let nodes = self.hub.nodes.lock().map_err(|_| BusError::Io {
+            iface: self.hub.name.clone(),
+            source: std::io::Error::other("virtual bus lock poisoned"),
+        })?;
+        for (id, tx) in nodes.iter() {
+            if *id == self.id {
+                continue;
+            }
+            if let Err(TrySendError::Full(_)) = tx.try_send(rx) {
+                self.hub.overruns.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        Ok(())
+    }
+
+    fn recv(&self, timeout: Duration) -> Result<Option<RxFrame>, BusError> {
+        if !self.hub.link_up.load(Ordering::Acquire) {
+            // A down link has nothing to read: wait as a socket would, then say so.
+            std::thread::sleep(timeout.min(Duration::from_millis(10)));
+            return Err(self.down());
+        }
+        match self.rx.recv_timeout(timeout) {
+            Ok(f) => Ok(Some(f)),
+            Err(RecvTimeoutError::Timeout) => Ok(None),
+            Err(RecvTimeoutError::Disconnected) => Err(self.down()),
+        }
+    }
+
+    fn reconnect(&self) -> Result<(), BusError> {
+        if self.hub.link_up.load(Ordering::Acquire) {
+            Ok(())
+        } else {
+            Err(self.down())
+        }
+    }
+}
+
+/// A flood of frames with unknown identifiers.
+#[derive(Clone, Debug)]
+pub struct FloodConfig {
+    /// Frames per second.
+    pub rate_hz: f64,
+    /// Identifiers cycled through (standard, 11 bits): pick ones the DBC does not use.
+    pub first_id: u32,
+    pub id_count: u32,
+    /// Payload length, bytes (0..=8).
+    pub len: u8,
+    /// Stop by itself after this long; `None`: until [`FloodHandle::stop`].
+    pub duration: Option<Duration>,
+}
+
+impl Default for FloodConfig {
+    fn default() -> Self {
+        Self {
+            rate_hz: 10_000.0,
+            first_id: 0x700,
+            id_count: 0x80,
+            len: 8,
+            duration: Some(Duration::from_secs(10)),
+        }
+    }
+}
+
+/// A running flood.
+pub struct FloodHandle {
+    stop: Arc<AtomicBool>,
+    sent: Arc<AtomicU64>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl FloodHandle {
+    /// Frames sent so far.
+    pub fn sent(&self) -> u64 {
+        self.sent.load(Ordering::Relaxed)
+    }
+
+    /// Stops the flood and returns how many frames it sent.
+    pub fn stop(mut self) -> u64 {
+        self.halt();
+        self.sent()
+    }
+
+    fn halt(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl Drop for FloodHandle {
+    fn drop(&mut self) {
+        self.halt();
+    }
+}
+
+fn flood(node: VirtualNode, cfg: FloodConfig, stop: &AtomicBool, sent: &AtomicU64) {
+    let start = Instant::now();
+    let rate = cfg.rate_hz.max(0.0);
+    let ids = cfg.id_count.max(1);
+    let len = usize::from(cfg.len.min(8));
+    let mut n: u64 = 0;
+    while !stop.load(Ordering::Acquire) {
+        let elapsed = start.elapsed();
+        if cfg.duration.is_some_and(|d| elapsed >= d) {
+            break;
+        }
+        // Send whatever the rate says is due by now, then sleep 1 ms: bursts of ~10
+        // frames at 10 kHz, the way a busy real bus delivers them too.
+        let due = (elapsed.as_secs_f64() * rate) as u64;
+        while n < due {
+            let id = (cfg.first_id + (n as u32 % ids)) & 0x7FF;
+            let payload = n.to_le_bytes();
+            if let Ok(frame) = Frame::new(id, false, false, &payload[..len]) {
+                if node.send(&frame).is_ok() {
+                    sent.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+            n += 1;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::ManualClock;
+
+    #[test]
+    fn broadcasts_to_others_with_timestamps() {
+        let clock = Arc::new(ManualClock::new(5_000));
+        let bus = VirtualBus::with_clock("vbus", clock.clone());
+        let (a, b, c) = (bus.node(8), bus.node(8), bus.node(8));
+        let f = Frame::new(0x123, false, false, &[1, 2]).unwrap();
+        a.send(&f).unwrap();
+        let timeout = Duration::from_millis(1);
+        assert_eq!(a.recv(timeout).unwrap(), None, "no echo to the sender");
+        for n in [&b, &c] {
+            let got = n.recv(timeout).unwrap().unwrap();
+            assert_eq!(got.frame, f);
+            assert_eq!(got.timestamp_ns, 5_000);
+        }
+    }
+
+    #[test]
+    fn full_buffers_count_overruns_and_down_links_fail() {
+        let bus = VirtualBus::new("vbus");
+        let (a, _b) = (bus.node(1), bus.node(1));
+        let f = Frame::new(1, false, false, &[]).unwrap();
+        a.send(&f).unwrap();
+        a.send(&f).unwrap();
+        assert_eq!(bus.overruns(), 1);
+        bus.set_link_up(false);
+        assert!(a.send(&f).unwrap_err().is_link_lost());
+        assert!(a.reconnect().is_err());
+        bus.set_link_up(true);
+        assert!(a.reconnect().is_ok());
+    }
+}

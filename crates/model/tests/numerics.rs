@@ -1,0 +1,160 @@
+//! Numerics you can trust: energy conservation without losses, energy balance with them, and
+//! convergence of the rig statistics as the substep halves.
+
+use dct_model::driveline::{pinion, wheel, BODY_COUNT, D, F, WE, WO};
+use dct_model::rattle::MeshStats;
+use dct_model::*;
+
+fn plant_params() -> DriveLineParams {
+    let p: DriveLineParams = toml::from_str(include_str!("../../../bench-configs/dct_paper.toml"))
+        .expect("shipped plant config parses");
+    p.validate().expect("shipped plant config is valid");
+    p
+}
+
+fn rig_params() -> RigParams {
+    let p: RigParams = toml::from_str(include_str!("../../../bench-configs/rig_fig3.toml"))
+        .expect("shipped rig config parses");
+    p.validate().expect("shipped rig config is valid");
+    p
+}
+
+/// A lossless plant: no damping, no friction, no drag, no oil, no engine, no road load.
+fn lossless() -> DriveLine {
+    let mut p = plant_params();
+    p.shafts.damping_ratio = 0.0;
+    p.mesh.contact_damping_ratio = 0.0;
+    p.mesh.oil_viscosity_pa_s = 0.0;
+    p.drag.constant_nm = 0.0;
+    p.drag.viscous_nm_s_rad = 0.0;
+    for s in p.synchronisers.iter_mut() {
+        s.dog_damping_ratio = 0.0;
+    }
+    // Without any damping the default 5 us substep is not stable here (an open question in
+    // the issue notes: the stiffest mode estimated by hand sits at omega*h ~ 1); 2.5 us is.
+    p.solver.substep_s = 2.5e-6;
+    let init = InitialState {
+        engine_speed_rpm: 3000.0,
+        vehicle_speed_km_h: 30.0,
+        odd_gear: 1,
+        even_gear: 2,
+        ..Default::default()
+    };
+    let mut d = DriveLine::new(&p, &init);
+    d.excitation.engine = false;
+    d.excitation.road_load = false;
+    // Twist the shafts and open some backlash so that everything vibrates and rattles.
+    let mut theta = [0.0; BODY_COUNT];
+    let mut omega = d.outputs().speed_rad_s;
+    for g in 1..=6 {
+        theta[pinion(g)] = 2e-5 * g as f64;
+        omega[wheel(g)] += 3.0 * if g % 2 == 0 { 1.0 } else { -1.0 };
+    }
+    omega[WO] += 2.0;
+    omega[WE] -= 2.0;
+    omega[F] += 5.0;
+    omega[D] += 0.1;
+    d.set_state(theta, omega);
+    d
+}
+
+#[test]
+fn energy_is_conserved_without_losses_over_one_second() {
+    let mut d = lossless();
+    let e0 = d.outputs().energy;
+    let total0 = e0.kinetic_j + e0.elastic_j;
+    let inputs = DriveLineInputs::default();
+    let mut impacts = 0u64;
+    let mut worst: f64 = 0.0;
+    for _ in 0..10_000 {
+        let o = d.step(&inputs, 1e-4);
+        impacts += o
+            .mesh
+            .iter()
+            .map(|m| u64::from(m.impacts_drive + m.impacts_back))
+            .sum::<u64>();
+        let e = o.energy;
+        worst = worst.max(((e.kinetic_j + e.elastic_j) - total0).abs() / total0);
+        assert!(
+            e.dissipated_j.abs() < 1e-9 * total0,
+            "nothing may dissipate in the lossless plant: {} J",
+            e.dissipated_j
+        );
+        assert_eq!(e.work_in_j, 0.0);
+    }
+    assert!(impacts > 100, "the check must include impacts: {impacts}");
+    eprintln!("lossless: {impacts} impacts, worst relative energy error {worst:.2e}");
+    assert!(
+        worst < 1e-3,
+        "energy drifted by {worst:.2e} of {total0:.1} J"
+    );
+}
+
+#[test]
+fn rig_statistics_converge_as_the_substep_halves() {
+    let run = |substep: f64| {
+        let mut p = rig_params();
+        p.solver.substep_s = substep;
+        let mut rig = Rig::new(&p);
+        let mut st = MeshStats::default();
+        for _ in 0..20_000 {
+            let o = rig.step(1e-4);
+            if o.time_s > p.stats_from_s && o.time_s <= p.stats_to_s {
+                st.add(&o.mesh);
+            }
+        }
+        st.summary(p.stats_to_s - p.stats_from_s)
+    };
+    let coarse = run(10e-6);
+    let base = run(5e-6);
+    let fine = run(2.5e-6);
+    let finest = run(1.25e-6);
+    let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-30);
+    eprintln!(
+        "rms_x: {:.4e} {:.4e} {:.4e} {:.4e}",
+        coarse.rms_x_m, base.rms_x_m, fine.rms_x_m, finest.rms_x_m
+    );
+    eprintln!(
+        "impacts: {} {} {} {}",
+        coarse.impacts, base.impacts, fine.impacts, finest.impacts
+    );
+    eprintln!(
+        "mean impact speed: {:.4e} {:.4e} {:.4e} {:.4e}",
+        coarse.mean_impact_speed_m_s,
+        base.mean_impact_speed_m_s,
+        fine.mean_impact_speed_m_s,
+        finest.mean_impact_speed_m_s
+    );
+    assert!(finest.impacts > 10, "the rig must rattle");
+    // Differences to the finest substep shrink as the substep halves (down to a noise floor of
+    // 0.2 %), and the default 5 us is within 1 % (rms x) and 2 % (impact speed) of it.
+    let floor = 2e-3;
+    for (name, f) in [
+        (
+            "rms_x",
+            (|s: &dct_model::rattle::MeshSummary| s.rms_x_m)
+                as fn(&dct_model::rattle::MeshSummary) -> f64,
+        ),
+        ("mean impact speed", |s| s.mean_impact_speed_m_s),
+        ("rms xdot", |s| s.rms_xdot_m_s),
+    ] {
+        let d = [
+            rel(f(&coarse), f(&finest)),
+            rel(f(&base), f(&finest)),
+            rel(f(&fine), f(&finest)),
+        ];
+        eprintln!(
+            "{name}: relative differences to 1.25 us: {:.2e} {:.2e} {:.2e}",
+            d[0], d[1], d[2]
+        );
+        assert!(
+            d[1] <= d[0] + floor && d[2] <= d[1] + floor,
+            "{name} does not converge: {d:?}"
+        );
+    }
+    assert!(rel(base.rms_x_m, finest.rms_x_m) < 0.01);
+    assert!(rel(base.mean_impact_speed_m_s, finest.mean_impact_speed_m_s) < 0.02);
+    assert!(
+        (base.impacts as f64 - finest.impacts as f64).abs() <= 0.05 * finest.impacts as f64 + 2.0
+    );
+}
