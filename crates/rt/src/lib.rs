@@ -1,1 +1,34 @@
-//! dct-rt: see ../shared/design.md for this layer's job.
+//! dct-rt: the real-time executive (../shared/design.md, "Threads and data flow").
+//!
+//! A sim thread runs [`TickLoop`] at a fixed rate (10 kHz by default) on absolute
+//! CLOCK_MONOTONIC deadlines, sleeping until a margin before each release and spinning
+//! the rest; a watchdog thread beside it applies the configured policy to deadline
+//! misses, runs of misses, a stalled heartbeat and a silent TCU. Every run yields a
+//! [`TimingReport`] (`timing.json`, cyclictest-style `timing.txt`).
+//!
+//! Entry point: [`run`] with your [`TickTask`]. Time enters only through [`Clock`], so
+//! tests use [`ManualClock`] and assert no real-time figures.
+
+pub mod clock;
+pub mod config;
+pub mod error;
+pub mod executive;
+pub mod machine;
+pub mod report;
+pub mod sched;
+pub mod shared;
+pub mod stats;
+pub mod tick_loop;
+pub mod watchdog;
+
+pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use config::{Policy, RtConfig, WatchdogConfig};
+pub use error::RtError;
+pub use executive::{run, run_with_status, RunOutcome};
+pub use machine::MachineInfo;
+pub use report::{TimingReport, TIMING_JSON, TIMING_PNG, TIMING_TXT};
+pub use sched::RtGrants;
+pub use shared::{Condition, LiveStatus, LoopState, RtShared};
+pub use stats::{HistBin, LatencyPoint, Summary};
+pub use tick_loop::{StopReason, TickContext, TickLoop, TickOutcome, TickTask};
+pub use watchdog::{PolicyActions, PolicyEvent, Watchdog};

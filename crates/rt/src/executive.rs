@@ -1,0 +1,356 @@
+//! The executive: a sim thread running the tick loop with real-time privileges and a
+//! watchdog thread beside it; returns the task and the run's timing report.
+
+use std::sync::Arc;
+use std::thread;
+use std::time::Duration;
+
+use crate::clock::Clock;
+use crate::config::RtConfig;
+use crate::error::RtError;
+use crate::machine::MachineInfo;
+use crate::report::{ReportContext, TimingReport};
+use crate::sched::{self, RtGrants};
+use crate::shared::{LiveStatus, LoopState, RtShared};
+use crate::tick_loop::{LoopSummary, TickLoop, TickTask};
+use crate::watchdog::{run_watchdog, Watchdog};
+
+/// What a run hands back: the task (with the plant's final state) and the timing report.
+#[derive(Debug)]
+pub struct RunOutcome<T> {
+    pub task: T,
+    pub report: TimingReport,
+}
+
+/// Marks the loop finished when the sim thread ends, even by panic, so the watchdog
+/// thread always exits.
+struct FinishGuard<'a>(&'a RtShared);
+
+impl Drop for FinishGuard<'_> {
+    fn drop(&mut self) {
+        self.0.mark_finished();
+    }
+}
+
+fn current_tid() -> i64 {
+    // SAFETY: gettid takes no arguments and cannot fail.
+    i64::from(unsafe { libc::syscall(libc::SYS_gettid) } as i32)
+}
+
+type SimResult<T> = Result<(T, LoopSummary, RtGrants, i64), RtError>;
+
+/// Run `task` every tick until it finishes, `max_ticks`, `shared.request_stop()` (e.g.
+/// from the signal handler) or a watchdog abort. The sim thread gets SCHED_FIFO,
+/// mlockall and its CPU when permitted (warnings otherwise); the watchdog thread keeps
+/// off the sim thread's CPU when it can. Blocks until both threads are done.
+pub fn run<T, C>(
+    task: T,
+    clock: C,
+    cfg: &RtConfig,
+    shared: Arc<RtShared>,
+) -> Result<RunOutcome<T>, RtError>
+where
+    T: TickTask + Send,
+    C: Clock,
+{
+    run_inner(task, clock, cfg, shared, None)
+}
+
+/// [`run`], plus `on_status` called every `interval` on a thread of its own with a
+/// snapshot of the loop (for a live status line), and once more at the end.
+pub fn run_with_status<T, C, F>(
+    task: T,
+    clock: C,
+    cfg: &RtConfig,
+    shared: Arc<RtShared>,
+    interval: Duration,
+    mut on_status: F,
+) -> Result<RunOutcome<T>, RtError>
+where
+    T: TickTask + Send,
+    C: Clock,
+    F: FnMut(&LiveStatus) + Send,
+{
+    run_inner(task, clock, cfg, shared, Some((interval, &mut on_status)))
+}
+
+type StatusHook<'f> = (Duration, &'f mut (dyn FnMut(&LiveStatus) + Send));
+
+fn run_inner<T, C>(
+    task: T,
+    clock: C,
+    cfg: &RtConfig,
+    shared: Arc<RtShared>,
+    status: Option<StatusHook<'_>>,
+) -> Result<RunOutcome<T>, RtError>
+where
+    T: TickTask + Send,
+    C: Clock,
+{
+    cfg.validate()?;
+    let machine = MachineInfo::detect();
+    let mut watchdog = Watchdog::new(cfg, Arc::clone(&shared));
+    let allowed = sched::allowed_cpus();
+    let sim_cpu = if cfg.pin_cpu && !cfg.unpaced {
+        sched::choose_cpu(cfg, &allowed).ok()
+    } else {
+        None
+    };
+    let others: Vec<usize> = allowed
+        .iter()
+        .copied()
+        .filter(|&c| Some(c) != sim_cpu)
+        .collect();
+    let clock = &clock;
+
+    thread::scope(|s| {
+        let wd = thread::Builder::new()
+            .name("dct-watchdog".into())
+            .spawn_scoped(s, move || {
+                if sim_cpu.is_some() && !others.is_empty() {
+                    // Best effort: a failure only means it may share the sim's core.
+                    let _ = sched::pin_current_thread(&others);
+                }
+                run_watchdog(&mut watchdog, clock);
+                watchdog.into_actions()
+            })
+            .map_err(|source| {
+                shared.mark_finished();
+                RtError::Spawn {
+                    thread: "watchdog",
+                    source,
+                }
+            })?;
+
+        if let Some((interval, on_status)) = status {
+            let st_shared = Arc::clone(&shared);
+            thread::Builder::new()
+                .name("dct-status".into())
+                .spawn_scoped(s, move || loop {
+                    let finished = st_shared.loop_state() == LoopState::Finished;
+                    on_status(&st_shared.status());
+                    if finished {
+                        return;
+                    }
+                    thread::sleep(interval);
+                })
+                .map_err(|source| {
+                    shared.mark_finished();
+                    RtError::Spawn {
+                        thread: "status",
+                        source,
+                    }
+                })?;
+        }
+
+        let sim_shared = Arc::clone(&shared);
+        let sim = thread::Builder::new().name("dct-sim".into()).spawn_scoped(
+            s,
+            move || -> SimResult<T> {
+                let _guard = FinishGuard(&sim_shared);
+                let grants = sched::apply_to_current_thread(cfg);
+                let tid = current_tid();
+                let mut task = task;
+                let mut lp = TickLoop::new(cfg, clock, Arc::clone(&sim_shared))?;
+                lp.run(&mut task);
+                Ok((task, lp.finish(), grants, tid))
+            },
+        );
+        let sim = match sim {
+            Ok(h) => h,
+            Err(source) => {
+                shared.mark_finished();
+                return Err(RtError::Spawn {
+                    thread: "sim",
+                    source,
+                });
+            }
+        };
+        let sim_result = sim.join();
+        shared.mark_finished();
+        let actions = wd.join().map_err(|_| RtError::ThreadPanicked("watchdog"))?;
+        let (task, summary, grants, tid) =
+            sim_result.map_err(|_| RtError::ThreadPanicked("sim"))??;
+        let report = TimingReport::build(
+            cfg,
+            &summary,
+            ReportContext {
+                policy_actions: actions,
+                grants,
+                machine,
+                queue_overflows: task.queue_overflows(),
+                sim_thread_tid: tid,
+            },
+        );
+        Ok(RunOutcome { task, report })
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::MonotonicClock;
+    use crate::config::Policy;
+    use crate::shared::Condition;
+    use crate::tick_loop::{StopReason, TickContext, TickOutcome};
+
+    /// Counts ticks; raises the silent-TCU flag at a given tick.
+    struct Counter {
+        ticks: u64,
+        shared: Arc<RtShared>,
+        silent_at: Option<u64>,
+    }
+
+    impl TickTask for Counter {
+        fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
+            assert_eq!(
+                ctx.tick, self.ticks,
+                "ticks must arrive in order, none skipped"
+            );
+            self.ticks += 1;
+            if self.silent_at == Some(ctx.tick) {
+                self.shared.set_tcu_silent(true);
+            }
+            TickOutcome::Continue
+        }
+        fn enter_safe_state(&mut self) {}
+    }
+
+    /// Real clock, but no privileges and a sleeping wait: this checks the wiring of the
+    /// threads, never their timing.
+    fn quiet_cfg() -> RtConfig {
+        RtConfig {
+            rate_hz: 1000,
+            spin_margin_us: Some(0.0),
+            sched_fifo_priority: 0,
+            mlockall: false,
+            pin_cpu: false,
+            ..RtConfig::default()
+        }
+    }
+
+    #[test]
+    fn a_run_returns_the_task_and_a_complete_report() {
+        let shared = RtShared::new();
+        let cfg = RtConfig {
+            max_ticks: Some(50),
+            ..quiet_cfg()
+        };
+        let task = Counter {
+            ticks: 0,
+            shared: shared.clone(),
+            silent_at: None,
+        };
+        let out = run(task, MonotonicClock::new(), &cfg, shared.clone()).unwrap();
+        assert_eq!(out.task.ticks, 50);
+        assert_eq!(out.report.ticks, 50);
+        assert_eq!(out.report.stop_reason, StopReason::MaxTicks);
+        assert!(out.report.sim_thread_tid > 0);
+        assert!(!out.report.grants.sched_fifo.requested);
+        assert_eq!(shared.heartbeat(), 50);
+        let hist_total: u64 = out
+            .report
+            .wake_latency_histogram
+            .iter()
+            .map(|b| b.count)
+            .sum();
+        assert_eq!(hist_total, 50);
+    }
+
+    #[test]
+    fn a_silent_tcu_with_the_abort_policy_ends_the_run_through_the_watchdog_thread() {
+        let shared = RtShared::new();
+        let mut cfg = RtConfig {
+            max_ticks: Some(10_000_000), // would be hours: only the abort can end it
+            ..quiet_cfg()
+        };
+        cfg.watchdog.silent_tcu.policy = Policy::Abort;
+        let task = Counter {
+            ticks: 0,
+            shared: shared.clone(),
+            silent_at: Some(20),
+        };
+        let out = run(task, MonotonicClock::new(), &cfg, shared).unwrap();
+        assert_eq!(
+            out.report.stop_reason,
+            StopReason::Aborted(Condition::SilentTcu)
+        );
+        assert!(out.task.ticks > 20);
+        assert_eq!(
+            out.report.policy_actions.aborted_by,
+            Some(Condition::SilentTcu)
+        );
+        assert_eq!(out.report.policy_actions.triggers.silent_tcu, 1);
+    }
+
+    #[test]
+    fn the_stop_flag_ends_the_run_cleanly() {
+        let shared = RtShared::new();
+        let cfg = RtConfig {
+            max_ticks: Some(10_000_000),
+            ..quiet_cfg()
+        };
+        struct StopAt(Arc<RtShared>);
+        impl TickTask for StopAt {
+            fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
+                if ctx.tick == 5 {
+                    self.0.request_stop(); // as the Ctrl-C handler would
+                }
+                TickOutcome::Continue
+            }
+            fn enter_safe_state(&mut self) {}
+        }
+        let out = run(StopAt(shared.clone()), MonotonicClock::new(), &cfg, shared).unwrap();
+        assert_eq!(out.report.stop_reason, StopReason::Stopped);
+        assert_eq!(out.report.ticks, 6);
+    }
+
+    #[test]
+    fn the_status_hook_sees_the_run_up_to_its_last_tick() {
+        let shared = RtShared::new();
+        let cfg = RtConfig {
+            max_ticks: Some(30),
+            ..quiet_cfg()
+        };
+        let task = Counter {
+            ticks: 0,
+            shared: shared.clone(),
+            silent_at: None,
+        };
+        let mut seen = Vec::new();
+        let out = run_with_status(
+            task,
+            MonotonicClock::new(),
+            &cfg,
+            shared,
+            Duration::from_millis(2),
+            |s| seen.push(s.ticks),
+        )
+        .unwrap();
+        assert_eq!(out.report.ticks, 30);
+        assert_eq!(
+            seen.last(),
+            Some(&30),
+            "the final snapshot is taken after the end"
+        );
+        assert!(seen.windows(2).all(|w| w[0] <= w[1]));
+    }
+
+    #[test]
+    fn an_invalid_config_is_an_error_not_a_panic() {
+        let cfg = RtConfig {
+            rate_hz: 0,
+            ..quiet_cfg()
+        };
+        let shared = RtShared::new();
+        let task = Counter {
+            ticks: 0,
+            shared: shared.clone(),
+            silent_at: None,
+        };
+        assert!(matches!(
+            run(task, MonotonicClock::new(), &cfg, shared),
+            Err(RtError::InvalidConfig(_))
+        ));
+    }
+}
