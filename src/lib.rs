@@ -1,7 +1,13 @@
 //! dct-bench: orchestration of the layers (lockstep runs, real-time runs, replay) and the run
 //! directory. The binaries in `src/main.rs` and `src/bin/` are thin shells over this library.
 
+/// Bench side of the bus: plant outputs to BENCH frames, TCU frames to plant inputs.
+pub mod frames;
+/// The input journal and per-tick digests (replay).
+pub mod journal;
 pub mod lockstep;
 pub mod plots;
+/// Real-time runs: the sim-thread task on the executive, the built-in TCU on the virtual bus.
+pub mod realtime;
 pub mod rundir;
 pub mod summary;

@@ -101,7 +101,7 @@ pub fn plant_inputs(t: &TcuOutputs, d: &DriverSample) -> DriveLineInputs {
 
 /// Cuts a run into phases of constant (TCU phase, gear, target gear) and keeps per-phase
 /// mesh statistics; also tracks shifts.
-struct PhaseTracker {
+pub struct PhaseTracker {
     current: Option<(ShiftPhase, u8, u8, f64)>,
     stats: [MeshStats; MESH_COUNT],
     phases: Vec<PhaseRecord>,
@@ -124,7 +124,7 @@ fn phase_name(phase: ShiftPhase, gear: u8, target: u8) -> String {
 }
 
 impl PhaseTracker {
-    fn new(thresholds: RattleThresholds, speeds: [f64; 2]) -> PhaseTracker {
+    pub fn new(thresholds: RattleThresholds, speeds: [f64; 2]) -> PhaseTracker {
         PhaseTracker {
             current: None,
             stats: [MeshStats::default(); MESH_COUNT],
@@ -139,7 +139,7 @@ impl PhaseTracker {
         }
     }
 
-    fn close_phase(&mut self, t1: f64) {
+    pub fn close_phase(&mut self, t1: f64) {
         if let Some((phase, gear, target, t0)) = self.current.take() {
             let mut rec = PhaseRecord::new(
                 phase_name(phase, gear, target),
@@ -158,7 +158,7 @@ impl PhaseTracker {
         self.stats = [MeshStats::default(); MESH_COUNT];
     }
 
-    fn tick(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
+    pub fn tick(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
         let key = (tcu.phase, tcu.current_gear, tcu.target_gear);
         let changed = match self.current {
             Some((p, g, n, _)) => (p, g, n) != key,
