@@ -139,6 +139,12 @@ impl PhaseTracker {
         }
     }
 
+    /// Closes the last phase at `t_end_s` and gives the phases and shifts.
+    pub fn finish(mut self, t_end_s: f64) -> (Vec<PhaseRecord>, Vec<ShiftRecord>) {
+        self.close_phase(t_end_s);
+        (self.phases, self.shifts)
+    }
+
     pub fn close_phase(&mut self, t1: f64) {
         if let Some((phase, gear, target, t0)) = self.current.take() {
             let mut rec = PhaseRecord::new(
@@ -277,7 +283,7 @@ pub fn run_driveline(
         }
     }
     let end = ticks as f64 * dt;
-    tracker.close_phase(end);
+    let (phases, shifts) = tracker.finish(end);
     let final_out = plant.outputs();
     let mut meshes = BTreeMap::new();
     for (i, s) in whole.iter().enumerate() {
@@ -290,8 +296,8 @@ pub fn run_driveline(
         wall_s: started.elapsed().as_secs_f64(),
         rate_hz: scenario.rate_hz,
         meshes,
-        phases: tracker.phases,
-        shifts: tracker.shifts,
+        phases,
+        shifts,
         final_gear: controller
             .step(&tcu_inputs(final_out, &driver.sample(end)))
             .current_gear,
