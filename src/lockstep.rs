@@ -113,6 +113,7 @@ pub struct PhaseTracker {
     trend_tau_s: f64,
     osc_sum: f64,
     osc_n: u64,
+    window_ticks: u64,
 }
 
 fn phase_name(phase: ShiftPhase, gear: u8, target: u8) -> String {
@@ -124,10 +125,12 @@ fn phase_name(phase: ShiftPhase, gear: u8, target: u8) -> String {
 }
 
 impl PhaseTracker {
-    pub fn new(thresholds: RattleThresholds, speeds: [f64; 2]) -> PhaseTracker {
+    pub fn new(thresholds: RattleThresholds, speeds: [f64; 2], dt_s: f64) -> PhaseTracker {
+        let window_ticks = ((thresholds.rattle_window_s / dt_s).round() as u64).max(1);
         PhaseTracker {
+            window_ticks,
             current: None,
-            stats: [MeshStats::default(); MESH_COUNT],
+            stats: [MeshStats::with_window(window_ticks); MESH_COUNT],
             phases: Vec::new(),
             shifts: Vec::new(),
             open_shift: None,
@@ -161,7 +164,7 @@ impl PhaseTracker {
             }
             self.phases.push(rec);
         }
-        self.stats = [MeshStats::default(); MESH_COUNT];
+        self.stats = [MeshStats::with_window(self.window_ticks); MESH_COUNT];
     }
 
     pub fn tick(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
@@ -260,6 +263,7 @@ pub fn run_driveline(
             plant.outputs().speed_rad_s[CL1],
             plant.outputs().speed_rad_s[CL2],
         ],
+        dt,
     );
     let mut whole = [MeshStats::default(); MESH_COUNT];
     let driver: &DriverProfile = &scenario.driver;

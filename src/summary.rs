@@ -19,6 +19,8 @@ pub struct PhaseRecord {
     pub quiet: Vec<String>,
     /// Impacts per second of each mesh in this phase.
     pub impacts_per_s: BTreeMap<String, f64>,
+    /// Share of the phase's sub-windows in which each mesh impacted.
+    pub rattle_persistence: BTreeMap<String, f64>,
 }
 
 impl PhaseRecord {
@@ -41,6 +43,7 @@ impl PhaseRecord {
             rattling: vec![],
             quiet: vec![],
             impacts_per_s: BTreeMap::new(),
+            rattle_persistence: BTreeMap::new(),
         }
     }
 
@@ -52,6 +55,8 @@ impl PhaseRecord {
         };
         list.push(mesh.to_string());
         self.impacts_per_s.insert(mesh.to_string(), s.impacts_per_s);
+        self.rattle_persistence
+            .insert(mesh.to_string(), s.rattle_persistence);
     }
 
     /// Condition of a mesh in this phase.

@@ -78,6 +78,12 @@ pub struct MeshStats {
     max_force: f64,
     contact_ticks: u64,
     contact_force_sum: f64,
+    /// Persistence: the window is cut into sub-windows of this many ticks (0: off).
+    window_ticks: u64,
+    ticks_in_window: u64,
+    impacts_in_window: u64,
+    windows: u64,
+    active_windows: u64,
 }
 
 /// Rattle statistics of one mesh over a window, as `summary.json` gives them.
@@ -99,12 +105,32 @@ pub struct MeshSummary {
     pub max_contact_force_n: f64,
     /// Mean contact force over the ticks that end in contact (N).
     pub mean_contact_force_n: f64,
+    /// Share of sub-windows with at least one impact (0 when not measured).
+    pub rattle_persistence: f64,
 }
 
 impl MeshStats {
+    /// Stats that also measure how persistent the impacts are, over sub-windows of `ticks`.
+    pub fn with_window(ticks: u64) -> MeshStats {
+        MeshStats {
+            window_ticks: ticks,
+            ..MeshStats::default()
+        }
+    }
+
     #[inline]
     pub fn add(&mut self, t: &MeshTick) {
         self.ticks += 1;
+        if self.window_ticks > 0 {
+            self.ticks_in_window += 1;
+            self.impacts_in_window += u64::from(t.impacts_drive + t.impacts_back);
+            if self.ticks_in_window >= self.window_ticks {
+                self.windows += 1;
+                self.active_windows += u64::from(self.impacts_in_window > 0);
+                self.ticks_in_window = 0;
+                self.impacts_in_window = 0;
+            }
+        }
         self.sum_x2 += t.x_m * t.x_m;
         self.sum_xdot2 += t.xdot_m_s * t.xdot_m_s;
         self.impacts_drive += u64::from(t.impacts_drive);
@@ -152,6 +178,19 @@ impl MeshStats {
             } else {
                 0.0
             },
+            rattle_persistence: {
+                // A partial last sub-window counts when it holds impacts or is at least half full.
+                let partial = self.ticks_in_window > 0
+                    && (self.impacts_in_window > 0
+                        || 2 * self.ticks_in_window >= self.window_ticks);
+                let windows = self.windows + u64::from(partial);
+                let active = self.active_windows + u64::from(partial && self.impacts_in_window > 0);
+                if windows > 0 {
+                    active as f64 / windows as f64
+                } else {
+                    0.0
+                }
+            },
         }
     }
 }
@@ -179,14 +218,20 @@ pub struct RattleThresholds {
     pub rattle_min_impact_speed_m_s: f64,
     /// A mesh held on a flank by less than this mean force (drag only) is quiet, not loaded (N).
     pub loaded_min_force_n: f64,
+    /// Sub-window for persistence (s): rattle is impacts in most sub-windows, not one burst.
+    pub rattle_window_s: f64,
+    /// Share of sub-windows with impacts at or above which a mesh rattles.
+    pub rattle_persistence: f64,
 }
 
 impl MeshSummary {
     pub fn classify(&self, t: &RattleThresholds) -> MeshCondition {
         let one_flank = self.drive_contact_fraction.max(self.back_contact_fraction);
         let carries = self.mean_contact_force_n >= t.loaded_min_force_n;
+        let persistent = self.rattle_persistence >= t.rattle_persistence;
         if self.impacts_per_s >= t.rattle_impacts_per_s
             && self.mean_impact_speed_m_s >= t.rattle_min_impact_speed_m_s
+            && persistent
         {
             if one_flank >= t.loaded_contact_fraction && carries {
                 // Held on a flank and only bouncing on it: loaded.
@@ -220,6 +265,23 @@ mod tests {
         let mut soft = MeshTick::default();
         soft.record_substep(Flank::Free, 41e-6, 1e-6, b, 1e-4);
         assert_eq!(soft.impacts_drive, 0, "a settling touch is no impact");
+    }
+
+    #[test]
+    fn persistence_counts_sub_windows_with_impacts() {
+        let mut st = MeshStats::with_window(10);
+        let hit = MeshTick {
+            impacts_drive: 1,
+            ..MeshTick::default()
+        };
+        for k in 0..100 {
+            st.add(if k < 30 && k % 10 == 0 {
+                &hit
+            } else {
+                &MeshTick::default()
+            });
+        }
+        assert!((st.summary(0.01).rattle_persistence - 0.3).abs() < 1e-12);
     }
 
     #[test]

@@ -129,7 +129,7 @@ impl Scenario {
         {
             return Err(bad(
                 "rattle",
-                "thresholds: impacts/s > 0, loaded fraction within 0..1, impact speed >= 0".into(),
+                "thresholds: impacts/s > 0, loaded fraction within 0..1, impact speed >= 0, window > 0, persistence within 0..1".into(),
             ));
         }
         let plant = match (&f.plant, &f.rig) {

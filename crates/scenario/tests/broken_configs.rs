@@ -96,10 +96,10 @@ fn gear_naming_no_synchroniser() {
 fn broken_scenario_keys() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("s.toml");
-    std::fs::write(&p, "name = \"x\"\nrig = \"r.toml\"\nduration_s = -1.0\nrate_hz = 10000.0\n[rattle]\nrattle_impacts_per_s = 1.0\nloaded_contact_fraction = 0.9\nrattle_min_impact_speed_m_s = 0.0\nloaded_min_force_n = 1.0\n").unwrap();
+    std::fs::write(&p, "name = \"x\"\nrig = \"r.toml\"\nduration_s = -1.0\nrate_hz = 10000.0\n[rattle]\nrattle_impacts_per_s = 1.0\nloaded_contact_fraction = 0.9\nrattle_min_impact_speed_m_s = 0.0\nloaded_min_force_n = 1.0\nrattle_window_s = 0.02\nrattle_persistence = 0.5\n").unwrap();
     let m = Scenario::load(&p).unwrap_err().to_string();
     assert!(m.contains("s.toml: key `duration_s`"), "{m}");
-    std::fs::write(&p, "name = \"x\"\nrig = \"missing.toml\"\nduration_s = 1.0\nrate_hz = 10000.0\n[rattle]\nrattle_impacts_per_s = 1.0\nloaded_contact_fraction = 0.9\nrattle_min_impact_speed_m_s = 0.0\nloaded_min_force_n = 1.0\n").unwrap();
+    std::fs::write(&p, "name = \"x\"\nrig = \"missing.toml\"\nduration_s = 1.0\nrate_hz = 10000.0\n[rattle]\nrattle_impacts_per_s = 1.0\nloaded_contact_fraction = 0.9\nrattle_min_impact_speed_m_s = 0.0\nloaded_min_force_n = 1.0\nrattle_window_s = 0.02\nrattle_persistence = 0.5\n").unwrap();
     let m = Scenario::load(&p).unwrap_err().to_string();
     assert!(m.contains("missing.toml: cannot read"), "{m}");
 }

@@ -1,0 +1,200 @@
+//! The paper's results, reproduced in lockstep from `summary.json`-shaped data: the rattle map of
+//! Figs. 4-7, strategy (b) against (a), and rattle energy at the mesh frequency (Figs. 13-15).
+
+use dct_bench::lockstep::{run_driveline, LockstepRun};
+use dct_bench::summary::{PhaseRecord, RunSummary};
+use dct_model::driveline::pinion;
+use dct_report::wavelet;
+use dct_scenario::{PlantSpec, Scenario};
+use std::path::Path;
+use std::sync::OnceLock;
+
+fn scenario(name: &str) -> Scenario {
+    let p =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("bench-configs/scenarios/{name}.toml"));
+    Scenario::load(&p).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn run(name: &str) -> LockstepRun {
+    run_driveline(&scenario(name), true, &mut |_| {}).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn runup_a() -> &'static LockstepRun {
+    static RUN: OnceLock<LockstepRun> = OnceLock::new();
+    RUN.get_or_init(|| run("runup_a"))
+}
+
+/// Goes through summary.json, as a CI script would.
+fn as_json(s: &RunSummary) -> RunSummary {
+    let text = serde_json::to_string(s).expect("summary serialises");
+    serde_json::from_str(&text).expect("summary.json parses back")
+}
+
+fn phase<'a>(s: &'a RunSummary, name: &str) -> &'a PhaseRecord {
+    s.phases.iter().find(|p| p.name == name).unwrap_or_else(|| {
+        panic!(
+            "no phase `{name}` in {:?}",
+            s.phases.iter().map(|p| &p.name).collect::<Vec<_>>()
+        )
+    })
+}
+
+fn set(v: &[String]) -> Vec<&str> {
+    let mut v: Vec<&str> = v.iter().map(String::as_str).collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
+    let s = as_json(&runup_a().summary);
+    // Fig. 4, 1st gear running: the unloaded gears of the loaded odd shaft rattle, the even
+    // shaft is quiet. (The paper also has We rattling here; this model's We floats free and
+    // quiet: see the issue note.)
+    for name in ["launch 1", "running 1"] {
+        let p = phase(&s, name);
+        assert_eq!(set(&p.rattling), ["g3", "g5"], "{name}: {p:?}");
+        for m in ["g1", "wo_d"] {
+            assert!(
+                p.loaded.iter().any(|l| l == m),
+                "{name}: {m} carries the torque: {p:?}"
+            );
+        }
+        for m in ["g2", "g4", "g6"] {
+            assert!(
+                p.quiet.iter().any(|l| l == m),
+                "{name}: {m} on the idle even shaft is quiet: {p:?}"
+            );
+        }
+    }
+    // Fig. 5, 2nd pre-selected: the even shaft, now driven from We, rattles as well: the worst phase.
+    let pre = phase(&s, "preselect 2");
+    for m in ["g3", "g5", "g4", "g6"] {
+        assert!(
+            pre.rattling.iter().any(|r| r == m),
+            "preselect 2: {m} rattles: {pre:?}"
+        );
+    }
+    // Fig. 6, crossing: 3rd and 5th of the odd shaft, 4th and 6th of the even.
+    let cross = phase(&s, "crossing 1-2");
+    assert_eq!(set(&cross.rattling), ["g3", "g4", "g5", "g6"], "{cross:?}");
+    // Fig. 7, 2nd running: only 4th and 6th.
+    let run2 = phase(&s, "running 2");
+    assert_eq!(set(&run2.rattling), ["g4", "g6"], "{run2:?}");
+    let worst = [phase(&s, "running 1"), pre, cross, run2]
+        .iter()
+        .map(|p| p.rattling.len())
+        .max();
+    assert_eq!(
+        worst,
+        Some(pre.rattling.len()),
+        "pre-selection is the worst phase"
+    );
+}
+
+#[test]
+fn strategy_b_lowers_the_shift_phase_speed_oscillation() {
+    let a = as_json(&runup_a().summary);
+    let b = as_json(&run("runup_b").summary);
+    assert_eq!(a.final_gear, 4, "run-up (a) reaches 4th");
+    assert_eq!(b.final_gear, 4, "run-up (b) reaches 4th");
+    assert_eq!(a.shifts.len(), 3);
+    assert_eq!(b.shifts.len(), 3);
+    let mean = |s: &RunSummary| {
+        s.shifts
+            .iter()
+            .map(|x| x.speed_oscillation_rms_rad_s)
+            .sum::<f64>()
+            / s.shifts.len() as f64
+    };
+    for (sa, sb) in a.shifts.iter().zip(&b.shifts) {
+        assert_eq!((sa.from, sa.to), (sb.from, sb.to));
+        eprintln!(
+            "shift {}-{}: (a) {:.2} rad/s, (b) {:.2} rad/s",
+            sa.from, sa.to, sa.speed_oscillation_rms_rad_s, sb.speed_oscillation_rms_rad_s
+        );
+        assert!(
+            sb.speed_oscillation_rms_rad_s < 0.8 * sa.speed_oscillation_rms_rad_s,
+            "every shift: (b) clearly below (a)"
+        );
+    }
+    let reduction = 1.0 - mean(&b) / mean(&a);
+    eprintln!(
+        "mean reduction {:.0} % (paper: about 40 %)",
+        100.0 * reduction
+    );
+    assert!(reduction > 0.3, "reduction {reduction}");
+}
+
+#[test]
+fn gear_2_rattle_sits_at_the_mesh_frequency() {
+    let r = runup_a();
+    let sc = scenario("runup_a");
+    let PlantSpec::DriveLine { params, .. } = &sc.plant else {
+        unreachable!("run-up is a driveline scenario")
+    };
+    let teeth = f64::from(params.gears[1].pinion_teeth);
+    // The pre-selection phases in which gear 2 rattles, at least 0.3 s long: the paper's example
+    // (2-2.6 s) is the pre-selection and crossing of a shift. In running phases and in the
+    // crossing this model puts the ridge at the engine's 4th order instead (see the issue note),
+    // so they are not asserted here.
+    let windows: Vec<(f64, f64)> = r
+        .summary
+        .phases
+        .iter()
+        .filter(|p| {
+            p.kind == "preselect" && p.rattling.iter().any(|m| m == "g2") && p.t1_s - p.t0_s >= 0.3
+        })
+        .map(|p| (p.t0_s, p.t1_s))
+        .collect();
+    assert!(
+        !windows.is_empty(),
+        "gear 2 rattles somewhere in the run-up"
+    );
+    let rec = &r.recording;
+    let x_um: Vec<f64> = rec.mesh_x_m.iter().map(|x| x[1] * 1e6).collect();
+    let freqs = wavelet::log_spaced_hz(50.0, 3000.0, 120);
+    let opts = wavelet::MorletOptions {
+        omega0: 12.0,
+        output_rate_hz: Some(200.0),
+        t_start_s: 0.0,
+    };
+    let scal = wavelet::morlet_scalogram_with(&x_um, sc.rate_hz, &freqs, &opts).expect("scalogram");
+    for (t0, t1) in windows {
+        // Leave the transients at the phase edges out.
+        let (a, b) = (t0 + 0.1 * (t1 - t0), t1 - 0.1 * (t1 - t0));
+        let k0 = (a * sc.rate_hz) as usize;
+        let k1 = (b * sc.rate_hz) as usize;
+        let shaft_hz = rec.speed_rad_s[k0..k1]
+            .iter()
+            .map(|w| w[pinion(2)].abs())
+            .sum::<f64>()
+            / (k1 - k0) as f64
+            / (2.0 * std::f64::consts::PI);
+        let mesh_hz = shaft_hz * teeth;
+        // The ridge above the engine orders (4 x shaft rotation): below them sits the slow drift
+        // of the wheel across its backlash, not the rattle.
+        let lowest = freqs
+            .iter()
+            .position(|&f| f >= 4.0 * shaft_hz)
+            .expect("band inside the analysed range");
+        let mut ridges: Vec<f64> = (scal.time_index(a).expect("in range")
+            ..=scal.time_index(b).expect("in range"))
+            .map(|ti| {
+                let best = (lowest..freqs.len()).max_by(|&i, &j| {
+                    scal.magnitude(i, ti)
+                        .unwrap_or(0.0)
+                        .total_cmp(&scal.magnitude(j, ti).unwrap_or(0.0))
+                });
+                freqs[best.unwrap_or(lowest)]
+            })
+            .collect();
+        ridges.sort_by(f64::total_cmp);
+        let ridge = ridges[ridges.len() / 2];
+        eprintln!("g2 rattles {t0:.2}-{t1:.2} s: ridge {ridge:.0} Hz, shaft {shaft_hz:.1} Hz x {teeth} = {mesh_hz:.0} Hz");
+        assert!(
+            (ridge - mesh_hz).abs() <= 0.1 * mesh_hz,
+            "ridge {ridge:.0} Hz vs mesh frequency {mesh_hz:.0} Hz"
+        );
+    }
+}
