@@ -9,5 +9,7 @@ pub mod lockstep;
 pub mod plots;
 /// Real-time runs: the sim-thread task on the executive, the built-in TCU on the virtual bus.
 pub mod realtime;
+/// Replay: re-simulating a real-time run from its journal, and the plant core both share.
+pub mod replay;
 pub mod rundir;
 pub mod summary;
