@@ -1,7 +1,8 @@
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
-use dct_bench::{lockstep, rundir};
-use dct_scenario::{PlantSpec, Scenario};
+use dct_bench::{lockstep, realtime, replay, rundir};
+use dct_rt::RtShared;
+use dct_scenario::{PlantSpec, Scenario, TcuKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
@@ -29,7 +30,64 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run a scenario in real time on the executive, the TCU on a bus (default: the
+    /// built-in reference TCU on the in-process virtual bus, and the embedded run-up).
+    Run {
+        /// Scenario file; none: the embedded default (the paper's run-up, strategy a).
+        scenario: Option<PathBuf>,
+        /// Run directory to write (default runs/<scenario>-<UTC timestamp>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Simulated seconds to run (default: the scenario's duration).
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Wall period = simulated period x this, for bench and TCU (e.g. 40 in a slow VM).
+        #[arg(long)]
+        time_scale: Option<f64>,
+        /// External TCU on this SocketCAN interface (no built-in TCU).
+        #[arg(long)]
+        iface: Option<String>,
+        /// Cycle of the built-in TCU, ms of simulated time.
+        #[arg(long, default_value_t = 1.0)]
+        tcu_cycle_ms: f64,
+        /// Write every N-th tick to series.csv.
+        #[arg(long, default_value_t = 10)]
+        series_every: usize,
+        /// Ask for no real-time privileges and sleep instead of spinning (shared machines).
+        #[arg(long)]
+        no_rt: bool,
+        /// No speed / relative-motion / rattle-map plots.
+        #[arg(long)]
+        no_plots: bool,
+        /// No live status line.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Re-simulate a real-time run from its journal as fast as possible and check every
+    /// tick bit for bit; exits 1 naming the first differing tick, 2 when it cannot replay.
+    Replay {
+        /// The run directory (config.json, journal.txt).
+        run_dir: PathBuf,
+    },
 }
+
+/// The default of `dct-bench run`: the run-up scenario and the files it names, embedded so
+/// that a binary runs it from anywhere.
+const DEFAULT_SCENARIO: [(&str, &str); 3] = [
+    (
+        "scenarios/runup_a.toml",
+        include_str!("../bench-configs/scenarios/runup_a.toml"),
+    ),
+    (
+        "dct_paper.toml",
+        include_str!("../bench-configs/dct_paper.toml"),
+    ),
+    (
+        "tcu_reference.toml",
+        include_str!("../bench-configs/tcu_reference.toml"),
+    ),
+];
+const DEFAULT_SCENARIO_NAME: &str = "runup_a";
 
 fn progress_bar(quiet: bool) -> ProgressBar {
     if quiet {
@@ -101,8 +159,190 @@ fn print_summary(s: &dct_bench::summary::RunSummary, out: &Path) {
     println!("run directory: {}", out.display());
 }
 
+/// UTC date and time as `YYYYmmdd-HHMMSS` (civil-from-days, H. Hinnant).
+fn utc_stamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+struct RunArgs {
+    scenario: Option<PathBuf>,
+    out: Option<PathBuf>,
+    opts: realtime::RealtimeOptions,
+    iface: Option<String>,
+}
+
+fn run(args: RunArgs) -> anyhow::Result<()> {
+    let name = match &args.scenario {
+        Some(p) => p
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "run".into()),
+        None => DEFAULT_SCENARIO_NAME.into(),
+    };
+    let out = args
+        .out
+        .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-{}", utc_stamp())));
+    let scenario_path = match &args.scenario {
+        Some(p) => p.clone(),
+        None => {
+            // The embedded files go into the run directory: what ran is kept with the run.
+            let dir = out.join("default-scenario");
+            for (rel, text) in DEFAULT_SCENARIO {
+                let path = dir.join(rel);
+                if let Some(parent) = path.parent() {
+                    std::fs::create_dir_all(parent)
+                        .with_context(|| format!("cannot create {}", parent.display()))?;
+                }
+                std::fs::write(&path, text)
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            dir.join(DEFAULT_SCENARIO[0].0)
+        }
+    };
+    let scenario = Scenario::load(&scenario_path)?;
+    let PlantSpec::DriveLine {
+        tcu_kind,
+        interface,
+        ..
+    } = &scenario.plant
+    else {
+        bail!("{}: `run` needs a driveline scenario", scenario.name);
+    };
+    let iface = args.iface.or_else(|| match tcu_kind {
+        TcuKind::External => interface.clone(),
+        TcuKind::Builtin => None,
+    });
+    let mut opts = args.opts;
+    opts.out = out;
+    let base = scenario.rt.clone().unwrap_or_else(realtime::bench_rt_defaults);
+    let rt = realtime::rt_config_for(&scenario, base, &opts);
+    let tcu = match iface {
+        Some(i) => realtime::TcuPlacement::Interface(i),
+        None => realtime::TcuPlacement::Virtual(realtime::builtin_tcu(
+            &scenario,
+            opts.tcu_cycle_ms,
+        )?),
+    };
+    let shared = RtShared::new();
+    shared
+        .install_signal_handlers()
+        .context("cannot install the Ctrl-C / SIGTERM handlers")?;
+    let r = realtime::run(
+        &scenario,
+        &rt,
+        &opts,
+        tcu,
+        replay::bench_frames_for,
+        shared,
+    )?;
+    let t = &r.timing;
+    let s = &r.summary;
+    println!(
+        "{}: {:.3} s simulated in {:.3} s wall (time scale {}), stop: {:?}",
+        s.run.scenario, s.run.duration_s, t.wall_duration_s, t.time_scale, t.stop_reason
+    );
+    println!(
+        "  ticks {}  deadline misses {} ({:.2e})  max consecutive {}  max lag {:.1} us",
+        t.ticks, t.deadline_misses, t.miss_rate, t.max_consecutive_misses, t.max_lag_us
+    );
+    println!(
+        "  wake latency p99 {:.1} us  p99.9 {:.1} us  max {:.1} us;  exec p50 {:.1} us  p99 {:.1} us  max {:.1} us",
+        t.wake_latency_us.p99,
+        t.wake_latency_us.p999,
+        t.wake_latency_us.max,
+        t.exec_us.p50,
+        t.exec_us.p99,
+        t.exec_us.max
+    );
+    println!(
+        "  SCHED_FIFO {}  mlockall {}  affinity {}  queue overflows {}",
+        t.grants.sched_fifo.granted, t.grants.mlockall.granted, t.grants.affinity.granted,
+        t.queue_overflows
+    );
+    println!(
+        "  final gear {}  {:.1} km/h  frames journaled {}{}",
+        s.run.final_gear,
+        s.run.final_vehicle_speed_km_h,
+        s.journal.frames,
+        match s.watchdog.safe_state_tick {
+            Some(k) => format!("  SAFE STATE from tick {k}"),
+            None => String::new(),
+        }
+    );
+    if let Some(e) = &s.journal.error {
+        eprintln!("warning: journal: {e}");
+    }
+    println!("run directory: {}", r.dir.display());
+    Ok(())
+}
+
+/// Exit code 0: every tick matched; 1: a tick differs; 2: the run cannot be replayed.
+fn replay_cmd(dir: &Path) -> i32 {
+    match replay::replay_run_dir(dir, replay::bench_frames_for) {
+        Ok(o) => {
+            let speed = o.ticks as f64 / o.wall_s.max(1e-9);
+            match o.first_mismatch {
+                None => {
+                    println!(
+                        "replay: all {} ticks match bit for bit ({} frames, {:.0} ticks/s){}",
+                        o.ticks,
+                        o.frames,
+                        speed,
+                        if o.truncated {
+                            " (journal without end line: the run was cut short)"
+                        } else {
+                            ""
+                        }
+                    );
+                    0
+                }
+                Some(m) => {
+                    eprintln!(
+                        "replay: MISMATCH at tick {}: recorded digest {:016x}, replayed {:016x}",
+                        m.tick, m.recorded, m.replayed
+                    );
+                    1
+                }
+            }
+        }
+        Err(e) => {
+            eprintln!("replay: {e}");
+            2
+        }
+    }
+}
+
+fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
+    init_tracing();
     match cli.command {
         Command::Sim {
             scenario,
@@ -115,5 +355,37 @@ fn main() -> anyhow::Result<()> {
             }
             sim(&scenario, &out, series_every, quiet)
         }
+        Command::Run {
+            scenario,
+            out,
+            duration_s,
+            time_scale,
+            iface,
+            tcu_cycle_ms,
+            series_every,
+            no_rt,
+            no_plots,
+            quiet,
+        } => {
+            if series_every == 0 {
+                bail!("--series-every must be at least 1");
+            }
+            run(RunArgs {
+                scenario,
+                out,
+                iface,
+                opts: realtime::RealtimeOptions {
+                    duration_s,
+                    time_scale,
+                    series_every,
+                    tcu_cycle_ms,
+                    live_status: !quiet,
+                    unprivileged: no_rt,
+                    plots: !no_plots,
+                    ..realtime::RealtimeOptions::default()
+                },
+            })
+        }
+        Command::Replay { run_dir } => std::process::exit(replay_cmd(&run_dir)),
     }
 }

@@ -1,1 +1,823 @@
-//! See lib.rs.
+//! Real-time runs (`dct-bench run`): the plant on the executive's sim thread, the TCU on a
+//! bus (the built-in reference TCU on the in-process virtual bus, or a real one on
+//! SocketCAN), a writer thread for the journal, the series and the summary statistics.
+//!
+//! Per tick the sim thread drains the rx queue into the plant's inputs, steps the plant,
+//! queues the bench frames due, pushes the frames it applied and one tick record into a
+//! bounded queue to the writer (never waiting: a full queue is counted), and tells the
+//! watchdog whether the TCU has gone silent. Everything else happens elsewhere.
+
+use crate::journal::{digest_outputs, JournalWriter, JOURNAL_FILE};
+use crate::lockstep::{PhaseTracker, Recording};
+use crate::frames::{BenchState, BenchStatus};
+use crate::replay::{BenchSide, PlantCore, RecordedConfig, RunSetup, CONFIG_FILE};
+use crate::summary::{EnergySummary, RunSummary};
+use anyhow::Context;
+use crossbeam_channel::{Receiver, Sender, TrySendError};
+use dct_can::{link, Bus, BusClock, LinkConfig, LinkReport, PeerHealth, SimPort, SystemClock};
+use dct_model::driveline::{EnergyLedger, CL1, CL2, MESH_COUNT, MESH_NAMES};
+use dct_model::rattle::{MeshStats, RattleThresholds};
+use dct_model::{DriveLineInputs, DriveLineOutputs};
+use dct_rt::{
+    LiveStatus, MonotonicClock, Policy, PolicyActions, RtConfig, RtShared, StopReason,
+    TickContext, TickOutcome, TickTask, TimingReport,
+};
+use dct_scenario::Scenario;
+use dct_signals::Frame;
+use dct_tcu::TcuOutputs;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::{BufWriter, IsTerminal};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// The candump -L log of both directions, in the run directory.
+pub const CANDUMP_FILE: &str = "candump.log";
+/// Records the sim thread may be ahead of the writer (~0.8 s at 10 kHz).
+pub const RECORD_QUEUE: usize = 8192;
+
+/// The executive's settings for a bench run when the scenario has no `[rt]` table: the
+/// executive's defaults, but a warning on deadline misses and the safe state when the TCU
+/// goes silent.
+pub fn bench_rt_defaults() -> RtConfig {
+    let mut c = RtConfig::default();
+    c.watchdog.deadline_miss.policy = Policy::Warn;
+    c.watchdog.silent_tcu.policy = Policy::SafeState;
+    c
+}
+
+/// No real-time privileges and a sleeping wait: for tests and shared machines, where the
+/// figures do not matter and spinning would take a core from everyone else.
+pub fn unprivileged(rt: &mut RtConfig) {
+    rt.sched_fifo_priority = 0;
+    rt.mlockall = false;
+    rt.pin_cpu = false;
+    rt.spin_margin_us = Some(0.0);
+}
+
+/// One thing the sim thread tells the writer.
+// The tick variant is large, but boxing it would allocate on the sim thread every tick.
+#[allow(clippy::large_enum_variant)]
+pub enum Record {
+    /// A TCU frame applied at `tick`.
+    Frame { tick: u64, frame: Frame },
+    /// The safe state entered at `tick`.
+    SafeState { tick: u64 },
+    Tick(TickRecord),
+}
+
+/// What one tick produced.
+#[derive(Clone, Copy)]
+pub struct TickRecord {
+    pub tick: u64,
+    pub outputs: DriveLineOutputs,
+    /// The TCU's status as the bench last received it (with the commands in force).
+    pub tcu: TcuOutputs,
+    pub inputs: DriveLineInputs,
+}
+
+/// What the status line shows besides the loop's own figures.
+#[derive(Debug, Default)]
+pub struct LiveBench {
+    pub gear: AtomicU8,
+    pub safe_state: AtomicBool,
+}
+
+/// The sim thread's task.
+pub struct SimTask<B: BenchSide> {
+    core: PlantCore<B>,
+    port: SimPort,
+    records: Option<Sender<Record>>,
+    records_dropped: u64,
+    tx_refused: u64,
+    ticks: u64,
+    shared: Arc<RtShared>,
+    health: Arc<PeerHealth>,
+    live: Arc<LiveBench>,
+}
+
+impl<B: BenchSide> SimTask<B> {
+    pub fn new(
+        core: PlantCore<B>,
+        port: SimPort,
+        records: Sender<Record>,
+        ticks: u64,
+        shared: Arc<RtShared>,
+        live: Arc<LiveBench>,
+    ) -> Self {
+        let health = core.bench().health();
+        SimTask {
+            core,
+            port,
+            records: Some(records),
+            records_dropped: 0,
+            tx_refused: 0,
+            ticks,
+            shared,
+            health,
+            live,
+        }
+    }
+
+    fn push(&mut self, r: Record) {
+        if let Some(q) = &self.records {
+            match q.try_send(r) {
+                Ok(()) => {}
+                Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                    self.records_dropped += 1
+                }
+            }
+        }
+    }
+
+    /// Closes the record queue (the writer then finishes) and gives back the parts.
+    pub fn finish(mut self) -> (PlantCore<B>, u64, u64) {
+        self.records = None;
+        (self.core, self.records_dropped, self.tx_refused)
+    }
+}
+
+impl<B: BenchSide> TickTask for SimTask<B> {
+    fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
+        let k = ctx.tick;
+        while let Some(rx) = self.port.try_recv() {
+            self.core.apply(k, &rx.frame);
+            self.push(Record::Frame {
+                tick: k,
+                frame: rx.frame,
+            });
+        }
+        if ctx.safe_state && !self.core.safe_state() {
+            self.core.enter_safe_state();
+            self.live.safe_state.store(true, Ordering::Relaxed);
+            self.push(Record::SafeState { tick: k });
+        }
+        let step = self.core.step(k);
+        let state = BenchStatus {
+            sim_time_s: ctx.sim_time_s(),
+            deadline_misses: self.shared.status().deadline_misses,
+            state: if ctx.safe_state {
+                BenchState::SafeState
+            } else {
+                BenchState::Running
+            },
+        };
+        let port = &self.port;
+        let mut refused = 0;
+        self.core.transmit(k, &step.driver, &state, &mut |f| {
+            if !port.try_send(f) {
+                refused += 1;
+            }
+        });
+        self.tx_refused += refused;
+        let tcu = step.commands.tcu_outputs();
+        let record = TickRecord {
+            tick: k,
+            outputs: *self.core.outputs(),
+            tcu,
+            inputs: step.inputs,
+        };
+        self.push(Record::Tick(record));
+        self.shared.set_tcu_silent(self.health.is_silent());
+        self.live.gear.store(tcu.current_gear, Ordering::Relaxed);
+        if k + 1 >= self.ticks {
+            TickOutcome::Finish
+        } else {
+            TickOutcome::Continue
+        }
+    }
+
+    fn enter_safe_state(&mut self) {
+        // Takes effect in the tick that follows (`ctx.safe_state`), where it is journaled.
+    }
+
+    fn queue_overflows(&self) -> u64 {
+        self.records_dropped + self.tx_refused
+    }
+}
+
+/// What the writer thread gathered.
+pub struct WriterOutput {
+    pub recording: Recording,
+    pub ticks: u64,
+    pub frames: u64,
+    pub safe_state_tick: Option<u64>,
+    pub phases: Vec<crate::summary::PhaseRecord>,
+    pub shifts: Vec<crate::summary::ShiftRecord>,
+    pub meshes: BTreeMap<String, dct_model::rattle::MeshSummary>,
+    pub last_outputs: Option<DriveLineOutputs>,
+    pub last_tcu: TcuOutputs,
+    /// The first error writing the journal (the run went on).
+    pub journal_error: Option<String>,
+    journal: Option<JournalWriter<BufWriter<File>>>,
+}
+
+impl WriterOutput {
+    /// Writes the journal's end line.
+    pub fn finish_journal(&mut self, dropped: u64) -> Option<String> {
+        if let Some(j) = self.journal.take() {
+            if let Err(e) = j.finish(self.ticks, dropped) {
+                self.journal_error.get_or_insert(e.to_string());
+            }
+        }
+        self.journal_error.clone()
+    }
+}
+
+/// The writer thread's state.
+struct Writer {
+    journal: Option<JournalWriter<BufWriter<File>>>,
+    journal_error: Option<String>,
+    rec: Recording,
+    every: u64,
+    tracker: PhaseTracker,
+    whole: [MeshStats; MESH_COUNT],
+    dt_s: f64,
+    ticks: u64,
+    frames: u64,
+    safe_state_tick: Option<u64>,
+    last_outputs: Option<DriveLineOutputs>,
+    last_tcu: TcuOutputs,
+}
+
+fn push_recording(rec: &mut Recording, o: &DriveLineOutputs, tcu: &TcuOutputs) {
+    rec.t_s.push(o.time_s);
+    rec.speed_rad_s.push(o.speed_rad_s);
+    rec.mesh_x_m.push(o.mesh.map(|m| m.x_m));
+    rec.mesh_force_n.push(o.mesh.map(|m| m.force_n));
+    rec.clutch_torque_nm.push(o.clutch.map(|c| c.torque_nm));
+    rec.clutch_slip_rad_s.push(o.clutch.map(|c| c.slip_rad_s));
+    rec.clutch_force_n.push(o.clutch.map(|c| c.clamp_force_n));
+    rec.fork_mm.push(o.synchro.map(|s| s.fork_position_mm));
+    rec.engaged_gear.push(o.synchro.map(|s| s.engaged_gear));
+    rec.engine_torque_nm.push(o.engine_torque_nm);
+    rec.output_torque_nm.push(o.output_torque_nm);
+    rec.phase.push(tcu.phase);
+    rec.gear.push(tcu.current_gear);
+}
+
+impl Writer {
+    fn journal_io(&mut self, r: std::io::Result<()>) {
+        if let Err(e) = r {
+            self.journal_error.get_or_insert(e.to_string());
+        }
+    }
+
+    fn handle(&mut self, r: Record) {
+        match r {
+            Record::Frame { tick, frame } => {
+                self.frames += 1;
+                if let Some(j) = self.journal.as_mut() {
+                    let res = j.frame(tick, &frame);
+                    self.journal_io(res);
+                }
+            }
+            Record::SafeState { tick } => {
+                self.safe_state_tick = Some(tick);
+                if let Some(j) = self.journal.as_mut() {
+                    let res = j.safe_state(tick);
+                    self.journal_io(res);
+                }
+            }
+            Record::Tick(t) => {
+                if let Some(j) = self.journal.as_mut() {
+                    // A dropped record leaves a hole: the journal says so in its end line.
+                    if j.next_tick() == t.tick {
+                        if let Err(e) = j.digest(t.tick, digest_outputs(&t.outputs)) {
+                            self.journal_error.get_or_insert(e.to_string());
+                        }
+                    } else if self.journal_error.is_none() {
+                        self.journal_error = Some(format!(
+                            "tick records missing from tick {} (queue full); digests stop there",
+                            j.next_tick()
+                        ));
+                    }
+                }
+                let time = t.tick as f64 * self.dt_s;
+                self.tracker
+                    .tick(time, self.dt_s, &t.tcu, &t.outputs);
+                for (i, s) in self.whole.iter_mut().enumerate() {
+                    s.add(&t.outputs.mesh[i]);
+                }
+                if t.tick % self.every == 0 {
+                    push_recording(&mut self.rec, &t.outputs, &t.tcu);
+                }
+                self.ticks = t.tick + 1;
+                self.last_outputs = Some(t.outputs);
+                self.last_tcu = t.tcu;
+            }
+        }
+    }
+
+    fn run(mut self, queue: Receiver<Record>) -> WriterOutput {
+        for r in queue.iter() {
+            self.handle(r);
+        }
+        let end = self.ticks as f64 * self.dt_s;
+        let (phases, shifts) = self.tracker.finish(end);
+        let meshes = self
+            .whole
+            .iter()
+            .enumerate()
+            .map(|(i, s)| (MESH_NAMES[i].to_string(), s.summary(end)))
+            .collect();
+        WriterOutput {
+            recording: self.rec,
+            ticks: self.ticks,
+            frames: self.frames,
+            safe_state_tick: self.safe_state_tick,
+            phases,
+            shifts,
+            meshes,
+            last_outputs: self.last_outputs,
+            last_tcu: self.last_tcu,
+            journal_error: self.journal_error,
+            journal: self.journal,
+        }
+    }
+}
+
+/// Starts the writer thread.
+fn start_writer(
+    dir: &Path,
+    scenario: &Scenario,
+    initial: &DriveLineOutputs,
+    series_every: usize,
+    queue: Receiver<Record>,
+) -> anyhow::Result<JoinHandle<WriterOutput>> {
+    let path = dir.join(JOURNAL_FILE);
+    let file = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+    let journal = JournalWriter::new(BufWriter::with_capacity(1 << 20, file))
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let thresholds: RattleThresholds = scenario.rattle;
+    let writer = Writer {
+        journal: Some(journal),
+        journal_error: None,
+        rec: Recording::default(),
+        every: series_every.max(1) as u64,
+        tracker: PhaseTracker::new(
+            thresholds,
+            [initial.speed_rad_s[CL1], initial.speed_rad_s[CL2]],
+            scenario.tick_s(),
+        ),
+        whole: [MeshStats::default(); MESH_COUNT],
+        dt_s: scenario.tick_s(),
+        ticks: 0,
+        frames: 0,
+        safe_state_tick: None,
+        last_outputs: None,
+        last_tcu: TcuOutputs::default(),
+    };
+    std::thread::Builder::new()
+        .name("dct-writer".into())
+        .spawn(move || writer.run(queue))
+        .context("cannot start the writer thread")
+}
+
+/// A TCU node beside the bench (the built-in TCU, or a test's): runs on its own node of the
+/// virtual bus until `stop`, with the bench's time scale, and reports for the summary.
+pub type TcuNode =
+    Box<dyn FnOnce(Arc<dyn Bus>, f64, Arc<AtomicBool>) -> anyhow::Result<serde_json::Value> + Send>;
+
+/// Where the TCU is.
+pub enum TcuPlacement {
+    /// A node on the in-process virtual bus, in its own thread.
+    Virtual(TcuNode),
+    /// On a CAN interface (SocketCAN): the bench only opens it.
+    Interface(String),
+}
+
+/// How a real-time run is made.
+pub struct RealtimeOptions {
+    pub out: PathBuf,
+    /// Simulated seconds; `None`: the scenario's duration.
+    pub duration_s: Option<f64>,
+    /// Wall period = period × this, for bench and TCU.
+    pub time_scale: Option<f64>,
+    /// Every N-th tick goes to series.csv.
+    pub series_every: usize,
+    /// Cycle of the built-in TCU, ms (recorded in config.json).
+    pub tcu_cycle_ms: f64,
+    /// The live status line on stderr.
+    pub live_status: bool,
+    /// See [`unprivileged`].
+    pub unprivileged: bool,
+    /// Speeds, relative-motion and rattle-map plots.
+    pub plots: bool,
+}
+
+impl Default for RealtimeOptions {
+    fn default() -> Self {
+        RealtimeOptions {
+            out: PathBuf::from("runs/run"),
+            duration_s: None,
+            time_scale: None,
+            series_every: 10,
+            tcu_cycle_ms: 1.0,
+            live_status: true,
+            unprivileged: false,
+            plots: true,
+        }
+    }
+}
+
+/// The `bus` section of summary.json.
+#[derive(Serialize)]
+pub struct BusSection {
+    pub link: LinkReport,
+    /// The bench side's receive supervision and transmit counts.
+    pub bench: serde_json::Value,
+    /// The built-in TCU's own report, when it ran here.
+    pub tcu: Option<serde_json::Value>,
+    /// Frames the sim thread could not queue for sending.
+    pub tx_refused: u64,
+}
+
+/// The `watchdog` section of summary.json.
+#[derive(Serialize)]
+pub struct WatchdogSection {
+    pub stop_reason: StopReason,
+    pub deadline_misses: u64,
+    pub max_consecutive_misses: u64,
+    pub safe_state_tick: Option<u64>,
+    pub tcu_silent_at_end: bool,
+    pub policy_actions: PolicyActions,
+}
+
+/// The `journal` section of summary.json.
+#[derive(Serialize)]
+pub struct JournalSection {
+    pub file: String,
+    pub ticks: u64,
+    pub frames: u64,
+    /// Records lost on the full queue to the writer: the journal cannot be replayed.
+    pub records_dropped: u64,
+    pub error: Option<String>,
+}
+
+/// summary.json of a real-time run: `sim`'s fields plus bus, watchdog and journal.
+#[derive(Serialize)]
+pub struct RealtimeSummary {
+    #[serde(flatten)]
+    pub run: RunSummary,
+    pub time_scale: f64,
+    pub bus: BusSection,
+    pub watchdog: WatchdogSection,
+    pub journal: JournalSection,
+}
+
+/// What a run hands back (everything is also in the run directory).
+pub struct RealtimeRun {
+    pub dir: PathBuf,
+    pub timing: TimingReport,
+    pub summary: RealtimeSummary,
+}
+
+fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String {
+    format!(
+        "sim {:8.3} s  gear {}  misses {:>6} (max run {})  lag max {:8.1} us{}",
+        s.ticks as f64 * dt_s,
+        live.gear.load(Ordering::Relaxed),
+        s.deadline_misses,
+        s.max_miss_run,
+        s.max_lag_us,
+        if live.safe_state.load(Ordering::Relaxed) || s.safe_state {
+            "  SAFE STATE"
+        } else {
+            ""
+        },
+    )
+}
+
+/// The resolved executive settings of a run.
+pub fn rt_config_for(scenario: &Scenario, base: RtConfig, opts: &RealtimeOptions) -> RtConfig {
+    let mut rt = base;
+    rt.rate_hz = scenario.rate_hz as u32;
+    if let Some(x) = opts.time_scale {
+        rt.time_scale = x;
+    }
+    if opts.unprivileged {
+        unprivileged(&mut rt);
+    }
+    rt.unpaced = false;
+    rt
+}
+
+/// Runs `scenario` in real time with the bench side `make_bench` builds, the TCU at `tcu`,
+/// `rt` as the executive's settings, and writes the run directory `opts.out`. Stops at the
+/// end of the scenario, on `shared.request_stop()` (Ctrl-C) or a watchdog abort, and writes
+/// every report in all three cases.
+pub fn run<B, F>(
+    scenario: &Scenario,
+    rt: &RtConfig,
+    opts: &RealtimeOptions,
+    tcu: TcuPlacement,
+    make_bench: F,
+    shared: Arc<RtShared>,
+) -> anyhow::Result<RealtimeRun>
+where
+    B: BenchSide,
+    F: Fn(&Scenario) -> Result<B, String>,
+{
+    rt.validate().map_err(anyhow::Error::msg)?;
+    let dir = opts.out.clone();
+    std::fs::create_dir_all(&dir)
+        .with_context(|| format!("cannot create run directory {}", dir.display()))?;
+    let duration_s = opts.duration_s.unwrap_or(scenario.duration_s);
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        anyhow::bail!("--duration-s must be a positive number of seconds, got {duration_s}");
+    }
+    let ticks = (duration_s * scenario.rate_hz).round().max(1.0) as u64;
+    let (iface, builtin) = match &tcu {
+        TcuPlacement::Virtual(_) => (None, true),
+        TcuPlacement::Interface(i) => (Some(i.clone()), false),
+    };
+    let setup = RunSetup {
+        ticks,
+        iface,
+        builtin_tcu: builtin,
+        tcu_cycle_ms: opts.tcu_cycle_ms,
+        series_every: opts.series_every.max(1),
+        bench_version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    // The run uses the config as replay will read it back: the same bits on both sides.
+    let json = RecordedConfig::to_json(scenario, rt, &setup).map_err(anyhow::Error::msg)?;
+    let recorded = RecordedConfig::from_json(&json)
+        .map_err(|e| anyhow::anyhow!("the run config does not read back: {e}"))?;
+    std::fs::write(dir.join(CONFIG_FILE), &json)
+        .with_context(|| format!("cannot write {}", dir.join(CONFIG_FILE).display()))?;
+    let scenario = &recorded.scenario;
+
+    let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;
+    let core = PlantCore::new(scenario, bench).map_err(anyhow::Error::msg)?;
+    let initial = *core.outputs();
+    let start_energy: EnergyLedger = initial.energy;
+
+    // The bus: the TCU's node and the bench's link threads (with the candump log).
+    let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
+    let clock: Arc<dyn BusClock> = Arc::new(SystemClock::new());
+    let tcu_stop = Arc::new(AtomicBool::new(false));
+    let (bench_bus, tcu_thread): (Arc<dyn Bus>, Option<JoinHandle<_>>) = match tcu {
+        TcuPlacement::Virtual(node) => {
+            let vbus = dct_can::VirtualBus::with_clock("vbus0", clock.clone());
+            let tcu_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
+            let bench_bus: Arc<dyn Bus> =
+                Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
+            let stop = tcu_stop.clone();
+            let scale = rt.time_scale;
+            let t = std::thread::Builder::new()
+                .name("dct-tcu".into())
+                .spawn(move || node(tcu_bus, scale, stop))
+                .context("cannot start the TCU thread")?;
+            (bench_bus, Some(t))
+        }
+        TcuPlacement::Interface(iface) => {
+            let bus = dct_can::SocketCanBus::open(&iface)
+                .with_context(|| format!("cannot open CAN interface {iface}"))?;
+            (Arc::new(bus), None)
+        }
+    };
+    let log_path = dir.join(CANDUMP_FILE);
+    let log = File::create(&log_path)
+        .with_context(|| format!("cannot create {}", log_path.display()))?;
+    let (port, link_handle) = link::start(
+        bench_bus,
+        codec,
+        clock,
+        &LinkConfig::default(),
+        Some(Box::new(BufWriter::new(log))),
+    )
+    .context("cannot start the bench's CAN link threads")?;
+
+    let (rec_tx, rec_rx) = crossbeam_channel::bounded(RECORD_QUEUE);
+    let writer = start_writer(&dir, scenario, &initial, setup.series_every, rec_rx)?;
+    let live = Arc::new(LiveBench::default());
+    let task = SimTask::new(core, port, rec_tx, ticks, shared.clone(), live.clone());
+
+    let dt_s = scenario.tick_s();
+    let tty = std::io::stderr().is_terminal();
+    let mut last_print = std::time::Instant::now();
+    let show = opts.live_status;
+    let outcome = dct_rt::run_with_status(
+        task,
+        MonotonicClock::new(),
+        rt,
+        shared.clone(),
+        Duration::from_millis(250),
+        |s: &LiveStatus| {
+            if !show {
+                return;
+            }
+            let finished = shared.loop_state() == dct_rt::LoopState::Finished;
+            if tty {
+                eprint!("\r{:<96}", status_line(s, dt_s, &live));
+                if finished {
+                    eprintln!();
+                }
+            } else if finished || last_print.elapsed() >= Duration::from_secs(5) {
+                last_print = std::time::Instant::now();
+                eprintln!("{}", status_line(s, dt_s, &live));
+            }
+        },
+    );
+    // Whatever happened, stop the TCU and the link so their threads end.
+    tcu_stop.store(true, Ordering::Release);
+    let outcome = match outcome {
+        Ok(o) => o,
+        Err(e) => {
+            let _ = link_handle.stop();
+            if let Some(t) = tcu_thread {
+                let _ = t.join();
+            }
+            return Err(anyhow::Error::msg(e).context("the real-time loop could not run"));
+        }
+    };
+    let timing = outcome.report;
+    let (core, records_dropped, tx_refused) = outcome.task.finish();
+    let mut out = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
+    let journal_error = out.finish_journal(records_dropped);
+    let tcu_report = match tcu_thread {
+        Some(t) => match t.join() {
+            Ok(Ok(v)) => Some(v),
+            Ok(Err(e)) => Some(serde_json::Value::String(format!("TCU node failed: {e:#}"))),
+            Err(_) => Some(serde_json::Value::String("TCU thread panicked".into())),
+        },
+        None => None,
+    };
+    let link_report = link_handle.stop();
+
+    let end_s = out.ticks as f64 * dt_s;
+    let final_out = out.last_outputs.unwrap_or(initial);
+    let run_summary = RunSummary {
+        scenario: scenario.name.clone(),
+        duration_s: end_s,
+        wall_s: timing.wall_duration_s,
+        rate_hz: scenario.rate_hz,
+        meshes: std::mem::take(&mut out.meshes),
+        phases: std::mem::take(&mut out.phases),
+        shifts: std::mem::take(&mut out.shifts),
+        final_gear: out.last_tcu.current_gear,
+        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
+        energy: EnergySummary::between(&start_energy, &final_out.energy),
+        stats_window_s: None,
+    };
+    let summary = RealtimeSummary {
+        run: run_summary,
+        time_scale: rt.time_scale,
+        bus: BusSection {
+            link: link_report,
+            bench: core.bench().bus_report(),
+            tcu: tcu_report,
+            tx_refused,
+        },
+        watchdog: WatchdogSection {
+            stop_reason: timing.stop_reason,
+            deadline_misses: timing.deadline_misses,
+            max_consecutive_misses: timing.max_consecutive_misses,
+            safe_state_tick: out.safe_state_tick,
+            tcu_silent_at_end: core.bench().health().is_silent(),
+            policy_actions: timing.policy_actions.clone(),
+        },
+        journal: JournalSection {
+            file: JOURNAL_FILE.into(),
+            ticks: out.ticks,
+            frames: out.frames,
+            records_dropped,
+            error: journal_error,
+        },
+    };
+    crate::rundir::write_json(&dir.join("summary.json"), &summary).context("summary.json")?;
+    timing
+        .write_to_run_dir(&dir)
+        .map_err(anyhow::Error::msg)
+        .context("timing.json / timing.txt")?;
+    if let Err(e) = dct_report::timing_plot::timing_png(&dir.join(dct_rt::TIMING_PNG), &timing) {
+        tracing::warn!("timing.png not written: {e}");
+    }
+    crate::rundir::write_series_csv(&dir.join("series.csv"), &out.recording, 1)
+        .context("series.csv")?;
+    if opts.plots {
+        if let Err(e) = plots(&dir, scenario, &summary.run, &out.recording) {
+            tracing::warn!("plots not written: {e:#}");
+        }
+    }
+    Ok(RealtimeRun {
+        dir,
+        timing,
+        summary,
+    })
+}
+
+/// The cheap plots of a lockstep run, from the (decimated) series: speeds, relative motion,
+/// rattle map. The scalograms need the full-rate series and are left to `sim`.
+fn plots(dir: &Path, scenario: &Scenario, s: &RunSummary, r: &Recording) -> anyhow::Result<()> {
+    use dct_model::driveline::F;
+    use dct_model::rattle::MeshCondition;
+    use dct_report::plots::{self, MeshState, TimeWindow};
+    let dct_scenario::PlantSpec::DriveLine { params, .. } = &scenario.plant else {
+        anyhow::bail!("not a driveline scenario");
+    };
+    let rpm = 30.0 / std::f64::consts::PI;
+    let col = |i: usize| -> Vec<f64> { r.speed_rad_s.iter().map(|v| v[i] * rpm).collect() };
+    let labels: Vec<String> = s
+        .shifts
+        .iter()
+        .map(|sh| format!("{}-{}", sh.from, sh.to))
+        .collect();
+    let windows: Vec<TimeWindow> = s
+        .shifts
+        .iter()
+        .zip(&labels)
+        .filter(|(sh, _)| sh.t_end_s > sh.t_start_s)
+        .map(|(sh, l)| (sh.t_start_s, sh.t_end_s, l.as_str()))
+        .collect();
+    let (f, c1, c2) = (col(F), col(CL1), col(CL2));
+    plots::speeds_png(
+        &dir.join("speeds.png"),
+        &format!("{}: flywheel and clutch speeds (real time)", s.scenario),
+        &r.t_s,
+        &[
+            ("flywheel", &f),
+            ("clutch 1 (odd shaft)", &c1),
+            ("clutch 2 (even shaft)", &c2),
+        ],
+        "speed [rpm]",
+        &windows,
+    )?;
+    let xs: Vec<Vec<f64>> = (0..6)
+        .map(|m| r.mesh_x_m.iter().map(|x| x[m]).collect())
+        .collect();
+    let pairs: Vec<(&str, &[f64])> = (0..6).map(|m| (MESH_NAMES[m], xs[m].as_slice())).collect();
+    plots::relative_motion_png(
+        &dir.join("relative_motion.png"),
+        &format!("{}: relative motion of the six pairs, +/-b band", s.scenario),
+        &r.t_s,
+        &pairs,
+        params.mesh.half_backlash_m,
+        &windows,
+    )?;
+    let phase_windows: Vec<TimeWindow> = s
+        .phases
+        .iter()
+        .filter(|p| p.t1_s > p.t0_s)
+        .map(|p| (p.t0_s, p.t1_s, p.name.as_str()))
+        .collect();
+    if !phase_windows.is_empty() {
+        let states: Vec<Vec<MeshState>> = MESH_NAMES
+            .iter()
+            .map(|m| {
+                s.phases
+                    .iter()
+                    .filter(|p| p.t1_s > p.t0_s)
+                    .map(|p| match p.condition(m) {
+                        Some(MeshCondition::Loaded) => MeshState::Loaded,
+                        Some(MeshCondition::Rattling) => MeshState::Rattling,
+                        _ => MeshState::Quiet,
+                    })
+                    .collect()
+            })
+            .collect();
+        plots::rattle_map_png(
+            &dir.join("rattle_map.png"),
+            &format!("{}: rattle map", s.scenario),
+            &MESH_NAMES,
+            &phase_windows,
+            &states,
+        )?;
+    }
+    Ok(())
+}
+
+/// The built-in TCU: the reference TCU behind its frames ([`dct_tcu::can_tcu::CanTcu`]) with
+/// the scenario's calibration, stepping every `cycle_ms` of TCU time on its own thread.
+pub fn builtin_tcu(scenario: &Scenario, cycle_ms: f64) -> anyhow::Result<TcuNode> {
+    use dct_tcu::can_tcu::node::{run_node, NodeOptions};
+    use dct_tcu::can_tcu::{CanTcu, CanTcuConfig};
+    let dct_scenario::PlantSpec::DriveLine { tcu, .. } = &scenario.plant else {
+        anyhow::bail!("{}: not a driveline scenario", scenario.name);
+    };
+    if !(cycle_ms.is_finite() && cycle_ms > 0.0) {
+        anyhow::bail!("--tcu-cycle-ms must be positive, got {cycle_ms}");
+    }
+    let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
+    let cfg = CanTcuConfig {
+        cycle_us: (cycle_ms * 1000.0).round() as u64,
+        ..CanTcuConfig::default()
+    };
+    let can_tcu = CanTcu::new(codec, (**tcu).clone(), cfg).context("the built-in TCU")?;
+    Ok(Box::new(move |bus, time_scale, stop| {
+        let opts = NodeOptions {
+            time_scale,
+            duration_s: None,
+            link: LinkConfig::default(),
+        };
+        let report = run_node(bus, can_tcu, &opts, None, &stop)?;
+        Ok(serde_json::to_value(report)?)
+    }))
+}

@@ -100,6 +100,9 @@ pub struct EnergyLedger {
     pub dissipated_j: f64,
     pub kinetic_j: f64,
     pub elastic_j: f64,
+    /// Work of the conservative elements (shaft springs, tooth contact springs, dog springs) on
+    /// the bodies; `conservative_work_j + Δelastic_j` is the integrator's energy error.
+    pub conservative_work_j: f64,
 }
 
 /// What the plant gives out each tick.
@@ -461,14 +464,18 @@ impl DriveLine {
         };
         tau[F] += engine_nm;
         let mut shaft_damper_nm = [0.0; 6];
+        let mut shaft_spring_nm = [0.0; 6];
         for (i, s) in self.shafts.iter().enumerate() {
             let damper = s.c_n_m_s_rad * (self.omega[s.a] - self.omega[s.b]);
             let t = s.k_n_m_rad * (self.theta[s.a] - self.theta[s.b]) + damper;
             tau[s.a] -= t;
             tau[s.b] += t;
             shaft_damper_nm[i] = damper;
+            shaft_spring_nm[i] = t - damper;
         }
         let mut mesh_dissipative_n = [0.0; MESH_COUNT];
+        let mut mesh_elastic_n = [0.0; MESH_COUNT];
+        let mut mesh_stiffness_n = [0.0; MESH_COUNT];
         for (i, m) in self.meshes.iter().enumerate() {
             let (p, w) = self.mesh_bodies[i];
             if self.mesh_flank[i] == Flank::Free {
@@ -487,6 +494,10 @@ impl DriveLine {
             } else {
                 c.force_n - k * penetration
             };
+            if c.flank != Flank::Free {
+                mesh_elastic_n[i] = k * penetration;
+                mesh_stiffness_n[i] = c.stiffness_force_n;
+            }
             tick_meshes[i].force_n = c.force_n;
             tick_meshes[i].max_contact_force_n =
                 tick_meshes[i].max_contact_force_n.max(c.force_n.abs());
@@ -504,6 +515,7 @@ impl DriveLine {
             drag_nm[g - 1] = t;
         }
         let mut dog_damper_nm = [0.0; 2];
+        let mut dog_spring_nm = [0.0; 2];
         for shaft in 0..2 {
             let g = usize::from(self.synchro[shaft].engaged_gear());
             if g == 0 {
@@ -518,6 +530,7 @@ impl DriveLine {
             tau[wheel(g)] -= t;
             tau[out] += t;
             dog_damper_nm[shaft] = damper;
+            dog_spring_nm[shaft] = t - damper;
         }
         let road_nm = if self.excitation.road_load {
             self.road.torque_nm(self.omega[D], inputs.brake)
@@ -633,6 +646,24 @@ impl DriveLine {
                 0.0
             };
         }
+        let mut conservative = 0.0;
+        for (i, s) in self.shafts.iter().enumerate() {
+            conservative -= shaft_spring_nm[i] * (mid(s.a) - mid(s.b)) * h;
+        }
+        for (i, m) in self.meshes.iter().enumerate() {
+            let (p, w) = self.mesh_bodies[i];
+            let xd_mid = m.pinion_radius_m * mid(p) - m.wheel_radius_m * mid(w);
+            conservative +=
+                (mesh_stiffness_n[i] * m.pinion_radius_m * mid(p) - mesh_elastic_n[i] * xd_mid) * h;
+        }
+        for shaft in 0..2 {
+            let g = usize::from(self.synchro[shaft].engaged_gear());
+            if g != 0 {
+                conservative -=
+                    dog_spring_nm[shaft] * (mid(wheel(g)) - mid(SHAFT_OUTPUT[shaft])) * h;
+            }
+        }
+        self.ledger.conservative_work_j += conservative;
         self.ledger.dissipated_j += dissipated;
         self.ledger.work_in_j += (engine_nm * mid(F) - road_nm * mid(D)) * h;
 

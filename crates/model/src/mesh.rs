@@ -84,7 +84,13 @@ impl Mesh {
             k
         };
         let step = base_pitch_m / n as f64;
-        let stiffness_table_n_m: Vec<f64> = (0..=n).map(|i| stiffness(i as f64 * step)).collect();
+        let mut stiffness_table_n_m: Vec<f64> =
+            (0..=n).map(|i| stiffness(i as f64 * step)).collect();
+        // A new pair enters at the start of each base pitch: K jumps there. Closing the table on
+        // its first value smears that jump over the last cell, as interpolation smears the exit
+        // jump mid-pitch, so that the slope force `−½ K' δ²` accounts for both and the mesh
+        // stays conservative.
+        stiffness_table_n_m[n] = stiffness_table_n_m[0];
         let stiffness_slope_n_m2: Vec<f64> = (0..n)
             .map(|i| (stiffness_table_n_m[i + 1] - stiffness_table_n_m[i]) / step)
             .collect();

@@ -274,12 +274,9 @@ mod tests {
             impacts_drive: 1,
             ..MeshTick::default()
         };
+        let idle = MeshTick::default();
         for k in 0..100 {
-            st.add(if k < 30 && k % 10 == 0 {
-                &hit
-            } else {
-                &MeshTick::default()
-            });
+            st.add(if k < 30 && k % 10 == 0 { &hit } else { &idle });
         }
         assert!((st.summary(0.01).rattle_persistence - 0.3).abs() < 1e-12);
     }
@@ -290,8 +287,12 @@ mod tests {
             rattle_impacts_per_s: 10.0,
             loaded_contact_fraction: 0.9,
             rattle_min_impact_speed_m_s: 1e-3,
+            loaded_min_force_n: 20.0,
+            rattle_window_s: 0.02,
+            rattle_persistence: 0.5,
         };
         let mut s = MeshSummary {
+            rattle_persistence: 0.8,
             impacts_per_s: 50.0,
             mean_impact_speed_m_s: 0.01,
             contact_fraction: 0.2,
@@ -309,6 +310,14 @@ mod tests {
             MeshCondition::Rattling,
             "held by drag only: not loaded"
         );
+        s.drive_contact_fraction = 0.1;
+        s.rattle_persistence = 0.2;
+        assert_eq!(
+            s.classify(&th),
+            MeshCondition::Quiet,
+            "one burst of impacts is not rattle"
+        );
+        s.rattle_persistence = 0.8;
         s.impacts_per_s = 0.0;
         s.drive_contact_fraction = 0.0;
         assert_eq!(s.classify(&th), MeshCondition::Quiet);

@@ -55,6 +55,9 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub driver: DriverProfile,
     pub rattle: RattleThresholds,
+    /// The real-time executive for `dct-bench run` (rate from `rate_hz`; watchdog policies).
+    #[serde(default)]
+    pub rt: Option<dct_rt::RtConfig>,
 }
 
 /// The plant a scenario runs.
@@ -83,6 +86,8 @@ pub struct Scenario {
     pub plant: PlantSpec,
     pub driver: DriverProfile,
     pub rattle: RattleThresholds,
+    /// `[rt]`: the executive's settings for real-time runs; `None`: the bench's defaults.
+    pub rt: Option<dct_rt::RtConfig>,
 }
 
 impl Scenario {
@@ -122,6 +127,9 @@ impl Scenario {
             ));
         }
         f.driver.validate().map_err(|(k, m)| bad(&k, m))?;
+        if let Some(rt) = &f.rt {
+            rt.validate().map_err(|e| bad("rt", e.to_string()))?;
+        }
         let t = &f.rattle;
         if !(t.rattle_impacts_per_s > 0.0
             && (0.0..=1.0).contains(&t.loaded_contact_fraction)
@@ -217,6 +225,7 @@ impl Scenario {
             plant,
             driver: f.driver,
             rattle: f.rattle,
+            rt: f.rt,
         })
     }
 }
