@@ -593,7 +593,7 @@ impl DriveLine {
         for _ in 0..self.friction_iterations {
             for k in 0..n {
                 let (a, b) = bodies[k];
-                if !(bound[k] > 0.0) {
+                if bound[k].is_nan() || bound[k] <= 0.0 {
                     continue;
                 }
                 let slip = self.omega[a] - self.omega[b];

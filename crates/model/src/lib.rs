@@ -5,6 +5,10 @@
 //! Pure: `step(inputs, dt) -> outputs` over a state it owns. No threads, clocks, I/O or CAN,
 //! and no allocation once built.
 
+// The integrator walks parallel per-body arrays (inertia, angle, speed, torque) by index: that
+// reads closer to the equations than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod clutch;
 pub mod driveline;
 pub mod engine;

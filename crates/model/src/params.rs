@@ -426,13 +426,13 @@ impl EngineParams {
                 "crank radius over con-rod length must be below 1",
             ));
         }
-        if !(self.compression_ratio > 1.0) {
+        if self.compression_ratio.is_nan() || self.compression_ratio <= 1.0 {
             return Err(err(k("compression_ratio"), "must be above 1"));
         }
         non_negative(&k("reciprocating_mass_kg"), self.reciprocating_mass_kg)?;
         positive(&k("intake_pressure_pa"), self.intake_pressure_pa)?;
         non_negative(&k("crankcase_pressure_pa"), self.crankcase_pressure_pa)?;
-        if !(self.polytropic_exponent > 1.0) {
+        if self.polytropic_exponent.is_nan() || self.polytropic_exponent <= 1.0 {
             return Err(err(k("polytropic_exponent"), "must be above 1"));
         }
         finite(&k("wiebe_start_deg_btdc"), self.wiebe_start_deg_btdc)?;

@@ -7,17 +7,28 @@ use std::sync::atomic::{AtomicU64, Ordering};
 struct Counting;
 static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
 
+thread_local! {
+    // Only the test's own thread counts: the harness's threads may allocate meanwhile.
+    static WATCHED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if WATCHED.with(|w| w.get()) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
 // SAFETY: forwards to the system allocator unchanged; only counts calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -27,6 +38,7 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn step_allocates_nothing() {
+    WATCHED.with(|w| w.set(true));
     let p: DriveLineParams = toml::from_str(include_str!("../../../bench-configs/dct_paper.toml"))
         .expect("config parses");
     let init = InitialState {

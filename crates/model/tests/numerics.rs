@@ -158,3 +158,57 @@ fn rig_statistics_converge_as_the_substep_halves() {
         (base.impacts as f64 - finest.impacts as f64).abs() <= 0.05 * finest.impacts as f64 + 2.0
     );
 }
+
+#[test]
+fn energy_balance_closes_with_all_losses_on() {
+    // Engine at full load through a slipping clutch 1 into 1st, vehicle and road load, every
+    // damper, the squeeze film, drag: work in = kinetic + elastic change + dissipated.
+    let p = plant_params();
+    let init = InitialState {
+        engine_speed_rpm: 3000.0,
+        vehicle_speed_km_h: 30.0,
+        odd_gear: 1,
+        even_gear: 2,
+        clutch1_force_n: 3000.0,
+        ..Default::default()
+    };
+    let mut d = DriveLine::new(&p, &init);
+    let e0 = d.outputs().energy;
+    let inputs = DriveLineInputs {
+        pedal: 1.0,
+        clutch_force_cmd_n: [3000.0, 0.0],
+        synchro: [
+            SynchroCommand {
+                target_gear: 1,
+                fork_force_n: 500.0,
+            },
+            SynchroCommand {
+                target_gear: 2,
+                fork_force_n: 500.0,
+            },
+        ],
+        ..Default::default()
+    };
+    for _ in 0..10_000 {
+        d.step(&inputs, 1e-4);
+    }
+    let e = d.outputs().energy;
+    let work = e.work_in_j - e0.work_in_j;
+    let residual = work
+        - (e.kinetic_j - e0.kinetic_j)
+        - (e.elastic_j - e0.elastic_j)
+        - (e.dissipated_j - e0.dissipated_j);
+    eprintln!(
+        "work in {work:.1} J, dissipated {:.1} J, residual {residual:.3} J ({:.2e})",
+        e.dissipated_j - e0.dissipated_j,
+        residual / work
+    );
+    assert!(
+        work > 1e4 && e.dissipated_j - e0.dissipated_j > 1e3,
+        "a run with real work and real losses"
+    );
+    assert!(
+        residual.abs() < 1e-3 * work,
+        "energy balance residual {residual} J of {work} J"
+    );
+}
