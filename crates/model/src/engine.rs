@@ -284,6 +284,19 @@ mod tests {
             / n as f64
     }
 
+    /// Amplitude of the 2nd engine order (the 1st harmonic of the 180° period) at full load.
+    fn second_order_nm(e: &Engine, speed: f64) -> f64 {
+        let n = 3600;
+        let (mut c, mut s) = (0.0, 0.0);
+        for i in 0..n {
+            let th = i as f64 / n as f64 * PI;
+            let t = e.torque_nm(th, speed, 1.0);
+            c += t * (2.0 * th).cos();
+            s += t * (2.0 * th).sin();
+        }
+        2.0 * (c * c + s * s).sqrt() / n as f64
+    }
+
     #[test]
     fn full_load_mean_torque_is_the_rated_one() {
         let e = Engine::new(&params());
@@ -296,32 +309,11 @@ mod tests {
     fn inertia_torque_has_zero_mean_and_cancels_part_of_second_order_at_4000_rpm() {
         let e = Engine::new(&params());
         let w = 4000.0 * PI / 30.0;
-        let n = 3600;
-        let second_order = |speed: f64| {
-            // Amplitude of the 2nd engine order = 1st harmonic of the 180° period.
-            let (mut c, mut s) = (0.0, 0.0);
-            for i in 0..n {
-                let th = i as f64 / n as f64 * PI;
-                let t = e.torque_nm(th, speed, 1.0);
-                c += t * (2.0 * th).cos();
-                s += t * (2.0 * th).sin();
-            }
-            2.0 * (c * c + s * s).sqrt() / n as f64
-        };
         let mut no_inertia = params();
         no_inertia.reciprocating_mass_kg = 0.0;
         let e0 = Engine::new(&no_inertia);
-        let gas_only = {
-            let (mut c, mut s) = (0.0, 0.0);
-            for i in 0..n {
-                let th = i as f64 / n as f64 * PI;
-                let t = e0.torque_nm(th, w, 1.0);
-                c += t * (2.0 * th).cos();
-                s += t * (2.0 * th).sin();
-            }
-            2.0 * (c * c + s * s).sqrt() / n as f64
-        };
-        let with_inertia = second_order(w);
+        let gas_only = second_order_nm(&e0, w);
+        let with_inertia = second_order_nm(&e, w);
         assert!(
             with_inertia < gas_only,
             "gas {gas_only} vs with inertia {with_inertia}"
