@@ -106,14 +106,29 @@ pub struct PhaseTracker {
     stats: [MeshStats; MESH_COUNT],
     phases: Vec<PhaseRecord>,
     shifts: Vec<ShiftRecord>,
-    open_shift: Option<(u8, u8, f64)>,
+    open_shift: Option<OpenShift>,
     thresholds: RattleThresholds,
     /// Trend of each input shaft's speed: oscillation is the deviation from it.
     trend: [f64; 2],
+    /// Output torque through the same 20 ms filter: the torque interruption's reference.
+    output_trend_nm: f64,
     trend_tau_s: f64,
+    window_ticks: u64,
+    equivalent_mass_kg: [f64; MESH_COUNT],
+}
+
+/// A shift under way: what its record will say.
+#[derive(Debug, Clone, Copy)]
+struct OpenShift {
+    from: u8,
+    to: u8,
+    t_start_s: f64,
     osc_sum: f64,
     osc_n: u64,
-    window_ticks: u64,
+    output_before_nm: f64,
+    output_min_nm: f64,
+    slip_energy_j: f64,
+    tie_up_nm: f64,
 }
 
 fn phase_name(phase: ShiftPhase, gear: u8, target: u8) -> String {
@@ -121,6 +136,18 @@ fn phase_name(phase: ShiftPhase, gear: u8, target: u8) -> String {
         ShiftPhase::Preselect => format!("preselect {target}"),
         ShiftPhase::Crossing | ShiftPhase::Inertia => format!("{} {gear}-{target}", phase.name()),
         _ => format!("{} {gear}", phase.name()),
+    }
+}
+
+/// Torque with which the two clutches fight each other: one drives the shaft while the other
+/// brakes it (N m, 0 when they do not).
+fn tie_up_nm(t1: f64, t2: f64) -> f64 {
+    if t1 < 0.0 && t2 > 0.0 {
+        (-t1).min(t2)
+    } else if t2 < 0.0 && t1 > 0.0 {
+        (-t2).min(t1)
+    } else {
+        0.0
     }
 }
 
@@ -136,10 +163,15 @@ impl PhaseTracker {
             open_shift: None,
             thresholds,
             trend: speeds,
+            output_trend_nm: 0.0,
             trend_tau_s: 0.02,
-            osc_sum: 0.0,
-            osc_n: 0,
+            equivalent_mass_kg: [0.0; MESH_COUNT],
         }
+    }
+
+    /// The pairs' equivalent masses (kg), for the rattle index (impact power) of each phase.
+    pub fn set_equivalent_masses(&mut self, masses_kg: [f64; MESH_COUNT]) {
+        self.equivalent_mass_kg = masses_kg;
     }
 
     /// Closes the last phase at `t_end_s` and gives the phases and shifts.
@@ -160,7 +192,12 @@ impl PhaseTracker {
             );
             for (i, s) in self.stats.iter().enumerate() {
                 let summary = s.summary(t1 - t0);
-                rec.add_mesh(MESH_NAMES[i], &summary, &self.thresholds);
+                rec.add_mesh(
+                    MESH_NAMES[i],
+                    &summary,
+                    &self.thresholds,
+                    self.equivalent_mass_kg[i],
+                );
             }
             self.phases.push(rec);
         }
@@ -189,36 +226,61 @@ impl PhaseTracker {
             let d = speeds[k] - self.trend[k];
             dev2 += d * d;
         }
+        self.output_trend_nm += a * (o.output_torque_nm - self.output_trend_nm);
         let shifting = matches!(
             tcu.phase,
             ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia
         );
         match (shifting, self.open_shift) {
             (true, None) => {
-                self.open_shift = Some((tcu.current_gear, tcu.target_gear, t));
-                self.osc_sum = 0.0;
-                self.osc_n = 0;
+                self.open_shift = Some(OpenShift {
+                    from: tcu.current_gear,
+                    to: tcu.target_gear,
+                    t_start_s: t,
+                    osc_sum: 0.0,
+                    osc_n: 0,
+                    output_before_nm: self.output_trend_nm,
+                    output_min_nm: self.output_trend_nm,
+                    slip_energy_j: 0.0,
+                    tie_up_nm: 0.0,
+                });
             }
-            (false, Some((from, to, t0))) => {
-                let rms = if self.osc_n > 0 {
-                    (self.osc_sum / self.osc_n as f64).sqrt()
+            (false, Some(sh)) => {
+                let rms = if sh.osc_n > 0 {
+                    (sh.osc_sum / sh.osc_n as f64).sqrt()
+                } else {
+                    0.0
+                };
+                let interruption = if sh.output_before_nm > 1.0 {
+                    (1.0 - sh.output_min_nm / sh.output_before_nm).max(0.0)
                 } else {
                     0.0
                 };
                 self.shifts.push(ShiftRecord {
-                    from,
-                    to,
-                    t_start_s: t0,
+                    from: sh.from,
+                    to: sh.to,
+                    t_start_s: sh.t_start_s,
                     t_end_s: t,
+                    duration_s: t - sh.t_start_s,
                     speed_oscillation_rms_rad_s: rms,
+                    output_torque_before_nm: sh.output_before_nm,
+                    output_torque_min_nm: sh.output_min_nm,
+                    torque_interruption: interruption,
+                    clutch_slip_energy_j: sh.slip_energy_j,
+                    tie_up_nm: sh.tie_up_nm,
                 });
                 self.open_shift = None;
             }
             _ => {}
         }
-        if self.open_shift.is_some() {
-            self.osc_sum += dev2 / 2.0;
-            self.osc_n += 1;
+        if let Some(sh) = self.open_shift.as_mut() {
+            sh.osc_sum += dev2 / 2.0;
+            sh.osc_n += 1;
+            sh.output_min_nm = sh.output_min_nm.min(self.output_trend_nm);
+            sh.slip_energy_j += o.clutch[0].slip_energy_j + o.clutch[1].slip_energy_j;
+            sh.tie_up_nm = sh
+                .tie_up_nm
+                .max(tie_up_nm(o.clutch[0].torque_nm, o.clutch[1].torque_nm));
         }
     }
 }
@@ -265,6 +327,7 @@ pub fn run_driveline(
         ],
         dt,
     );
+    tracker.set_equivalent_masses(std::array::from_fn(|i| plant.mesh(i).equivalent_mass_kg));
     let mut whole = [MeshStats::default(); MESH_COUNT];
     let driver: &DriverProfile = &scenario.driver;
     let start_energy = plant.outputs().energy;

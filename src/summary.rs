@@ -21,6 +21,8 @@ pub struct PhaseRecord {
     pub impacts_per_s: BTreeMap<String, f64>,
     /// Share of the phase's sub-windows in which each mesh impacted.
     pub rattle_persistence: BTreeMap<String, f64>,
+    /// Rattle index: impact power of the rattling meshes, Σ ½ m_eq v² per second (W).
+    pub rattle_index_w: f64,
 }
 
 impl PhaseRecord {
@@ -44,11 +46,23 @@ impl PhaseRecord {
             quiet: vec![],
             impacts_per_s: BTreeMap::new(),
             rattle_persistence: BTreeMap::new(),
+            rattle_index_w: 0.0,
         }
     }
 
-    pub fn add_mesh(&mut self, mesh: &str, s: &MeshSummary, t: &RattleThresholds) {
-        let list = match s.classify(t) {
+    /// Adds one mesh's statistics; `equivalent_mass_kg` weighs its impacts in the rattle index.
+    pub fn add_mesh(
+        &mut self,
+        mesh: &str,
+        s: &MeshSummary,
+        t: &RattleThresholds,
+        equivalent_mass_kg: f64,
+    ) {
+        let condition = s.classify(t);
+        if condition == MeshCondition::Rattling {
+            self.rattle_index_w += 0.5 * equivalent_mass_kg * s.impact_speed2_per_s;
+        }
+        let list = match condition {
             MeshCondition::Loaded => &mut self.loaded,
             MeshCondition::Rattling => &mut self.rattling,
             MeshCondition::Quiet => &mut self.quiet,
@@ -80,8 +94,18 @@ pub struct ShiftRecord {
     pub to: u8,
     pub t_start_s: f64,
     pub t_end_s: f64,
+    pub duration_s: f64,
     /// RMS deviation of the two input shafts' speeds from their 20 ms trend over the shift.
     pub speed_oscillation_rms_rad_s: f64,
+    /// Output (final-drive) torque, 20 ms filtered, when the shift began and its minimum (N m).
+    pub output_torque_before_nm: f64,
+    pub output_torque_min_nm: f64,
+    /// 1 − min / before: 0 no dip, 1 the drive torque fell to zero (a torque hole).
+    pub torque_interruption: f64,
+    /// Heat in both clutches during the shift (J).
+    pub clutch_slip_energy_j: f64,
+    /// Largest torque with which the clutches fought each other (N m).
+    pub tie_up_nm: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]

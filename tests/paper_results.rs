@@ -198,3 +198,43 @@ fn gear_2_rattle_sits_at_the_mesh_frequency() {
         );
     }
 }
+
+#[test]
+fn run_up_energy_balance_closes_within_a_tenth_of_a_percent() {
+    let e = as_json(&runup_a().summary).energy;
+    eprintln!("run-up (a): work in {:.0} J, kinetic {:.0} J, elastic {:.2} J, dissipated {:.0} J, balance error {:.2e}", e.work_in_j, e.kinetic_change_j, e.elastic_change_j, e.dissipated_j, e.balance_error);
+    assert!(e.work_in_j > 1e5 && e.dissipated_j > 1e4);
+    assert!(
+        e.balance_error.abs() < 1e-3,
+        "balance error {}",
+        e.balance_error
+    );
+}
+
+#[test]
+fn shifts_report_duration_torque_interruption_slip_energy_and_tie_up() {
+    let s = as_json(&runup_a().summary);
+    for sh in &s.shifts {
+        assert!((sh.duration_s - (sh.t_end_s - sh.t_start_s)).abs() < 1e-9);
+        assert!(
+            sh.clutch_slip_energy_j > 100.0,
+            "an upshift slips its oncoming clutch: {sh:?}"
+        );
+        assert!((0.0..=1.0).contains(&sh.torque_interruption), "{sh:?}");
+        assert!(sh.output_torque_min_nm <= sh.output_torque_before_nm);
+        assert!(sh.tie_up_nm >= 0.0);
+    }
+    let b = as_json(&run("runup_b").summary);
+    let energy = |s: &RunSummary| {
+        s.phases
+            .iter()
+            .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
+            .sum::<f64>()
+    };
+    eprintln!(
+        "rattle impact energy over the run-up: (a) {:.2} J, (b) {:.2} J",
+        energy(&s),
+        energy(&b)
+    );
+    assert!(energy(&s) > 0.0 && energy(&b) > 0.0);
+}

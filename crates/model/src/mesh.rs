@@ -32,6 +32,8 @@ pub struct Mesh {
     stiffness_slope_n_m2: Vec<f64>,
     pub mean_stiffness_n_m: f64,
     pub contact_damping_n_s_m: f64,
+    /// Equivalent (reduced) mass of the pair along the pitch line (kg).
+    pub equivalent_mass_kg: f64,
     /// `3 μ Z R^1.5` of eq. 29.
     squeeze_factor: f64,
     reduced_radius_m: f64,
@@ -121,6 +123,7 @@ impl Mesh {
             stiffness_slope_n_m2,
             mean_stiffness_n_m,
             contact_damping_n_s_m,
+            equivalent_mass_kg: m_eq,
             squeeze_factor,
             reduced_radius_m,
             film_semi_length_m: common.film_semi_length_m,

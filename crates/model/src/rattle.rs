@@ -16,6 +16,8 @@ pub struct MeshTick {
     pub impacts_drive: u32,
     pub impacts_back: u32,
     pub impact_speed_sum_m_s: f64,
+    /// Sum of squared impact speeds (m²/s²): with the pair's equivalent mass, impact energy.
+    pub impact_speed2_sum_m2_s2: f64,
     pub max_impact_speed_m_s: f64,
     pub drive_contact_substeps: u32,
     pub back_contact_substeps: u32,
@@ -47,6 +49,7 @@ impl MeshTick {
                 _ => self.impacts_back += 1,
             }
             self.impact_speed_sum_m_s += xdot.abs();
+            self.impact_speed2_sum_m2_s2 += xdot * xdot;
             self.max_impact_speed_m_s = self.max_impact_speed_m_s.max(xdot.abs());
         }
         match flank {
@@ -71,6 +74,7 @@ pub struct MeshStats {
     impacts_drive: u64,
     impacts_back: u64,
     impact_speed_sum: f64,
+    impact_speed2_sum: f64,
     max_impact_speed: f64,
     drive_substeps: u64,
     back_substeps: u64,
@@ -107,6 +111,8 @@ pub struct MeshSummary {
     pub mean_contact_force_n: f64,
     /// Share of sub-windows with at least one impact (0 when not measured).
     pub rattle_persistence: f64,
+    /// Σ impact speed² per second (m²/s³): times half the pair's equivalent mass, impact power.
+    pub impact_speed2_per_s: f64,
 }
 
 impl MeshStats {
@@ -136,6 +142,7 @@ impl MeshStats {
         self.impacts_drive += u64::from(t.impacts_drive);
         self.impacts_back += u64::from(t.impacts_back);
         self.impact_speed_sum += t.impact_speed_sum_m_s;
+        self.impact_speed2_sum += t.impact_speed2_sum_m2_s2;
         self.max_impact_speed = self.max_impact_speed.max(t.max_impact_speed_m_s);
         self.drive_substeps += u64::from(t.drive_contact_substeps);
         self.back_substeps += u64::from(t.back_contact_substeps);
@@ -169,6 +176,11 @@ impl MeshStats {
                 0.0
             },
             max_impact_speed_m_s: self.max_impact_speed,
+            impact_speed2_per_s: if duration_s > 0.0 {
+                self.impact_speed2_sum / duration_s
+            } else {
+                0.0
+            },
             contact_fraction: (self.drive_substeps + self.back_substeps) as f64 / subs,
             drive_contact_fraction: self.drive_substeps as f64 / subs,
             back_contact_fraction: self.back_substeps as f64 / subs,
