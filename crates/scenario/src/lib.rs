@@ -1,10 +1,14 @@
 //! dct-scenario: loading `bench-configs/` files (plant, rig, TCU calibration, scenarios) with
 //! errors that name the file, the key and the line; driver profiles over time.
 
+pub mod criteria;
 pub mod driver;
 pub mod load;
 pub mod scenario;
 
+pub use criteria::{
+    judge_all, CriterionKind, CriterionSpec, PhaseFacts, RunFacts, ShiftFacts, Verdict,
+};
 pub use driver::{DriverProfile, DriverSample};
 pub use load::{load_toml, ConfigError};
 pub use scenario::{PlantSpec, Scenario, TcuKind};

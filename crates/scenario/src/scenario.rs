@@ -58,6 +58,9 @@ pub struct ScenarioFile {
     /// The real-time executive for `dct-bench run` (rate from `rate_hz`; watchdog policies).
     #[serde(default)]
     pub rt: Option<dct_rt::RtConfig>,
+    /// Acceptance criteria: each gives a verdict (and a JUnit test case).
+    #[serde(default)]
+    pub criteria: Vec<crate::criteria::CriterionSpec>,
 }
 
 /// The plant a scenario runs.
@@ -88,6 +91,7 @@ pub struct Scenario {
     pub rattle: RattleThresholds,
     /// `[rt]`: the executive's settings for real-time runs; `None`: the bench's defaults.
     pub rt: Option<dct_rt::RtConfig>,
+    pub criteria: Vec<crate::criteria::CriterionSpec>,
 }
 
 impl Scenario {
@@ -127,6 +131,10 @@ impl Scenario {
             ));
         }
         f.driver.validate().map_err(|(k, m)| bad(&k, m))?;
+        for (i, c) in f.criteria.iter().enumerate() {
+            c.validate(&format!("criteria[{i}]"))
+                .map_err(|(k, m)| bad(&k, m))?;
+        }
         if let Some(rt) = &f.rt {
             rt.validate().map_err(|e| bad("rt", e.to_string()))?;
         }
@@ -226,6 +234,7 @@ impl Scenario {
             driver: f.driver,
             rattle: f.rattle,
             rt: f.rt,
+            criteria: f.criteria,
         })
     }
 }
