@@ -102,7 +102,7 @@ impl DriverProfile {
                 ));
             }
         }
-        if !(self.paddle_hold_s > 0.0) {
+        if self.paddle_hold_s.is_nan() || self.paddle_hold_s <= 0.0 {
             return Err(("driver.paddle_hold_s".into(), "must be positive".into()));
         }
         Ok(())
