@@ -221,9 +221,9 @@ impl PhaseTracker {
         let a = (dt / self.trend_tau_s).min(1.0);
         let speeds = [o.speed_rad_s[CL1], o.speed_rad_s[CL2]];
         let mut dev2 = 0.0;
-        for k in 0..2 {
-            self.trend[k] += a * (speeds[k] - self.trend[k]);
-            let d = speeds[k] - self.trend[k];
+        for (trend, speed) in self.trend.iter_mut().zip(speeds) {
+            *trend += a * (speed - *trend);
+            let d = speed - *trend;
             dev2 += d * d;
         }
         self.output_trend_nm += a * (o.output_torque_nm - self.output_trend_nm);
