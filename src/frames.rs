@@ -36,8 +36,8 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use dct_can::{
-    FaultConfig, FaultConfigError, PeerHealth, RxSupervisor, SupervisionConfig,
-    SupervisionSummary, Transmitter, TxCounts,
+    FaultConfig, FaultConfigError, PeerHealth, RxSupervisor, SupervisionConfig, SupervisionSummary,
+    Transmitter, TxCounts,
 };
 use dct_model::driveline::{CL1, CL2, D, F};
 use dct_model::synchro::SyncState as PlantSyncState;

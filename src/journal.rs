@@ -133,7 +133,7 @@ pub fn format_frame(out: &mut String, f: &Frame) {
 }
 
 fn hex_bytes(s: &str) -> Option<Vec<u8>> {
-    if s.len() % 2 != 0 {
+    if !s.len().is_multiple_of(2) {
         return None;
     }
     (0..s.len())

@@ -13,3 +13,5 @@ pub mod realtime;
 pub mod replay;
 pub mod rundir;
 pub mod summary;
+/// Acceptance criteria judged on a run: verdicts.json and junit.xml.
+pub mod verdicts;

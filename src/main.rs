@@ -233,27 +233,22 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
     });
     let mut opts = args.opts;
     opts.out = out;
-    let base = scenario.rt.clone().unwrap_or_else(realtime::bench_rt_defaults);
+    let base = scenario
+        .rt
+        .clone()
+        .unwrap_or_else(realtime::bench_rt_defaults);
     let rt = realtime::rt_config_for(&scenario, base, &opts);
     let tcu = match iface {
         Some(i) => realtime::TcuPlacement::Interface(i),
-        None => realtime::TcuPlacement::Virtual(realtime::builtin_tcu(
-            &scenario,
-            opts.tcu_cycle_ms,
-        )?),
+        None => {
+            realtime::TcuPlacement::Virtual(realtime::builtin_tcu(&scenario, opts.tcu_cycle_ms)?)
+        }
     };
     let shared = RtShared::new();
     shared
         .install_signal_handlers()
         .context("cannot install the Ctrl-C / SIGTERM handlers")?;
-    let r = realtime::run(
-        &scenario,
-        &rt,
-        &opts,
-        tcu,
-        replay::bench_frames_for,
-        shared,
-    )?;
+    let r = realtime::run(&scenario, &rt, &opts, tcu, replay::bench_frames_for, shared)?;
     let t = &r.timing;
     let s = &r.summary;
     println!(
@@ -275,7 +270,9 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
     );
     println!(
         "  SCHED_FIFO {}  mlockall {}  affinity {}  queue overflows {}",
-        t.grants.sched_fifo.granted, t.grants.mlockall.granted, t.grants.affinity.granted,
+        t.grants.sched_fifo.granted,
+        t.grants.mlockall.granted,
+        t.grants.affinity.granted,
         t.queue_overflows
     );
     println!(
@@ -337,6 +334,7 @@ fn init_tracing() {
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .try_init();
 }
 

@@ -7,9 +7,9 @@
 //! bounded queue to the writer (never waiting: a full queue is counted), and tells the
 //! watchdog whether the TCU has gone silent. Everything else happens elsewhere.
 
+use crate::frames::{BenchState, BenchStatus};
 use crate::journal::{digest_outputs, JournalWriter, JOURNAL_FILE};
 use crate::lockstep::{PhaseTracker, Recording};
-use crate::frames::{BenchState, BenchStatus};
 use crate::replay::{BenchSide, PlantCore, RecordedConfig, RunSetup, CONFIG_FILE};
 use crate::summary::{EnergySummary, RunSummary};
 use anyhow::Context;
@@ -19,8 +19,8 @@ use dct_model::driveline::{EnergyLedger, CL1, CL2, MESH_COUNT, MESH_NAMES};
 use dct_model::rattle::{MeshStats, RattleThresholds};
 use dct_model::{DriveLineInputs, DriveLineOutputs};
 use dct_rt::{
-    LiveStatus, MonotonicClock, Policy, PolicyActions, RtConfig, RtShared, StopReason,
-    TickContext, TickOutcome, TickTask, TimingReport,
+    LiveStatus, MonotonicClock, Policy, PolicyActions, RtConfig, RtShared, StopReason, TickContext,
+    TickOutcome, TickTask, TimingReport,
 };
 use dct_scenario::Scenario;
 use dct_signals::Frame;
@@ -39,6 +39,15 @@ use std::time::Duration;
 pub const CANDUMP_FILE: &str = "candump.log";
 /// Records the sim thread may be ahead of the writer (~0.8 s at 10 kHz).
 pub const RECORD_QUEUE: usize = 8192;
+/// After the loop has caught up from a lag of at least [`CATCH_UP_LAG_US`], simulated µs
+/// before a silent TCU is reported to the watchdog: while the bench catches up its simulated
+/// time runs ahead of the TCU's clock, so the TCU's messages time out without the TCU being
+/// at fault. 100 ms is past the longest TCU message timeout (`TCU_Status`, 3 x 20 ms), so
+/// every message has had time to arrive again.
+pub const SILENT_GRACE_AFTER_CATCH_UP_US: u64 = 100_000;
+/// A lag (simulated µs) from which a catch-up can make the TCU look silent: a quarter of the
+/// shortest TCU message timeout (`TCU_ClutchCmd`, 3 x 2 ms). Smaller misses cannot.
+pub const CATCH_UP_LAG_US: f64 = 1500.0;
 
 /// The executive's settings for a bench run when the scenario has no `[rt]` table: the
 /// executive's defaults, but a warning on deadline misses and the safe state when the TCU
@@ -59,14 +68,40 @@ pub fn unprivileged(rt: &mut RtConfig) {
     rt.spin_margin_us = Some(0.0);
 }
 
+/// SCHED_FIFO priority of the bus threads and the built-in TCU: below the sim thread, above
+/// everything else. On a loaded machine a CFS thread can wait longer than a TCU message's
+/// timeout (6 ms), and the TCU would look silent without being at fault.
+pub fn bus_priority(rt: &RtConfig) -> u8 {
+    rt.sched_fifo_priority.saturating_sub(10)
+}
+
+/// Gives the calling thread SCHED_FIFO `priority` (nothing for 0); threads it spawns
+/// inherit it. A refusal is a warning (from dct-rt), not an error.
+fn fifo_for_this_thread(priority: u8) {
+    if priority > 0 {
+        let cfg = RtConfig {
+            sched_fifo_priority: priority,
+            mlockall: false,
+            pin_cpu: false,
+            ..RtConfig::default()
+        };
+        dct_rt::sched::apply_to_current_thread(&cfg);
+    }
+}
+
 /// One thing the sim thread tells the writer.
 // The tick variant is large, but boxing it would allocate on the sim thread every tick.
 #[allow(clippy::large_enum_variant)]
 pub enum Record {
     /// A TCU frame applied at `tick`.
-    Frame { tick: u64, frame: Frame },
+    Frame {
+        tick: u64,
+        frame: Frame,
+    },
     /// The safe state entered at `tick`.
-    SafeState { tick: u64 },
+    SafeState {
+        tick: u64,
+    },
     Tick(TickRecord),
 }
 
@@ -98,6 +133,12 @@ pub struct SimTask<B: BenchSide> {
     shared: Arc<RtShared>,
     health: Arc<PeerHealth>,
     live: Arc<LiveBench>,
+    /// Simulated µs of the last tick that started [`CATCH_UP_LAG_US`] or more late.
+    last_catch_up_us: Option<u64>,
+    /// Wall ns per simulated ns.
+    time_scale: f64,
+    /// Set in the last tick: the built-in TCU stops before it could see the bench go quiet.
+    peer_stop: Option<Arc<AtomicBool>>,
 }
 
 impl<B: BenchSide> SimTask<B> {
@@ -120,7 +161,22 @@ impl<B: BenchSide> SimTask<B> {
             shared,
             health,
             live,
+            last_catch_up_us: None,
+            time_scale: 1.0,
+            peer_stop: None,
         }
+    }
+
+    /// The run's time scale (wall / simulated), to judge its lags in simulated time.
+    pub fn with_time_scale(mut self, time_scale: f64) -> Self {
+        self.time_scale = time_scale;
+        self
+    }
+
+    /// A flag to set when the run ends (stops the built-in TCU in step with the bench).
+    pub fn with_peer_stop(mut self, stop: Arc<AtomicBool>) -> Self {
+        self.peer_stop = Some(stop);
+        self
     }
 
     fn push(&mut self, r: Record) {
@@ -182,9 +238,23 @@ impl<B: BenchSide> TickTask for SimTask<B> {
             inputs: step.inputs,
         };
         self.push(Record::Tick(record));
-        self.shared.set_tcu_silent(self.health.is_silent());
+        let now_us = ctx.sim_time_ns / 1000;
+        if ctx.lag_ns as f64 / self.time_scale >= CATCH_UP_LAG_US * 1e3 {
+            self.last_catch_up_us = Some(now_us);
+        }
+        let settled = self
+            .last_catch_up_us
+            .is_none_or(|t| now_us.saturating_sub(t) >= SILENT_GRACE_AFTER_CATCH_UP_US);
+        self.shared
+            .set_tcu_silent(self.health.is_silent() && settled);
         self.live.gear.store(tcu.current_gear, Ordering::Relaxed);
-        if k + 1 >= self.ticks {
+        let last = k + 1 >= self.ticks;
+        if last || self.shared.stop_requested() {
+            if let Some(stop) = &self.peer_stop {
+                stop.store(true, Ordering::Release);
+            }
+        }
+        if last {
             TickOutcome::Finish
         } else {
             TickOutcome::Continue
@@ -298,8 +368,7 @@ impl Writer {
                     }
                 }
                 let time = t.tick as f64 * self.dt_s;
-                self.tracker
-                    .tick(time, self.dt_s, &t.tcu, &t.outputs);
+                self.tracker.tick(time, self.dt_s, &t.tcu, &t.outputs);
                 for (i, s) in self.whole.iter_mut().enumerate() {
                     s.add(&t.outputs.mesh[i]);
                 }
@@ -564,14 +633,21 @@ where
     let (bench_bus, tcu_thread): (Arc<dyn Bus>, Option<JoinHandle<_>>) = match tcu {
         TcuPlacement::Virtual(node) => {
             let vbus = dct_can::VirtualBus::with_clock("vbus0", clock.clone());
-            let tcu_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
+            let tcu_bus: Arc<dyn Bus> =
+                Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
             let bench_bus: Arc<dyn Bus> =
                 Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
             let stop = tcu_stop.clone();
             let scale = rt.time_scale;
+            let prio = bus_priority(rt);
             let t = std::thread::Builder::new()
                 .name("dct-tcu".into())
-                .spawn(move || node(tcu_bus, scale, stop))
+                .spawn(move || {
+                    // The TCU stands for hardware of its own: schedule it (and the link
+                    // threads it starts, which inherit this) ahead of ordinary load.
+                    fifo_for_this_thread(prio);
+                    node(tcu_bus, scale, stop)
+                })
                 .context("cannot start the TCU thread")?;
             (bench_bus, Some(t))
         }
@@ -582,21 +658,32 @@ where
         }
     };
     let log_path = dir.join(CANDUMP_FILE);
-    let log = File::create(&log_path)
-        .with_context(|| format!("cannot create {}", log_path.display()))?;
-    let (port, link_handle) = link::start(
-        bench_bus,
-        codec,
-        clock,
-        &LinkConfig::default(),
-        Some(Box::new(BufWriter::new(log))),
-    )
+    let log =
+        File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
+    // Started from a short-lived thread at the bus priority, which the link threads inherit.
+    let prio = bus_priority(rt);
+    let (port, link_handle) = std::thread::scope(|s| {
+        s.spawn(|| {
+            fifo_for_this_thread(prio);
+            link::start(
+                bench_bus,
+                codec,
+                clock,
+                &LinkConfig::default(),
+                Some(Box::new(BufWriter::new(log))),
+            )
+        })
+        .join()
+        .map_err(|_| std::io::Error::other("the link starter thread panicked"))?
+    })
     .context("cannot start the bench's CAN link threads")?;
 
     let (rec_tx, rec_rx) = crossbeam_channel::bounded(RECORD_QUEUE);
     let writer = start_writer(&dir, scenario, &initial, setup.series_every, rec_rx)?;
     let live = Arc::new(LiveBench::default());
-    let task = SimTask::new(core, port, rec_tx, ticks, shared.clone(), live.clone());
+    let task = SimTask::new(core, port, rec_tx, ticks, shared.clone(), live.clone())
+        .with_peer_stop(tcu_stop.clone())
+        .with_time_scale(rt.time_scale);
 
     let dt_s = scenario.tick_s();
     let tty = std::io::stderr().is_terminal();
@@ -756,7 +843,10 @@ fn plots(dir: &Path, scenario: &Scenario, s: &RunSummary, r: &Recording) -> anyh
     let pairs: Vec<(&str, &[f64])> = (0..6).map(|m| (MESH_NAMES[m], xs[m].as_slice())).collect();
     plots::relative_motion_png(
         &dir.join("relative_motion.png"),
-        &format!("{}: relative motion of the six pairs, +/-b band", s.scenario),
+        &format!(
+            "{}: relative motion of the six pairs, +/-b band",
+            s.scenario
+        ),
         &r.t_s,
         &pairs,
         params.mesh.half_backlash_m,

@@ -415,6 +415,10 @@ impl Tcu {
     /// Strategy (a), automatic mode: the next gear is pre-selected shortly before the upshift.
     fn early_preselect(&self, i: &TcuInputs, pedal: f64) -> Option<u8> {
         let g = self.gear;
+        // No upshift from the top gear (and no schedule entry to read for it).
+        if g >= self.cfg.top_gear || self.cfg.strategy != ShiftStrategy::PreselectBeforeShift {
+            return None;
+        }
         let auto = i.lever == DriverLever::Drive;
         let rpm = i.engine_speed_rad_s / RPM;
         let upshift = self.upshift_rpm(g, pedal);
@@ -616,6 +620,26 @@ mod tests {
         let out = *tcu.step(&inputs(0.0, f64::NAN, [1, 0]));
         assert_eq!(out.phase, ShiftPhase::Safe);
         assert_ne!(out.faults & faults::INPUT_IMPLAUSIBLE, 0);
+    }
+
+    #[test]
+    fn top_gear_running_never_reads_past_the_shift_schedule() {
+        for strategy in [
+            ShiftStrategy::PreselectBeforeShift,
+            ShiftStrategy::PreselectAfterEngagement,
+        ] {
+            let mut tcu = Tcu::new(cfg(strategy));
+            // Rolling fast from neutral: the TCU picks 6th, then runs at high engine speed.
+            let mut i = inputs(0.0, 6000.0, [5, 6]);
+            i.output_speed_rad_s = 6000.0 * RPM / 0.675676;
+            i.input_shaft_speed_rad_s = [0.0, 6000.0 * RPM];
+            for k in 0..50 {
+                i.time_s = f64::from(k) * 0.01;
+                let out = *tcu.step(&i);
+                assert!(out.current_gear <= 6);
+            }
+            assert_eq!(tcu.step(&i).current_gear, 6, "{strategy:?}");
+        }
     }
 
     #[test]

@@ -1,0 +1,128 @@
+//! A [`CanTcu`] as a running node on a real bus: link threads, a paced control loop on the
+//! (scaled) wall clock, and a report at the end. The `dct-tcu` binary is this on SocketCAN;
+//! tests and the bench's built-in TCU run it in a thread on a [`dct_can::VirtualBus`] node.
+//!
+//! # Time scale
+//! The TCU's time is the wall clock divided by `time_scale`: with `time_scale = 40` one
+//! TCU millisecond lasts 40 wall milliseconds. A bench inside a VM that simulates 40 times
+//! slower than real time then meets a TCU whose cycle, frame periods and supervision
+//! timeouts are stretched by the same factor, so neither side sees the other as late.
+
+use std::io::Write;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use dct_can::{link, Bus, BusClock, LinkConfig, LinkReport, SystemClock};
+
+use super::{CanTcu, CanTcuSummary};
+
+/// How a node runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NodeOptions {
+    /// Wall seconds per TCU second (≥ 1e-3; 1 = real time).
+    pub time_scale: f64,
+    /// Stop after this much TCU time, s; `None`: until the stop flag is set.
+    pub duration_s: Option<f64>,
+    pub link: LinkConfig,
+}
+
+impl Default for NodeOptions {
+    fn default() -> Self {
+        Self {
+            time_scale: 1.0,
+            duration_s: None,
+            link: LinkConfig::default(),
+        }
+    }
+}
+
+/// What a node run did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct NodeReport {
+    pub tcu: CanTcuSummary,
+    pub link: LinkReport,
+    pub time_scale: f64,
+    /// TCU time run, s.
+    pub tcu_time_s: f64,
+    pub wall_s: f64,
+    /// Loop passes that woke after the next step was already due by a whole cycle or more.
+    pub late_wakeups: u64,
+    /// Frames the link's tx queue refused.
+    pub tx_refused: u64,
+}
+
+/// Why a node could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    #[error("time_scale must be a number >= 0.001, got {0}")]
+    TimeScale(f64),
+    #[error("duration_s must be positive, got {0}")]
+    Duration(f64),
+    #[error("cannot start the CAN link threads: {0}")]
+    Link(#[from] std::io::Error),
+}
+
+/// Runs `tcu` on `bus` until `stop` is set or `duration_s` of TCU time has passed. Every
+/// frame in both directions goes to `log` (candump -L) when given.
+pub fn run_node(
+    bus: Arc<dyn Bus>,
+    mut tcu: CanTcu,
+    opts: &NodeOptions,
+    log: Option<Box<dyn Write + Send>>,
+    stop: &AtomicBool,
+) -> Result<NodeReport, NodeError> {
+    let scale = opts.time_scale;
+    if !(scale.is_finite() && scale >= 1e-3) {
+        return Err(NodeError::TimeScale(scale));
+    }
+    if let Some(d) = opts.duration_s {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(NodeError::Duration(d));
+        }
+    }
+    let clock: Arc<dyn BusClock> = Arc::new(SystemClock::new());
+    let (port, handle) = link::start(bus, tcu.codec().clone(), clock, &opts.link, log)?;
+    let start = Instant::now();
+    let tcu_now_us = || (start.elapsed().as_secs_f64() * 1e6 / scale) as u64;
+    let end_us = opts.duration_s.map(|d| (d * 1e6) as u64);
+    let cycle_us = tcu.cycle_us();
+    let (mut late_wakeups, mut tx_refused) = (0u64, 0u64);
+    let mut now_us = 0;
+    while !stop.load(Ordering::Acquire) {
+        now_us = tcu_now_us();
+        if end_us.is_some_and(|e| now_us >= e) {
+            break;
+        }
+        while let Some(rx) = port.try_recv() {
+            tcu.on_rx(now_us, &rx.frame);
+        }
+        if tcu.next_step_us().is_some_and(|n| now_us >= n + cycle_us) {
+            late_wakeups += 1;
+        }
+        tcu.tick(now_us, |f| {
+            if !port.try_send(f) {
+                tx_refused += 1;
+            }
+        });
+        let next_us = tcu.next_step_us().unwrap_or(now_us + cycle_us);
+        let wait_us = next_us.saturating_sub(tcu_now_us()) as f64 * scale;
+        // Sleep at least a little so a stopped clock cannot make this a busy loop.
+        std::thread::sleep(Duration::from_secs_f64(
+            wait_us.clamp(50.0, 100_000.0) * 1e-6,
+        ));
+    }
+    let link = handle.stop();
+    Ok(NodeReport {
+        tcu: tcu.summary(),
+        link,
+        time_scale: scale,
+        tcu_time_s: now_us as f64 * 1e-6,
+        wall_s: start.elapsed().as_secs_f64(),
+        late_wakeups,
+        tx_refused,
+    })
+}

@@ -1,0 +1,342 @@
+//! The CAN wrapper against a scripted bench: start-up, stale and invalid frames, loss of the
+//! bench's frames (timeout and E2E), safe state and recovery.
+
+use super::messages::*;
+use super::*;
+use crate::controller::{DriverLever, SyncCommand};
+use dct_can::{FaultKind, FaultSpec};
+
+fn calibration() -> TcuConfig {
+    let text = include_str!("../../../../bench-configs/tcu_reference.toml");
+    toml::from_str(text).expect("reference calibration parses")
+}
+
+fn codec() -> Arc<Codec> {
+    Arc::new(Codec::embedded().expect("embedded DBC"))
+}
+
+/// A bench that sends constant values: 1st gear engaged and locked, engine at 1800 rpm.
+struct ScriptedBench {
+    codec: Arc<Codec>,
+    map: BusMap,
+    tx: Transmitter,
+    engine_rpm: f64,
+}
+
+impl ScriptedBench {
+    fn new(codec: Arc<Codec>, faults: &FaultConfig) -> Self {
+        Self {
+            map: BusMap::new(&codec).unwrap(),
+            tx: Transmitter::new(codec.clone(), NODE_BENCH, faults).unwrap(),
+            codec,
+            engine_rpm: 1800.0,
+        }
+    }
+
+    fn tick(&mut self, now_us: u64, out: &mut Vec<Frame>) {
+        let (c, m) = (&*self.codec, &self.map);
+        let w = self.engine_rpm * RAD_S_PER_RPM;
+        self.tx.tick(
+            now_us,
+            |msg, p| {
+                if msg == m.clutch_fb.msg {
+                    m.clutch_fb.write(c, p, &[10_000.0, 0.0]);
+                } else if msg == m.trans_speeds.msg {
+                    let s = ShaftSpeeds {
+                        input_rad_s: [w, 0.0],
+                        output_rad_s: w / 3.50869,
+                    };
+                    m.trans_speeds.write(c, p, &s);
+                } else if msg == m.sync_fb.msg {
+                    let engaged = SyncReport {
+                        fork_position_mm: 8.0,
+                        state: SyncState::Engaged,
+                        engaged_gear: 1,
+                    };
+                    m.sync_fb.write(c, p, &[engaged, SyncReport::default()]);
+                } else if msg == m.engine.msg {
+                    let e = EngineReport {
+                        speed_rad_s: w,
+                        torque_nm: 100.0,
+                        pedal: 0.3,
+                    };
+                    m.engine.write(c, p, &e);
+                } else if msg == m.driver.msg {
+                    m.driver.write(c, p, &DriverReport::default());
+                } else if msg == m.vehicle.msg {
+                    let v = VehicleReport {
+                        speed_m_s: 5.0,
+                        oil_temperature_c: 80.0,
+                    };
+                    m.vehicle.write(c, p, &v);
+                } else if msg == m.bench_status.msg {
+                    let s = BenchStatus {
+                        sim_time_s: now_us as f64 * 1e-6,
+                        deadline_misses: 0,
+                        state: BenchState::Running,
+                    };
+                    m.bench_status.write(c, p, &s);
+                }
+            },
+            |f| out.push(f),
+        );
+    }
+}
+
+/// Runs bench and TCU on 100 µs ticks from `from_us` to `to_us`; the bench sends only
+/// while `bench_on(t)`. Returns every frame the TCU sent, in order.
+fn run(
+    bench: &mut ScriptedBench,
+    tcu: &mut CanTcu,
+    from_us: u64,
+    to_us: u64,
+    bench_on: impl Fn(u64) -> bool,
+) -> Vec<Frame> {
+    let mut frames = Vec::new();
+    let mut sent = Vec::new();
+    for t in (from_us..to_us).step_by(100) {
+        frames.clear();
+        if bench_on(t) {
+            bench.tick(t, &mut frames);
+        }
+        for f in &frames {
+            tcu.on_rx(t, f);
+        }
+        tcu.tick(t, |f| sent.push(f));
+    }
+    sent
+}
+
+fn decode_status(tcu: &CanTcu, frames: &[Frame]) -> Option<TcuStatus> {
+    let map = BusMap::new(tcu.codec()).unwrap();
+    frames
+        .iter()
+        .filter(|f| tcu.codec().decode(f).ok().map(|r| r.msg) == Some(map.tcu_status.msg))
+        .map(|f| map.tcu_status.read(tcu.codec(), f.data()).value)
+        .next_back()
+}
+
+#[test]
+fn waits_for_the_bench_then_runs_in_first_gear() {
+    let codec = codec();
+    let mut tcu = CanTcu::new(codec.clone(), calibration(), CanTcuConfig::default()).unwrap();
+    let mut bench = ScriptedBench::new(codec, &FaultConfig::default());
+    // No bench yet: no step, no frame.
+    let sent = run(&mut bench, &mut tcu, 0, 50_000, |_| false);
+    assert!(sent.is_empty(), "a TCU without inputs sends nothing");
+    assert_eq!(tcu.link(), BenchLink::Waiting);
+    assert_eq!(tcu.counts().steps, 0);
+
+    run(&mut bench, &mut tcu, 50_000, 300_000, |_| true);
+    assert_eq!(tcu.link(), BenchLink::Ok);
+    let i = tcu.inputs();
+    assert!((i.engine_speed_rad_s - 1800.0 * RAD_S_PER_RPM).abs() < 0.1);
+    assert_eq!(i.sync[0].engaged_gear, 1);
+    assert!((i.pedal - 0.3).abs() < 0.005);
+    assert_eq!(i.lever, DriverLever::Drive);
+    // About one step per ms of the 250 ms with the bench there.
+    let steps = tcu.counts().steps;
+    assert!((240..=260).contains(&steps), "{steps} steps");
+    let out = tcu.outputs();
+    assert_ne!(out.phase, ShiftPhase::Safe);
+    assert_eq!(out.sync[0].target_gear, 1);
+}
+
+#[test]
+fn silent_bench_gives_safe_state_and_recovery_restarts() {
+    let codec = codec();
+    let cfg = CanTcuConfig::default();
+    let recovery_us = (cfg.recovery_ms * 1000.0) as u64;
+    let mut tcu = CanTcu::new(codec.clone(), calibration(), cfg).unwrap();
+    let mut bench = ScriptedBench::new(codec.clone(), &FaultConfig::default());
+    run(&mut bench, &mut tcu, 0, 500_000, |_| true);
+    assert_eq!(tcu.link(), BenchLink::Ok);
+    assert!(tcu.health().is_healthy());
+
+    // The bench stops at 0.5 s.
+    let sent = run(&mut bench, &mut tcu, 500_000, 600_000, |_| false);
+    assert_eq!(tcu.link(), BenchLink::Lost);
+    assert!(tcu.health().is_silent());
+    let out = *tcu.outputs();
+    assert_eq!(out.phase, ShiftPhase::Safe);
+    assert_eq!(out.clutch_force_cmd_n, [0.0, 0.0]);
+    assert!(out.sync.iter().all(|s| s.target_gear == 0));
+    assert_eq!(out.torque_reduction_nm, 0.0);
+    let status = decode_status(&tcu, &sent).expect("the TCU keeps sending its status");
+    assert!(status.faults.bus_rx);
+    assert_eq!(status.phase, ShiftPhase::Safe);
+    // What goes on the bus is the safe command, too.
+    let map = BusMap::new(&codec).unwrap();
+    let cmd = sent
+        .iter()
+        .rev()
+        .find(|f| codec.decode(f).ok().map(|r| r.msg) == Some(map.clutch_cmd.msg))
+        .map(|f| map.clutch_cmd.read(&codec, f.data()).value)
+        .expect("clutch command sent");
+    assert_eq!(cmd, [0.0, 0.0]);
+
+    // Back at 0.6 s: Recovering, and Ok only after recovery_ms of good frames.
+    let back_us = 600_000;
+    run(
+        &mut bench,
+        &mut tcu,
+        back_us,
+        back_us + recovery_us / 2,
+        |_| true,
+    );
+    assert_eq!(tcu.link(), BenchLink::Recovering);
+    assert_eq!(tcu.outputs().phase, ShiftPhase::Safe);
+    let sent = run(
+        &mut bench,
+        &mut tcu,
+        back_us + recovery_us / 2,
+        back_us + recovery_us + 50_000,
+        |_| true,
+    );
+    assert_eq!(tcu.link(), BenchLink::Ok);
+    assert_ne!(tcu.outputs().phase, ShiftPhase::Safe);
+    assert_eq!(tcu.outputs().faults & faults::BENCH_SILENT, 0);
+    let status = decode_status(&tcu, &sent).unwrap();
+    assert!(!status.faults.bus_rx);
+    let c = tcu.counts();
+    assert_eq!((c.lost_events, c.recoveries), (1, 1));
+    assert!(
+        c.time_lost_s > 0.1 && c.time_lost_s < 0.4,
+        "{}",
+        c.time_lost_s
+    );
+}
+
+#[test]
+fn crc_corruption_on_one_message_is_noticed_and_never_applied() {
+    let codec = codec();
+    let faults = FaultConfig {
+        faults: vec![FaultSpec {
+            message: "BENCH_TransSpeeds".into(),
+            start_s: 0.3,
+            end_s: 0.4,
+            fault: FaultKind::CrcCorrupt,
+        }],
+    };
+    let mut tcu = CanTcu::new(codec.clone(), calibration(), CanTcuConfig::default()).unwrap();
+    let mut bench = ScriptedBench::new(codec, &faults);
+    run(&mut bench, &mut tcu, 0, 300_000, |_| true);
+    assert_eq!(tcu.link(), BenchLink::Ok);
+    // Inside the window the speeds change, but their frames are corrupt.
+    bench.engine_rpm = 3000.0;
+    run(&mut bench, &mut tcu, 300_000, 330_000, |_| true);
+    assert!(tcu.health().is_corrupt());
+    assert_eq!(tcu.link(), BenchLink::Lost);
+    let w = tcu.inputs().input_shaft_speed_rad_s[0];
+    assert!(
+        (w - 1800.0 * RAD_S_PER_RPM).abs() < 0.1,
+        "the corrupt frames' 3000 rpm must not be applied, got {} rpm",
+        w / RAD_S_PER_RPM
+    );
+    let s = tcu.summary();
+    let ts = s
+        .supervision
+        .messages
+        .iter()
+        .find(|m| m.message == "BENCH_TransSpeeds")
+        .unwrap();
+    assert!(ts.counts.crc_errors >= 5, "{:?}", ts.counts);
+    assert!(s.counts.frames_rejected >= 5);
+    // After the window the TCU comes back.
+    run(&mut bench, &mut tcu, 330_000, 800_000, |_| true);
+    assert_eq!(tcu.link(), BenchLink::Ok);
+    assert!((tcu.inputs().input_shaft_speed_rad_s[0] - 3000.0 * RAD_S_PER_RPM).abs() < 0.1);
+}
+
+#[test]
+fn repeated_and_invalid_frames_are_not_applied() {
+    let codec = codec();
+    let map = BusMap::new(&codec).unwrap();
+    let mut tcu = CanTcu::new(codec.clone(), calibration(), CanTcuConfig::default()).unwrap();
+    let mut bench = ScriptedBench::new(codec.clone(), &FaultConfig::default());
+    run(&mut bench, &mut tcu, 0, 100_000, |_| true);
+
+    // A driver frame with lever M, then the same counter again with lever R: stale.
+    let mut p = codec.payload(map.driver.msg);
+    let manual = DriverReport {
+        lever: DriverLever::Manual,
+        ..DriverReport::default()
+    };
+    map.driver.write(&codec, &mut p, &manual);
+    let counter = 5;
+    tcu.on_rx(100_000, &codec.seal(&p, counter));
+    let mut p = codec.payload(map.driver.msg);
+    let reverse = DriverReport {
+        lever: DriverLever::Reverse,
+        ..DriverReport::default()
+    };
+    map.driver.write(&codec, &mut p, &reverse);
+    tcu.on_rx(100_100, &codec.seal(&p, counter));
+    assert_eq!(tcu.inputs().lever, DriverLever::Manual);
+    assert_eq!(tcu.counts().frames_stale, 1);
+
+    // A valid CRC around a lever value the table does not name (7).
+    let mut p = codec.payload(map.driver.msg);
+    map.driver.write(&codec, &mut p, &reverse);
+    let lever = codec
+        .message("BENCH_Driver")
+        .unwrap()
+        .signal("SelectorLever")
+        .unwrap();
+    let _ = codec.set_raw(&mut p, lever, 7);
+    tcu.on_rx(100_200, &codec.seal(&p, counter + 1));
+    assert_eq!(tcu.inputs().lever, DriverLever::Manual);
+    assert_eq!(tcu.counts().frames_invalid, 1);
+
+    // A frame of the TCU's own messages (an echo) changes nothing.
+    let mut p = codec.payload(map.sync_cmd.msg);
+    map.sync_cmd
+        .write(&codec, &mut p, &[SyncCommand::default(); 2]);
+    let before = *tcu.inputs();
+    tcu.on_rx(100_300, &codec.seal(&p, 0));
+    assert_eq!(*tcu.inputs(), before);
+}
+
+#[test]
+fn bad_configs_are_refused() {
+    let codec = codec();
+    let cfg = CanTcuConfig {
+        cycle_us: 0,
+        ..CanTcuConfig::default()
+    };
+    assert!(CanTcu::new(codec.clone(), calibration(), cfg).is_err());
+    let cfg = CanTcuConfig {
+        faults: FaultConfig {
+            faults: vec![FaultSpec {
+                message: "BENCH_Engine".into(),
+                start_s: 0.0,
+                end_s: 1.0,
+                fault: FaultKind::Drop,
+            }],
+        },
+        ..CanTcuConfig::default()
+    };
+    let err = CanTcu::new(codec, calibration(), cfg).err().unwrap();
+    assert!(err.to_string().contains("not transmitted by TCU"), "{err}");
+}
+
+#[test]
+fn silent_from_drops_every_tcu_frame_from_then_on() {
+    let codec = codec();
+    let faults = silent_from(&codec, 0.2);
+    assert_eq!(
+        faults.faults.len(),
+        codec.messages_sent_by(NODE_TCU).count()
+    );
+    let cfg = CanTcuConfig {
+        faults,
+        ..CanTcuConfig::default()
+    };
+    let mut tcu = CanTcu::new(codec.clone(), calibration(), cfg).unwrap();
+    let mut bench = ScriptedBench::new(codec, &FaultConfig::default());
+    let before = run(&mut bench, &mut tcu, 0, 200_000, |_| true);
+    assert!(before.len() > 100);
+    let after = run(&mut bench, &mut tcu, 200_000, 400_000, |_| true);
+    assert!(after.is_empty(), "{} frames sent while silent", after.len());
+    assert_eq!(tcu.link(), BenchLink::Ok, "the TCU still hears the bench");
+}

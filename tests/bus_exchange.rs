@@ -1,0 +1,858 @@
+//! The bench and the reference TCU exchanging frames on the virtual bus, tick by tick on
+//! simulated time: the plant (bench-configs/dct_paper.toml, scenario runup_a) on one node,
+//! a `CanTcu` on the other. Also: E2E faults noticed by the TCU, a silent TCU noticed by the
+//! bench, the bus path against the direct lockstep path, the `dct-tcu` node in process on
+//! threads, and the `dct-tcu` binary's errors.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use dct_bench::frames::{
+    BenchCommands, BenchFrames, BenchState, BenchStatus, CommandSource, FallbackConfig,
+};
+use dct_bench::lockstep::{plant_inputs, tcu_inputs};
+use dct_can::{
+    Bus, FaultConfig, FaultKind, FaultSpec, ManualClock, SupervisionConfig, VirtualBus, VirtualNode,
+};
+use dct_model::DriveLine;
+use dct_scenario::{PlantSpec, Scenario};
+use dct_signals::Codec;
+use dct_tcu::can_tcu::node::{run_node, NodeOptions};
+use dct_tcu::can_tcu::{silent_from, BenchLink, CanTcu, CanTcuConfig};
+use dct_tcu::{ShiftPhase, Tcu, TcuConfig, TcuOutputs};
+
+/// Counts the allocations of the threads that ask for it (the hot-path test below).
+struct Counting;
+static ALLOCATIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+thread_local! {
+    static WATCHED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count_allocation() {
+    if WATCHED.with(|w| w.get()) {
+        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+// SAFETY: forwards to the system allocator unchanged; only counts calls.
+unsafe impl std::alloc::GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
+        count_allocation();
+        unsafe { std::alloc::System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
+        unsafe { std::alloc::System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
+        count_allocation();
+        unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn scenario(name: &str) -> Scenario {
+    let path = root().join("bench-configs/scenarios").join(name);
+    Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn driveline(s: &Scenario) -> (DriveLine, TcuConfig) {
+    let PlantSpec::DriveLine {
+        params,
+        initial,
+        tcu,
+        ..
+    } = &s.plant
+    else {
+        panic!("{} is not a driveline scenario", s.name);
+    };
+    (DriveLine::new(params, initial), (**tcu).clone())
+}
+
+fn codec() -> Arc<Codec> {
+    Arc::new(Codec::embedded().expect("embedded DBC"))
+}
+
+/// Plant and bench frames on one node, the CAN TCU on another, one 100 µs tick at a time.
+struct Exchange {
+    scenario: Scenario,
+    plant: DriveLine,
+    bench: BenchFrames,
+    tcu: CanTcu,
+    clock: Arc<ManualClock>,
+    bench_node: VirtualNode,
+    tcu_node: VirtualNode,
+    _bus: VirtualBus,
+    dt_us: u64,
+    k: u64,
+    /// While false the TCU neither reads nor sends: a silent TCU.
+    tcu_running: bool,
+}
+
+impl Exchange {
+    fn new(name: &str, bench_faults: FaultConfig) -> Self {
+        Self::with_tcu(name, bench_faults, CanTcuConfig::default())
+    }
+
+    fn with_tcu(name: &str, bench_faults: FaultConfig, tcu_can: CanTcuConfig) -> Self {
+        let scenario = scenario(name);
+        let (plant, tcu_cfg) = driveline(&scenario);
+        let codec = codec();
+        let bench = BenchFrames::new(codec.clone(), bench_faults, SupervisionConfig::default())
+            .expect("bench frames");
+        let tcu = CanTcu::new(codec, tcu_cfg, tcu_can).expect("CAN TCU");
+        let clock = Arc::new(ManualClock::new(0));
+        let bus = VirtualBus::with_clock("vbus", clock.clone());
+        let dt_us = (scenario.tick_s() * 1e6).round() as u64;
+        assert_eq!(dt_us, 100, "the scenario runs at 10 kHz");
+        Self {
+            bench_node: bus.node(4096),
+            tcu_node: bus.node(4096),
+            _bus: bus,
+            scenario,
+            plant,
+            bench,
+            tcu,
+            clock,
+            dt_us,
+            k: 0,
+            tcu_running: true,
+        }
+    }
+
+    fn t_us(&self) -> u64 {
+        self.k * self.dt_us
+    }
+
+    fn t_s(&self) -> f64 {
+        self.t_us() as f64 * 1e-6
+    }
+
+    /// One tick: the bench applies what arrived, steps the plant and sends what is due;
+    /// then the TCU reads, steps when due and answers (its frames reach the bench on the
+    /// next tick, as they would over a bus).
+    fn tick(&mut self) -> BenchCommands {
+        let t = self.t_us();
+        self.clock.set_ns(t * 1000);
+        while let Some(rx) = self.bench_node.recv(Duration::ZERO).expect("bus up") {
+            self.bench.on_rx(t, &rx.frame);
+        }
+        let cmds = self.bench.commands(t);
+        let d = self.scenario.driver.sample(t as f64 * 1e-6);
+        let dt = self.dt_us as f64 * 1e-6;
+        let o = self.plant.step(&cmds.plant_inputs(&d), dt);
+        let status = BenchStatus {
+            sim_time_s: t as f64 * 1e-6,
+            deadline_misses: 0,
+            state: BenchState::Running,
+        };
+        let node = &self.bench_node;
+        self.bench.transmit(t, o, &d, &status, |f| {
+            node.send(&f).expect("bus up");
+        });
+        while let Some(rx) = self.tcu_node.recv(Duration::ZERO).expect("bus up") {
+            if self.tcu_running {
+                self.tcu.on_rx(t, &rx.frame);
+            }
+        }
+        if self.tcu_running {
+            let node = &self.tcu_node;
+            self.tcu.tick(t, |f| {
+                node.send(&f).expect("bus up");
+            });
+        }
+        self.k += 1;
+        cmds
+    }
+}
+
+#[test]
+fn runup_reaches_second_gear_over_the_virtual_bus() {
+    let mut x = Exchange::new("runup_a.toml", FaultConfig::default());
+    let mut second_at = None;
+    while x.t_s() < 4.0 {
+        let cmds = x.tick();
+        let s = cmds.tcu.unwrap_or_default();
+        let o = x.plant.outputs();
+        if s.current_gear == 2
+            && s.phase == ShiftPhase::Running
+            && o.synchro[1].engaged_gear == 2
+            && o.clutch[1].stuck
+        {
+            second_at = Some(x.t_s());
+            break;
+        }
+    }
+    let t2 = second_at.expect("2nd gear engaged, clutch 2 locked, within 4 s simulated");
+    eprintln!("2nd gear running at {t2:.4} s");
+    let bench = x.bench.summary();
+    let tcu = x.tcu.summary();
+    assert!(bench.rx.applied > 1000, "{:?}", bench.rx);
+    assert_eq!(bench.rx.rejected + bench.rx.stale + bench.rx.invalid, 0);
+    assert_eq!(bench.fallback.hold_events, 0);
+    assert_eq!(bench.source_at_end, CommandSource::Live);
+    assert_eq!(tcu.link, BenchLink::Ok);
+    assert_eq!(tcu.counts.lost_events, 0);
+    assert_eq!(tcu.counts.frames_rejected + tcu.counts.frames_stale, 0);
+    for m in bench
+        .supervision
+        .messages
+        .iter()
+        .chain(&tcu.supervision.messages)
+    {
+        let c = &m.counts;
+        assert_eq!(
+            (
+                c.crc_errors,
+                c.counter_repeated,
+                c.counter_skipped,
+                c.timeouts
+            ),
+            (0, 0, 0, 0),
+            "{}: {c:?}",
+            m.message
+        );
+    }
+}
+
+#[test]
+fn crc_corruption_on_trans_speeds_is_noticed_by_the_tcu() {
+    let (start_s, end_s) = (1.0, 1.2);
+    let faults = FaultConfig {
+        faults: vec![FaultSpec {
+            message: "BENCH_TransSpeeds".into(),
+            start_s,
+            end_s,
+            fault: FaultKind::CrcCorrupt,
+        }],
+    };
+    let mut x = Exchange::new("runup_a.toml", faults);
+    let (mut lost_at, mut bench_saw_flag_at) = (None, None);
+    while x.t_s() < 1.8 {
+        let cmds = x.tick();
+        if lost_at.is_none() && x.tcu.link() == BenchLink::Lost {
+            lost_at = Some(x.t_s());
+            assert_eq!(x.tcu.outputs().phase, ShiftPhase::Safe);
+            assert_eq!(x.tcu.outputs().clutch_force_cmd_n, [0.0; 2]);
+        }
+        let s = cmds.tcu.unwrap_or_default();
+        if bench_saw_flag_at.is_none() && s.faults.bus_rx && s.phase == ShiftPhase::Safe {
+            bench_saw_flag_at = Some(x.t_s());
+        }
+    }
+    let lost_at = lost_at.expect("the TCU noticed the corrupt frames");
+    let flag_at = bench_saw_flag_at.expect("the bench saw TcuFaultBusRx in TCU_Status");
+    eprintln!("TCU lost the bench at {lost_at:.4} s, bench saw the flag at {flag_at:.4} s");
+    // Three corrupt frames in a row (corrupt_after) at 5 ms: noticed within ~15 ms.
+    assert!(lost_at > start_s && lost_at < start_s + 0.02, "{lost_at}");
+    assert!(flag_at >= lost_at && flag_at < lost_at + 0.025, "{flag_at}");
+
+    let tcu = x.tcu.summary();
+    for m in &tcu.supervision.messages {
+        let expected = if m.message == "BENCH_TransSpeeds" {
+            // Every frame of the window, one per 5 ms, and only those.
+            ((end_s - start_s) / 0.005).round() as u64
+        } else {
+            0
+        };
+        assert_eq!(m.counts.crc_errors, expected, "{}", m.message);
+    }
+    assert!(x.tcu.health().corrupt_events() >= 1);
+    assert_eq!(tcu.counts.lost_events, 1);
+    assert_eq!(
+        tcu.counts.recoveries, 1,
+        "the TCU came back after the window"
+    );
+    assert_eq!(x.tcu.link(), BenchLink::Ok);
+    assert_ne!(x.tcu.outputs().phase, ShiftPhase::Safe);
+    // The bench's own view of the TCU stayed clean: only its frames were faulted.
+    let bench = x.bench.summary();
+    assert_eq!(bench.rx.rejected, 0);
+    assert_eq!(bench.fallback.hold_events, 0);
+}
+
+#[test]
+fn a_silent_tcu_is_noticed_and_the_bench_goes_safe() {
+    let mut x = Exchange::new("runup_a.toml", FaultConfig::default());
+    let fallback = FallbackConfig::default();
+    while x.t_s() < 1.0 {
+        x.tick();
+    }
+    assert!(!x.bench.health().is_silent());
+    let stop_s = x.t_s();
+    x.tcu_running = false;
+    let (mut silent_at, mut safe_at, mut saw_holding) = (None, None, false);
+    let health = x.bench.health();
+    while x.t_s() < stop_s + 0.6 {
+        let cmds = x.tick();
+        if silent_at.is_none() && health.is_silent() {
+            silent_at = Some(x.t_s());
+        }
+        saw_holding |= cmds.source == CommandSource::Holding;
+        if safe_at.is_none() && cmds.source == CommandSource::Safe {
+            safe_at = Some(x.t_s());
+            assert_eq!(cmds.actuators.clutch_force_cmd_n, [0.0; 2]);
+            assert!(cmds.actuators.synchro.iter().all(|s| s.target_gear == 0));
+            assert_eq!(cmds.actuators.torque_reduction_nm, 0.0);
+        }
+    }
+    let silent_at = silent_at.expect("health().is_silent() after the TCU stopped");
+    let safe_at = safe_at.expect("the bench reached its safe state");
+    eprintln!("TCU stopped at {stop_s:.4} s: silent at {silent_at:.4} s, safe at {safe_at:.4} s");
+    // The clutch command times out first: 3 cycles of 2 ms after its last frame.
+    assert!(silent_at - stop_s <= 0.0075, "{silent_at}");
+    assert!(
+        saw_holding,
+        "the last commands are held before the safe state"
+    );
+    let hold_s = fallback.hold_ms * 1e-3;
+    assert!((safe_at - silent_at - hold_s).abs() <= 2e-4, "{safe_at}");
+    // The plant followed: both clutches open, both sleeves out of gear.
+    let o = x.plant.outputs();
+    assert!(
+        o.clutch.iter().all(|c| c.clamp_force_n < 1.0),
+        "{:?}",
+        o.clutch
+    );
+    assert!(
+        o.synchro.iter().all(|s| s.engaged_gear == 0),
+        "{:?}",
+        o.synchro
+    );
+    let s = x.bench.summary();
+    assert_eq!((s.fallback.hold_events, s.fallback.safe_events), (1, 1));
+    assert!(s.supervision.silent_now);
+}
+
+#[test]
+fn a_tcu_falling_silent_mid_shift_brings_the_bench_to_its_safe_state() {
+    let silent_s = 2.0;
+    let tcu_can = CanTcuConfig {
+        faults: silent_from(&codec(), silent_s),
+        ..CanTcuConfig::default()
+    };
+    let mut x = Exchange::with_tcu("runup_a.toml", FaultConfig::default(), tcu_can);
+    while x.t_s() < silent_s {
+        x.tick();
+    }
+    assert_eq!(x.tcu.outputs().phase, ShiftPhase::Crossing, "mid-shift");
+    let (mut silent_at, mut safe_at) = (None, None);
+    while x.t_s() < silent_s + 0.5 {
+        let cmds = x.tick();
+        if silent_at.is_none() && cmds.tcu_silent {
+            silent_at = Some(x.t_s());
+        }
+        if safe_at.is_none() && cmds.source == CommandSource::Safe {
+            safe_at = Some(x.t_s());
+        }
+    }
+    let silent_at = silent_at.expect("the bench noticed");
+    let safe_at = safe_at.expect("the bench went safe");
+    eprintln!("TCU silent from {silent_s} s: noticed {silent_at:.4} s, safe {safe_at:.4} s");
+    assert!(silent_at - silent_s <= 0.0075);
+    assert!(safe_at - silent_at <= FallbackConfig::default().hold_ms * 1e-3 + 2e-4);
+    let o = x.plant.outputs();
+    assert!(
+        o.clutch.iter().all(|c| c.clamp_force_n < 1.0),
+        "{:?}",
+        o.clutch
+    );
+    assert!(
+        o.synchro.iter().all(|s| s.engaged_gear == 0),
+        "{:?}",
+        o.synchro
+    );
+    // The TCU itself kept running: only its frames were dropped.
+    let tcu = x.tcu.summary();
+    assert!(tcu.tx.dropped_by_fault > 100, "{:?}", tcu.tx);
+    assert_eq!(tcu.link, BenchLink::Ok);
+}
+
+/// (time s, phase, gear, target gear) at each change of the TCU's decisions.
+type Decisions = Vec<(f64, ShiftPhase, u8, u8)>;
+
+fn record(decisions: &mut Decisions, t: f64, o: &TcuOutputs) {
+    let key = (o.phase, o.current_gear, o.target_gear);
+    if decisions.last().map(|d| (d.1, d.2, d.3)) != Some(key) {
+        decisions.push((t, key.0, key.1, key.2));
+    }
+}
+
+/// The direct path of `dct-bench sim`: the TCU reads the plant every tick.
+fn lockstep_decisions(name: &str, until_s: f64) -> Decisions {
+    let s = scenario(name);
+    let (mut plant, cfg) = driveline(&s);
+    let mut tcu = Tcu::new(cfg);
+    let dt = s.tick_s();
+    let mut out = Vec::new();
+    let mut k = 0u64;
+    while (k as f64) * dt < until_s {
+        let t = k as f64 * dt;
+        let d = s.driver.sample(t);
+        let cmd = *tcu.step(&tcu_inputs(plant.outputs(), &d));
+        record(&mut out, t, &cmd);
+        plant.step(&plant_inputs(&cmd, &d), dt);
+        k += 1;
+    }
+    out
+}
+
+fn bus_decisions(name: &str, until_s: f64) -> Decisions {
+    let mut x = Exchange::new(name, FaultConfig::default());
+    let mut out = Vec::new();
+    while x.t_s() < until_s {
+        x.tick();
+        if x.tcu.link() != BenchLink::Waiting {
+            record(&mut out, x.t_s(), x.tcu.outputs());
+        }
+    }
+    out
+}
+
+/// One shift as the decisions show it: (from, to, crossing start s, crossing end s, end s).
+type Shift = (u8, u8, f64, f64, f64);
+
+fn shifts(v: &Decisions) -> Vec<Shift> {
+    let mut r = Vec::new();
+    let mut crossing: Option<(u8, u8, f64)> = None;
+    let mut inertia_at = None;
+    for d in v {
+        match d.1 {
+            ShiftPhase::Crossing => crossing = Some((d.2, d.3, d.0)),
+            ShiftPhase::Inertia => inertia_at = Some(d.0),
+            ShiftPhase::Running => {
+                if let (Some((from, to, t0)), Some(t1)) = (crossing.take(), inertia_at.take()) {
+                    r.push((from, to, t0, t1, d.0));
+                }
+            }
+            _ => {}
+        }
+    }
+    r
+}
+
+fn cycle_s(codec: &Codec, message: &str) -> f64 {
+    let m = codec.message(message).expect("message in the DBC");
+    f64::from(m.def().cycle_time_ms.expect("periodic")) * 1e-3
+}
+
+/// The bus path against the direct path, closed loop over `until_s` of the run-up.
+///
+/// - The same decisions in the same order.
+/// - Each clutch crossing (a time ramp) lasts as long, to within a TCU cycle and a tick.
+/// - Each shift time (crossing start to the end of the inertia phase, which ends on a
+///   slip threshold of engine against shaft speed) agrees to within the periods of the two
+///   frames that carry those speeds, plus a TCU cycle and a tick: the DBC's resolution in
+///   time.
+/// - Each crossing starts within `drift_s`. The upshift triggers on an engine speed that
+///   carries a ±30 rpm driveline oscillation of about 50 Hz, which the 10 ms engine frame
+///   samples at its own phase, so one path may see the threshold crossed an oscillation
+///   later; these offsets add up along the run (the two plants then drift apart).
+///   Strategy (a)'s pre-selection starts on a predicted speed (filtered derivative), even
+///   more sensitive to that sampling: its start time is printed, not compared.
+fn compare(name: &str, until_s: f64, drift_s: f64) {
+    let codec = codec();
+    let tick_s = 1e-4;
+    let tcu_cycle_s = CanTcuConfig::default().cycle_us as f64 * 1e-6;
+    let crossing_tol = tcu_cycle_s + tick_s + 1e-9;
+    let shift_tol = cycle_s(&codec, "BENCH_Engine")
+        + cycle_s(&codec, "BENCH_TransSpeeds")
+        + tcu_cycle_s
+        + tick_s
+        + 1e-9;
+    let direct = lockstep_decisions(name, until_s);
+    let bus = bus_decisions(name, until_s);
+    eprintln!("{name}: direct / bus");
+    for (i, d) in direct.iter().enumerate() {
+        let b = bus.get(i);
+        eprintln!(
+            "  {:?} {}->{}: {:.4} s / {}",
+            d.1,
+            d.2,
+            d.3,
+            d.0,
+            b.map_or("-".into(), |b| format!(
+                "{:.4} s ({:+.1} ms)",
+                b.0,
+                (b.0 - d.0) * 1e3
+            ))
+        );
+    }
+    let keys = |v: &Decisions| v.iter().map(|d| (d.1, d.2, d.3)).collect::<Vec<_>>();
+    assert_eq!(
+        keys(&direct),
+        keys(&bus),
+        "the same decisions in the same order"
+    );
+    let (sd, sb) = (shifts(&direct), shifts(&bus));
+    assert!(!sd.is_empty(), "the window covers at least the 1-2 shift");
+    assert_eq!(sd.len(), sb.len());
+    for (d, b) in sd.iter().zip(&sb) {
+        let (shift_d, shift_b) = (d.4 - d.2, b.4 - b.2);
+        eprintln!(
+            "  shift {}-{}: {:.1} ms / {:.1} ms (crossing {:.1} / {:.1} ms), start {:+.1} ms",
+            d.0,
+            d.1,
+            shift_d * 1e3,
+            shift_b * 1e3,
+            (d.3 - d.2) * 1e3,
+            (b.3 - b.2) * 1e3,
+            (b.2 - d.2) * 1e3
+        );
+        assert_eq!((d.0, d.1), (b.0, b.1));
+        assert!(
+            ((b.3 - b.2) - (d.3 - d.2)).abs() <= crossing_tol,
+            "crossing {}-{}",
+            d.0,
+            d.1
+        );
+        assert!(
+            (shift_b - shift_d).abs() <= shift_tol,
+            "shift {}-{} took {:.1} ms on the bus, {:.1} ms direct (tolerance {:.1} ms)",
+            d.0,
+            d.1,
+            shift_b * 1e3,
+            shift_d * 1e3,
+            shift_tol * 1e3
+        );
+        assert!(
+            (b.2 - d.2).abs() <= drift_s,
+            "shift {}-{} started {:+.1} ms apart",
+            d.0,
+            d.1,
+            (b.2 - d.2) * 1e3
+        );
+    }
+}
+
+/// See [`compare`]: the crossings of the first three shifts start within this of each other.
+const DRIFT_S: f64 = 0.05;
+
+#[test]
+fn bus_and_direct_paths_give_the_same_decisions() {
+    compare("runup_a.toml", 4.5, DRIFT_S);
+}
+
+#[test]
+fn bus_and_direct_paths_agree_for_strategy_b() {
+    compare("runup_b.toml", 4.5, DRIFT_S);
+}
+
+#[test]
+fn the_exchange_allocates_nothing_per_tick() {
+    let mut x = Exchange::new("runup_a.toml", FaultConfig::default());
+    while x.t_s() < 0.5 {
+        x.tick();
+    }
+    WATCHED.with(|w| w.set(true));
+    // The counter works on this thread.
+    drop(std::hint::black_box(vec![0u8; 16]));
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    assert!(before > 0, "the counting allocator sees this thread");
+    // Launch end and the whole 1-2 shift: every path of on_rx, commands, transmit, tick.
+    let mut gear = 0;
+    while x.t_s() < 2.6 {
+        gear = x.tick().tcu.map_or(0, |s| s.current_gear);
+    }
+    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
+    WATCHED.with(|w| w.set(false));
+    assert_eq!(gear, 2, "the window covers the 1-2 shift");
+    assert_eq!(
+        allocations, 0,
+        "{allocations} allocations in 2.1 s of ticks"
+    );
+}
+
+/// What a bench paced on the wall clock saw of the TCU.
+struct PacedBench {
+    live_ticks: u64,
+    max_gear: u8,
+    saw_running: bool,
+    summary: dct_bench::frames::BenchFramesSummary,
+    link: dct_can::LinkReport,
+}
+
+/// The bench on its own link threads over `bus`, simulated time = wall time / `time_scale`,
+/// runup_a for `run_s` simulated seconds.
+fn paced_bench(bus: Arc<dyn Bus>, time_scale: f64, run_s: f64) -> PacedBench {
+    let scenario = scenario("runup_a.toml");
+    let (mut plant, _) = driveline(&scenario);
+    let codec = codec();
+    let clock: Arc<dyn dct_can::BusClock> = Arc::new(dct_can::SystemClock::new());
+    let (port, link) = dct_can::link::start(
+        bus,
+        codec.clone(),
+        clock,
+        &dct_can::LinkConfig::default(),
+        None,
+    )
+    .expect("link threads");
+    // Long timeouts: on a busy machine the test is about the plumbing, not the timing.
+    let supervision = SupervisionConfig {
+        timeout_cycles: 20.0,
+        ..SupervisionConfig::default()
+    };
+    let mut bench = BenchFrames::new(codec, FaultConfig::default(), supervision).unwrap();
+    let dt_us = 100u64;
+    let end_us = (run_s * 1e6) as u64;
+    let start = Instant::now();
+    let (mut k, mut live_ticks, mut max_gear, mut saw_running) = (0u64, 0u64, 0u8, false);
+    while k * dt_us < end_us {
+        let due_us = (start.elapsed().as_secs_f64() * 1e6 / time_scale) as u64;
+        while k * dt_us <= due_us.min(end_us) {
+            let t = k * dt_us;
+            while let Some(rx) = port.try_recv() {
+                bench.on_rx(t, &rx.frame);
+            }
+            let cmds = bench.commands(t);
+            live_ticks += u64::from(cmds.source == CommandSource::Live);
+            if let Some(s) = cmds.tcu {
+                max_gear = max_gear.max(s.current_gear);
+                saw_running |= s.phase == ShiftPhase::Running;
+            }
+            let d = scenario.driver.sample(t as f64 * 1e-6);
+            let o = plant.step(&cmds.plant_inputs(&d), dt_us as f64 * 1e-6);
+            let status = BenchStatus {
+                sim_time_s: t as f64 * 1e-6,
+                deadline_misses: 0,
+                state: BenchState::Running,
+            };
+            bench.transmit(t, o, &d, &status, |f| {
+                port.try_send(f);
+            });
+            k += 1;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    PacedBench {
+        live_ticks,
+        max_gear,
+        saw_running,
+        summary: bench.summary(),
+        link: link.stop(),
+    }
+}
+
+#[test]
+fn the_tcu_node_runs_in_process_on_threads() {
+    // The bench on this thread, the TCU node (`run_node`, what `dct-tcu` runs) on its own.
+    let time_scale = 4.0;
+    let run_s = 1.2;
+    let (_, tcu_cfg) = driveline(&scenario("runup_a.toml"));
+    let bus = VirtualBus::new("vbus-rt");
+    let bench_node: Arc<dyn Bus> = Arc::new(bus.node(4096));
+    let tcu_node: Arc<dyn Bus> = Arc::new(bus.node(4096));
+    let tcu = CanTcu::new(codec(), tcu_cfg, CanTcuConfig::default()).unwrap();
+    let stop = Arc::new(AtomicBool::new(false));
+    let opts = NodeOptions {
+        time_scale,
+        duration_s: Some(run_s + 0.5),
+        ..NodeOptions::default()
+    };
+    let log = Arc::new(std::sync::Mutex::new(Vec::<u8>::new()));
+    let (stop2, log_writer) = (stop.clone(), SharedLog(log.clone()));
+    let node = std::thread::spawn(move || {
+        run_node(tcu_node, tcu, &opts, Some(Box::new(log_writer)), &stop2)
+    });
+    let bench = paced_bench(bench_node, time_scale, run_s);
+    stop.store(true, Ordering::Release);
+    let report = node.join().expect("node thread").expect("node ran");
+    eprintln!(
+        "node: {:.3} s TCU time, {} steps, {} frames applied, link {:?}; bench live {} ticks",
+        report.tcu_time_s,
+        report.tcu.counts.steps,
+        report.tcu.counts.frames_applied,
+        report.tcu.link,
+        bench.live_ticks
+    );
+    assert!(report.tcu.counts.steps > 100, "{:?}", report.tcu.counts);
+    assert!(report.tcu.counts.frames_applied > 100);
+    assert_eq!(report.tcu.counts.frames_rejected, 0);
+    assert!(
+        report.link.counts.tx_frames > 100,
+        "{:?}",
+        report.link.counts
+    );
+    assert!(bench.link.counts.rx_frames > 100, "{:?}", bench.link.counts);
+    assert_eq!(bench.summary.rx.rejected, 0);
+    assert!(
+        bench.live_ticks > 1000,
+        "the bench ran on the TCU's commands"
+    );
+    assert!(bench.max_gear >= 1, "the TCU reported a gear");
+    // Both directions went to the node's candump log.
+    let text = String::from_utf8(log.lock().unwrap().clone()).expect("ASCII log");
+    assert!(
+        text.lines().any(|l| l.contains(" vbus-rt 100#")),
+        "TCU_ClutchCmd logged"
+    );
+    assert!(
+        text.lines().any(|l| l.contains(" vbus-rt 108#")),
+        "BENCH_TransSpeeds logged"
+    );
+}
+
+/// `dct-tcu` as its own process on vcan against the bench on this process, then SIGTERM.
+/// Needs a vcan interface (the VM harness in scripts/vcan-vm/ provides one): DCT_VCAN_IFACE
+/// names it (default vcan0); DCT_TIME_SCALE (the VM sets 40) stretches both sides' time.
+#[test]
+#[ignore = "needs a vcan interface: run by the VM harness with --run-ignored only"]
+fn vcan_dct_tcu_process_drives_the_bench_and_stops_on_sigterm() {
+    let iface = std::env::var("DCT_VCAN_IFACE").unwrap_or_else(|_| "vcan0".into());
+    let bench_bus = match dct_can::SocketCanBus::open(&iface) {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("SKIPPED: no vcan interface ({iface}: {e})");
+            assert!(
+                std::env::var("DCT_ALLOW_NO_VCAN").is_ok_and(|v| v == "1"),
+                "no vcan interface {iface}: {e}; set DCT_ALLOW_NO_VCAN=1 to accept"
+            );
+            return;
+        }
+    };
+    let time_scale: f64 = std::env::var("DCT_TIME_SCALE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1.0);
+    let in_vm = std::env::var_os("DCT_IN_VM").is_some();
+    eprintln!(
+        "vcan {iface}, time scale {time_scale}{}",
+        if in_vm { " (in the VM)" } else { "" }
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let (dump, report) = (dir.path().join("tcu.log"), dir.path().join("tcu.json"));
+    let scale = time_scale.to_string();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_dct-tcu"))
+        .args(["--iface", &iface, "--time-scale", &scale, "--strategy", "a"])
+        .arg("--candump")
+        .arg(&dump)
+        .arg("--report")
+        .arg(&report)
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("dct-tcu starts");
+    // Launch ends near 1.4 s simulated: the TCU is Running by 1.6 s.
+    let bench = paced_bench(Arc::new(bench_bus), time_scale, 1.6);
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(kill.success());
+    let deadline = Instant::now() + Duration::from_secs_f64(10.0 * time_scale.max(1.0));
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("dct-tcu did not stop on SIGTERM");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let out = child.wait_with_output().expect("output");
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    eprintln!("dct-tcu: {stdout}{stderr}");
+    assert_eq!(status.code(), Some(0), "clean stop on SIGTERM");
+    assert!(stdout.contains("dct-tcu:"), "{stdout}");
+    assert!(
+        bench.live_ticks > 1000 && bench.saw_running,
+        "the TCU drove the bench"
+    );
+    assert_eq!(bench.summary.rx.rejected, 0);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report written"))
+            .expect("report is JSON");
+    assert!(
+        json["tcu"]["counts"]["frames_applied"]
+            .as_u64()
+            .unwrap_or(0)
+            > 100
+    );
+    let log = std::fs::read_to_string(&dump).expect("candump written");
+    let ok = |id: &str| log.lines().any(|l| l.contains(&format!(" {iface} {id}#")));
+    assert!(ok("100") && ok("108"), "both directions in the candump log");
+}
+
+/// A `Write` into a shared buffer, for the node's candump log.
+struct SharedLog(Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl std::io::Write for SharedLog {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0
+            .lock()
+            .map_err(|_| std::io::Error::other("poisoned"))?
+            .extend_from_slice(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+fn dct_tcu(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_dct-tcu"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("dct-tcu starts")
+}
+
+#[test]
+fn dct_tcu_reports_a_missing_interface_clearly() {
+    let out = dct_tcu(&["--iface", "dctnosuch0", "--duration-s", "1"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("cannot open CAN interface dctnosuch0"),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn dct_tcu_refuses_bad_arguments_and_configs() {
+    let out = dct_tcu(&["--iface", "vcan0", "--time-scale", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--time-scale"));
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("tcu.toml");
+    std::fs::write(&bad, "strategy = \"a\"\ntop_gear = 9\n").unwrap();
+    let out = dct_tcu(&["--iface", "vcan0", "--config", bad.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("tcu.toml"), "{stderr}");
+    let out = dct_tcu(&["--iface", "vcan0", "--strategy", "c"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = dct_tcu(&["--iface", "vcan0", "--silent-from-s", "-1"]);
+    assert_eq!(out.status.code(), Some(2));
+    let faults = dir.path().join("faults.toml");
+    std::fs::write(
+        &faults,
+        "[[faults]]\nmessage = \"BENCH_Engine\"\nstart_s = 0\nend_s = 1\nfault = \"drop\"\n",
+    )
+    .unwrap();
+    let out = dct_tcu(&["--iface", "vcan0", "--faults", faults.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("not transmitted by TCU"), "{stderr}");
+}
+
+#[test]
+fn bench_and_tcu_sides_can_move_to_their_threads() {
+    fn send<T: Send>() {}
+    send::<BenchFrames>();
+    send::<CanTcu>();
+}

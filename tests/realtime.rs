@@ -1,0 +1,254 @@
+//! `dct-bench run`: short real-time runs on the virtual bus, time-scaled and without
+//! real-time privileges so they are cheap on a shared machine. Nothing here asserts a timing
+//! figure: only what a run must write and do whatever the machine's timing was.
+
+use dct_bench::journal::{Journal, JOURNAL_FILE};
+use dct_bench::realtime::{self, RealtimeOptions, TcuNode, TcuPlacement};
+use dct_bench::replay;
+use dct_can::candump::parse_line;
+use dct_rt::{RtShared, StopReason, TimingReport};
+use dct_scenario::Scenario;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+
+fn runup() -> Scenario {
+    let p: PathBuf =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/runup_a.toml");
+    Scenario::load(&p).unwrap()
+}
+
+fn options(dir: &Path, duration_s: f64, time_scale: f64) -> RealtimeOptions {
+    RealtimeOptions {
+        out: dir.to_path_buf(),
+        duration_s: Some(duration_s),
+        time_scale: Some(time_scale),
+        live_status: false,
+        unprivileged: true,
+        ..RealtimeOptions::default()
+    }
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn a_run_writes_every_report_and_logs_both_directions() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = runup();
+    let opts = options(tmp.path(), 0.5, 4.0);
+    let rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
+    let tcu = TcuPlacement::Virtual(realtime::builtin_tcu(&scenario, 1.0).unwrap());
+    let run = realtime::run(
+        &scenario,
+        &rt,
+        &opts,
+        tcu,
+        replay::bench_frames_for,
+        RtShared::new(),
+    )
+    .unwrap();
+    let dir = tmp.path();
+    for f in [
+        "config.json",
+        "summary.json",
+        "timing.json",
+        "timing.txt",
+        "timing.png",
+        "candump.log",
+        "journal.txt",
+        "series.csv",
+        "speeds.png",
+        "relative_motion.png",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+
+    let timing = TimingReport::read_json(&dir.join("timing.json")).unwrap();
+    assert_eq!(timing.ticks, 5000);
+    assert_eq!(timing.stop_reason, StopReason::Completed);
+    assert_eq!(timing.rate_hz, 10_000);
+    assert_eq!(timing.time_scale, 4.0);
+    let txt = std::fs::read_to_string(dir.join("timing.txt")).unwrap();
+    let head = txt.lines().next().unwrap_or("");
+    assert!(head.starts_with("T: 0 ("), "{head}");
+    assert!(
+        head.contains("I:400 ") && head.contains("C:   5000 "),
+        "{head}"
+    );
+
+    let s = read_json(&dir.join("summary.json"));
+    assert_eq!(s["scenario"], "runup_a");
+    assert_eq!(s["duration_s"], 0.5);
+    for key in [
+        "meshes", "phases", "shifts", "energy", "bus", "watchdog", "journal",
+    ] {
+        assert!(!s[key].is_null(), "summary.json has no {key}");
+    }
+    assert!(s["bus"]["bench"]["rx"]["applied"].as_u64().unwrap() > 100);
+    assert!(s["bus"]["link"]["tx_frames"].as_u64().unwrap() > 100);
+    assert!(!s["bus"]["tcu"].is_null(), "the built-in TCU's report");
+    assert!(!s["phases"].as_array().unwrap().is_empty());
+
+    // The journal holds every TCU frame applied, and one digest per tick.
+    let j = Journal::read(&dir.join(JOURNAL_FILE)).unwrap();
+    assert_eq!(j.digests.len(), 5000);
+    assert_eq!(j.frames.len() as u64, run.summary.journal.frames);
+    assert!(j
+        .frames
+        .iter()
+        .all(|(_, f)| f.id == 0x100 || f.id == 0x110 || f.id == 0x128 || f.id == 0x280));
+
+    // candump -L: the TCU's frames (received) and the bench's (sent), both in the log.
+    let log = std::fs::read_to_string(dir.join("candump.log")).unwrap();
+    let ids: Vec<u32> = log
+        .lines()
+        .map(|l| parse_line(l).unwrap().frame.id)
+        .collect();
+    assert!(ids.contains(&0x100), "TCU_ClutchCmd not logged");
+    assert!(ids.contains(&0x101), "BENCH_ClutchFb not logged");
+    assert!(ids.contains(&0x300), "BENCH_Status not logged");
+
+    // series.csv: decimated by 10.
+    let rows = std::fs::read_to_string(dir.join("series.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert_eq!(rows, 1 + 500);
+}
+
+/// A TCU that never says a word.
+fn mute_tcu() -> TcuNode {
+    Box::new(|_bus, _scale, stop| {
+        while !stop.load(Ordering::Acquire) {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        Ok(serde_json::Value::Null)
+    })
+}
+
+#[test]
+fn a_silent_tcu_brings_the_safe_state_a_stop_ends_the_run_and_it_still_replays() {
+    let tmp = tempfile::tempdir().unwrap();
+    let scenario = runup();
+    // Long enough that only the stop below ends it.
+    let opts = options(tmp.path(), 10.0, 4.0);
+    let rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
+    let shared = RtShared::new();
+    // As Ctrl-C would: stop 1000 ticks after the safe state was entered.
+    let watcher = {
+        let shared = shared.clone();
+        std::thread::spawn(move || {
+            let mut safe_seen_at = None;
+            while shared.loop_state() != dct_rt::LoopState::Finished {
+                let st = shared.status();
+                match safe_seen_at {
+                    None if st.safe_state => safe_seen_at = Some(st.ticks),
+                    Some(t) if st.ticks >= t + 1000 => {
+                        shared.request_stop();
+                        return;
+                    }
+                    _ => {}
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+        })
+    };
+    let run = realtime::run(
+        &scenario,
+        &rt,
+        &opts,
+        TcuPlacement::Virtual(mute_tcu()),
+        replay::bench_frames_for,
+        Arc::clone(&shared),
+    )
+    .unwrap();
+    watcher.join().unwrap();
+
+    assert_eq!(run.timing.stop_reason, StopReason::Stopped);
+    assert!(run.timing.ticks < 100_000, "the stop ended the run");
+    let k = run
+        .summary
+        .watchdog
+        .safe_state_tick
+        .expect("a silent TCU must bring the safe state");
+    // The bench gives the TCU 500 ms (simulated) to start before it may be silent.
+    assert!(
+        k >= 5000,
+        "safe state at tick {k}, inside the start-up grace"
+    );
+    assert!(run.summary.watchdog.policy_actions.triggers.silent_tcu >= 1);
+    assert_eq!(run.summary.journal.frames, 0);
+    // Every report is written on a stop too.
+    for f in [
+        "summary.json",
+        "timing.json",
+        "timing.txt",
+        "journal.txt",
+        "series.csv",
+    ] {
+        assert!(tmp.path().join(f).is_file(), "{f} missing");
+    }
+    let s = read_json(&tmp.path().join("summary.json"));
+    assert_eq!(s["watchdog"]["safe_state_tick"], k);
+    assert_eq!(s["bus"]["bench"]["source_at_end"], "safe");
+    let j = Journal::read(&tmp.path().join(JOURNAL_FILE)).unwrap();
+    assert_eq!(j.safe_state_tick, Some(k));
+    assert_eq!(j.digests.len() as u64, run.timing.ticks);
+
+    // The safe state is part of the journal: replay enters it at the same tick.
+    let o = replay::replay_run_dir(tmp.path(), replay::bench_frames_for).unwrap();
+    assert_eq!(o.first_mismatch, None);
+    assert_eq!(o.ticks, run.timing.ticks);
+    assert_eq!(o.safe_state_tick, Some(k));
+}
+
+#[test]
+fn a_rig_scenario_is_refused_with_a_clear_error() {
+    let tmp = tempfile::tempdir().unwrap();
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/rig_fig3.toml");
+    let scenario = Scenario::load(&p).unwrap();
+    let opts = options(tmp.path(), 0.1, 1.0);
+    let rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
+    let err = realtime::run(
+        &scenario,
+        &rt,
+        &opts,
+        TcuPlacement::Virtual(mute_tcu()),
+        replay::bench_frames_for,
+        RtShared::new(),
+    )
+    .err()
+    .expect("a rig has no driveline to run");
+    assert!(err.to_string().contains("driveline"), "{err}");
+}
+
+#[test]
+fn the_scenario_rt_table_sets_the_policies_and_a_bad_one_names_its_key() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios");
+    let s = Scenario::load(&dir.join("drive_60s.toml")).unwrap();
+    let rt = s.rt.clone().expect("drive_60s has an [rt] table");
+    assert_eq!(rt.watchdog.silent_tcu.policy, dct_rt::Policy::SafeState);
+    assert_eq!(rt.watchdog.deadline_miss.policy, dct_rt::Policy::Count);
+    let opts = options(Path::new("unused"), 1.0, 3.0);
+    let resolved = realtime::rt_config_for(&s, rt, &opts);
+    assert_eq!(resolved.rate_hz, 10_000, "the scenario's rate wins");
+    assert_eq!(resolved.time_scale, 3.0);
+    assert_eq!(
+        resolved.sched_fifo_priority, 0,
+        "unprivileged asks for nothing"
+    );
+    // Without [rt]: the bench's defaults.
+    assert_eq!(runup().rt, None);
+    let d = realtime::bench_rt_defaults();
+    assert_eq!(d.watchdog.deadline_miss.policy, dct_rt::Policy::Warn);
+    assert_eq!(d.watchdog.silent_tcu.policy, dct_rt::Policy::SafeState);
+
+    let text = std::fs::read_to_string(dir.join("drive_60s.toml"))
+        .unwrap()
+        .replace("stall_ms = 100.0", "stall_ms = -1.0");
+    let err = Scenario::from_text(&text, &dir.join("bad_rt.toml")).unwrap_err();
+    let msg = err.to_string();
+    assert!(msg.contains("rt") && msg.contains("stall_ms"), "{msg}");
+}
