@@ -11,7 +11,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TryRecvError, TrySendError};
 use serde::{Deserialize, Serialize};
 
 use dct_signals::{Codec, Frame};
@@ -458,11 +458,18 @@ fn tx_loop(
                 .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
         })
         .collect();
+    // Poll, never park in recv: a parked receiver turns the sim thread's try_send into a
+    // futex wake-up (10-15 us in a VM) on nearly every tick. The fastest frame is every 2 ms,
+    // so a poll of at most 100 us delays frames well inside every receive timeout.
+    let nap = poll.min(TX_POLL);
     while !shared.stop.load(Ordering::Acquire) {
-        let frame = match queue.recv_timeout(poll) {
+        let frame = match queue.try_recv() {
             Ok(f) => f,
-            Err(RecvTimeoutError::Timeout) => continue,
-            Err(RecvTimeoutError::Disconnected) => break,
+            Err(TryRecvError::Empty) => {
+                std::thread::sleep(nap);
+                continue;
+            }
+            Err(TryRecvError::Disconnected) => break,
         };
         if !shared.up.load(Ordering::Acquire) {
             inc(&shared.counters.tx_dropped_link_down);
@@ -493,6 +500,9 @@ fn tx_loop(
     }
     periods
 }
+
+/// Longest nap of the tx thread between polls of its queue.
+const TX_POLL: Duration = Duration::from_micros(100);
 
 fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>, shared: &Shared) {
     let mut writer = CandumpWriter::new(out);

@@ -5,8 +5,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 use dct_signals::Frame;
@@ -14,6 +13,7 @@ use dct_signals::Frame;
 use crate::bus::{Bus, RxFrame, TimestampSource};
 use crate::clock::{BusClock, SystemClock};
 use crate::error::BusError;
+pub use crate::flood::{FloodConfig, FloodHandle};
 
 /// Receive buffer of one virtual node, frames (the kernel's default is of this order).
 pub const DEFAULT_NODE_BUFFER: usize = 4096;
@@ -87,17 +87,7 @@ impl VirtualBus {
         let node = self.node(1);
         // The flooder never reads: leave the bus so that nobody fills its buffer.
         node.detach();
-        let stop = Arc::new(AtomicBool::new(false));
-        let sent = Arc::new(AtomicU64::new(0));
-        let (stop2, sent2) = (stop.clone(), sent.clone());
-        let thread = std::thread::Builder::new()
-            .name("can-flood".into())
-            .spawn(move || flood(node, config, &stop2, &sent2))?;
-        Ok(FloodHandle {
-            stop,
-            sent,
-            thread: Some(thread),
-        })
+        crate::flood::spawn_flood_on(Arc::new(node), config)
     }
 }
 
@@ -181,93 +171,6 @@ impl Bus for VirtualNode {
         } else {
             Err(self.down())
         }
-    }
-}
-
-/// A flood of frames with unknown identifiers.
-#[derive(Clone, Debug)]
-pub struct FloodConfig {
-    /// Frames per second.
-    pub rate_hz: f64,
-    /// Identifiers cycled through (standard, 11 bits): pick ones the DBC does not use.
-    pub first_id: u32,
-    pub id_count: u32,
-    /// Payload length, bytes (0..=8).
-    pub len: u8,
-    /// Stop by itself after this long; `None`: until [`FloodHandle::stop`].
-    pub duration: Option<Duration>,
-}
-
-impl Default for FloodConfig {
-    fn default() -> Self {
-        Self {
-            rate_hz: 10_000.0,
-            first_id: 0x700,
-            id_count: 0x80,
-            len: 8,
-            duration: Some(Duration::from_secs(10)),
-        }
-    }
-}
-
-/// A running flood.
-pub struct FloodHandle {
-    stop: Arc<AtomicBool>,
-    sent: Arc<AtomicU64>,
-    thread: Option<JoinHandle<()>>,
-}
-
-impl FloodHandle {
-    /// Frames sent so far.
-    pub fn sent(&self) -> u64 {
-        self.sent.load(Ordering::Relaxed)
-    }
-
-    /// Stops the flood and returns how many frames it sent.
-    pub fn stop(mut self) -> u64 {
-        self.halt();
-        self.sent()
-    }
-
-    fn halt(&mut self) {
-        self.stop.store(true, Ordering::Release);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
-    }
-}
-
-impl Drop for FloodHandle {
-    fn drop(&mut self) {
-        self.halt();
-    }
-}
-
-fn flood(node: VirtualNode, cfg: FloodConfig, stop: &AtomicBool, sent: &AtomicU64) {
-    let start = Instant::now();
-    let rate = cfg.rate_hz.max(0.0);
-    let ids = cfg.id_count.max(1);
-    let len = usize::from(cfg.len.min(8));
-    let mut n: u64 = 0;
-    while !stop.load(Ordering::Acquire) {
-        let elapsed = start.elapsed();
-        if cfg.duration.is_some_and(|d| elapsed >= d) {
-            break;
-        }
-        // Send whatever the rate says is due by now, then sleep 1 ms: bursts of ~10
-        // frames at 10 kHz, the way a busy real bus delivers them too.
-        let due = (elapsed.as_secs_f64() * rate) as u64;
-        while n < due {
-            let id = (cfg.first_id + (n as u32 % ids)) & 0x7FF;
-            let payload = n.to_le_bytes();
-            if let Ok(frame) = Frame::new(id, false, false, &payload[..len]) {
-                if node.send(&frame).is_ok() {
-                    sent.fetch_add(1, Ordering::Relaxed);
-                }
-            }
-            n += 1;
-        }
-        std::thread::sleep(Duration::from_millis(1));
     }
 }
 
