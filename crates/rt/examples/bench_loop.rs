@@ -112,15 +112,17 @@ impl TickTask for Synthetic {
     }
 }
 
-/// RK4 steps that take `cost_us` on this machine (median of a few tries).
+/// RK4 steps that take `cost_us` on this machine: the fastest of many short tries, since
+/// other load only ever adds time (the median under load came out 7x too slow).
 fn calibrate(cost_us: f64) -> u32 {
     if cost_us <= 0.0 {
         return 0;
     }
     let clock = MonotonicClock::new();
     let mut p = Plant { x: [0.0; 4] };
-    let n = 20_000u32;
-    let mut per_step_ns: Vec<f64> = (0..5)
+    // Short tries (~0.1 ms), many of them: some run without being preempted.
+    let n = 2_000u32;
+    let per_step_ns = (0..25)
         .map(|_| {
             let t0 = clock.now_ns();
             for _ in 0..n {
@@ -129,9 +131,8 @@ fn calibrate(cost_us: f64) -> u32 {
             std::hint::black_box(&p.x);
             (clock.now_ns() - t0) as f64 / f64::from(n)
         })
-        .collect();
-    per_step_ns.sort_by(f64::total_cmp);
-    ((cost_us * 1e3 / per_step_ns[2]).round() as u32).max(1)
+        .fold(f64::INFINITY, f64::min);
+    ((cost_us * 1e3 / per_step_ns).round() as u32).max(1)
 }
 
 fn main() -> anyhow::Result<()> {
