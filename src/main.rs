@@ -1,8 +1,8 @@
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
-use dct_bench::{lockstep, realtime, replay, rundir};
+use dct_bench::{lockstep, realtime, replay, rundir, verdicts};
 use dct_rt::RtShared;
-use dct_scenario::{PlantSpec, Scenario, TcuKind};
+use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, TcuKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
@@ -62,6 +62,10 @@ enum Command {
         /// No live status line.
         #[arg(long)]
         quiet: bool,
+        /// Deadline-miss criteria do not fail the run (shared or emulated machines; always
+        /// so with DCT_IN_VM=1). The verdict says so.
+        #[arg(long)]
+        relax_timing: bool,
     },
     /// Re-simulate a real-time run from its journal as fast as possible and check every
     /// tick bit for bit; exits 1 naming the first differing tick, 2 when it cannot replay.
@@ -103,8 +107,29 @@ fn progress_bar(quiet: bool) -> ProgressBar {
     pb
 }
 
-fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> anyhow::Result<()> {
+/// Prints the verdicts, writes verdicts.json / junit.xml; true when none failed.
+fn judge(out: &Path, scenario: &Scenario, facts: &dct_scenario::RunFacts) -> anyhow::Result<bool> {
+    if scenario.criteria.is_empty() {
+        return Ok(true);
+    }
+    let v = verdicts::write_verdicts(out, scenario, facts).context("writing the verdicts")?;
+    println!("verdicts ({}):", out.join("junit.xml").display());
+    for line in verdicts::verdict_lines(&v) {
+        println!("{line}");
+    }
+    let failed = v.iter().filter(|x| !x.passed).count();
+    if failed > 0 {
+        println!("FAILED: {failed} of {} criteria", v.len());
+    }
+    Ok(failed == 0)
+}
+
+/// Ok(false): a criterion failed.
+fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> anyhow::Result<bool> {
     let scenario = Scenario::load(scenario_path)?;
+    if !ScenarioFaults::load(scenario_path)?.is_empty() {
+        println!("note: [faults] are not injected in lockstep (no bus); use `dct-bench run`");
+    }
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create run directory {}", out.display()))?;
     rundir::write_json(&out.join("config.json"), &scenario)?;
@@ -119,6 +144,7 @@ fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> an
             rundir::write_series_csv(&out.join("series.csv"), &run.recording, series_every)?;
             dct_bench::plots::driveline_plots(out, &scenario, &run).context("writing plots")?;
             print_summary(&run.summary, out);
+            judge(out, &scenario, &verdicts::facts_from_summary(&run.summary))
         }
         PlantSpec::Rig { params } => {
             let (summary, rec) =
@@ -128,9 +154,9 @@ fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> an
             rundir::write_rig_csv(&out.join("series.csv"), &rec)?;
             dct_bench::plots::rig_plots(out, params, &rec).context("writing plots")?;
             print_summary(&summary, out);
+            judge(out, &scenario, &verdicts::facts_from_summary(&summary))
         }
     }
-    Ok(())
 }
 
 fn print_summary(s: &dct_bench::summary::RunSummary, out: &Path) {
@@ -188,9 +214,11 @@ struct RunArgs {
     out: Option<PathBuf>,
     opts: realtime::RealtimeOptions,
     iface: Option<String>,
+    relax_timing: bool,
 }
 
-fn run(args: RunArgs) -> anyhow::Result<()> {
+/// Ok(false): a criterion failed.
+fn run(args: RunArgs) -> anyhow::Result<bool> {
     let name = match &args.scenario {
         Some(p) => p
             .file_stem()
@@ -219,6 +247,7 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
         }
     };
     let scenario = Scenario::load(&scenario_path)?;
+    let faults = ScenarioFaults::load(&scenario_path)?;
     let PlantSpec::DriveLine {
         tcu_kind,
         interface,
@@ -239,16 +268,37 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
         .unwrap_or_else(realtime::bench_rt_defaults);
     let rt = realtime::rt_config_for(&scenario, base, &opts);
     let tcu = match iface {
-        Some(i) => realtime::TcuPlacement::Interface(i),
-        None => {
-            realtime::TcuPlacement::Virtual(realtime::builtin_tcu(&scenario, opts.tcu_cycle_ms)?)
+        Some(i) => {
+            if faults.tcu_silent_from_s.is_some() {
+                println!(
+                    "note: faults.tcu_silent_from_s applies to the built-in TCU only; silence an external one on its side (dct-tcu --silent-from-s)"
+                );
+            }
+            realtime::TcuPlacement::Interface(i)
         }
+        None => realtime::TcuPlacement::Virtual(realtime::builtin_tcu_silent_from(
+            &scenario,
+            opts.tcu_cycle_ms,
+            faults.tcu_silent_from_s,
+        )?),
+    };
+    // The bench's frame faults (they change only what the TCU receives: the plant's
+    // trajectory still replays from the journal of TCU frames).
+    let bench_faults = faults.bench_config();
+    let make_bench = move |_: &Scenario| {
+        let codec = dct_signals::Codec::embedded().map_err(|e| format!("the embedded DBC: {e}"))?;
+        dct_bench::frames::BenchFrames::new(
+            std::sync::Arc::new(codec),
+            bench_faults.clone(),
+            dct_can::SupervisionConfig::default(),
+        )
+        .map_err(|e| e.to_string())
     };
     let shared = RtShared::new();
     shared
         .install_signal_handlers()
         .context("cannot install the Ctrl-C / SIGTERM handlers")?;
-    let r = realtime::run(&scenario, &rt, &opts, tcu, replay::bench_frames_for, shared)?;
+    let r = realtime::run(&scenario, &rt, &opts, tcu, make_bench, shared)?;
     let t = &r.timing;
     let s = &r.summary;
     println!(
@@ -289,7 +339,15 @@ fn run(args: RunArgs) -> anyhow::Result<()> {
         eprintln!("warning: journal: {e}");
     }
     println!("run directory: {}", r.dir.display());
-    Ok(())
+    if !faults.is_empty() {
+        // config.json mirrors the scenario without its faults: keep them with the run.
+        rundir::write_json(&r.dir.join("faults.json"), &faults)?;
+    }
+    let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(args.relax_timing));
+    if let Some(why) = &facts.timing_relaxed {
+        println!("  timing verdicts relaxed: {why}");
+    }
+    judge(&r.dir, &scenario, &facts)
 }
 
 /// Exit code 0: every tick matched; 1: a tick differs; 2: the run cannot be replayed.
@@ -338,6 +396,14 @@ fn init_tracing() {
         .try_init();
 }
 
+/// Exit code 1 when a criterion failed (the verdicts are written and printed by then).
+fn exit_on_failed_verdict(all_passed: bool) -> anyhow::Result<()> {
+    if !all_passed {
+        std::process::exit(1);
+    }
+    Ok(())
+}
+
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     init_tracing();
@@ -351,7 +417,7 @@ fn main() -> anyhow::Result<()> {
             if series_every == 0 {
                 bail!("--series-every must be at least 1");
             }
-            sim(&scenario, &out, series_every, quiet)
+            exit_on_failed_verdict(sim(&scenario, &out, series_every, quiet)?)
         }
         Command::Run {
             scenario,
@@ -364,14 +430,16 @@ fn main() -> anyhow::Result<()> {
             no_rt,
             no_plots,
             quiet,
+            relax_timing,
         } => {
             if series_every == 0 {
                 bail!("--series-every must be at least 1");
             }
-            run(RunArgs {
+            let ok = run(RunArgs {
                 scenario,
                 out,
                 iface,
+                relax_timing,
                 opts: realtime::RealtimeOptions {
                     duration_s,
                     time_scale,
@@ -382,7 +450,8 @@ fn main() -> anyhow::Result<()> {
                     plots: !no_plots,
                     ..realtime::RealtimeOptions::default()
                 },
-            })
+            })?;
+            exit_on_failed_verdict(ok)
         }
         Command::Replay { run_dir } => std::process::exit(replay_cmd(&run_dir)),
     }

@@ -13,7 +13,10 @@ use crate::lockstep::{PhaseTracker, Recording};
 use crate::replay::{BenchSide, PlantCore, RecordedConfig, RunSetup, CONFIG_FILE};
 use crate::summary::{EnergySummary, RunSummary};
 use anyhow::Context;
-use crossbeam_channel::{Receiver, Sender, TrySendError};
+use crossbeam_channel::{Receiver, Sender, TryRecvError, TrySendError};
+
+/// Nap of the writer thread between polls of the record queue.
+const WRITER_POLL: std::time::Duration = std::time::Duration::from_millis(1);
 use dct_can::{link, Bus, BusClock, LinkConfig, LinkReport, PeerHealth, SimPort, SystemClock};
 use dct_model::driveline::{EnergyLedger, CL1, CL2, MESH_COUNT, MESH_NAMES};
 use dct_model::rattle::{MeshStats, RattleThresholds};
@@ -281,6 +284,8 @@ pub struct WriterOutput {
     pub meshes: BTreeMap<String, dct_model::rattle::MeshSummary>,
     pub last_outputs: Option<DriveLineOutputs>,
     pub last_tcu: TcuOutputs,
+    /// Times the TCU's status went from no fault flag to some (verdict facts).
+    pub tcu_fault_reports: u64,
     /// The first error writing the journal (the run went on).
     pub journal_error: Option<String>,
     journal: Option<JournalWriter<BufWriter<File>>>,
@@ -312,6 +317,7 @@ struct Writer {
     safe_state_tick: Option<u64>,
     last_outputs: Option<DriveLineOutputs>,
     last_tcu: TcuOutputs,
+    tcu_fault_reports: u64,
 }
 
 fn push_recording(rec: &mut Recording, o: &DriveLineOutputs, tcu: &TcuOutputs) {
@@ -376,6 +382,9 @@ impl Writer {
                     push_recording(&mut self.rec, &t.outputs, &t.tcu);
                 }
                 self.ticks = t.tick + 1;
+                if t.tcu.faults != 0 && self.last_tcu.faults == 0 {
+                    self.tcu_fault_reports += 1;
+                }
                 self.last_outputs = Some(t.outputs);
                 self.last_tcu = t.tcu;
             }
@@ -383,8 +392,15 @@ impl Writer {
     }
 
     fn run(mut self, queue: Receiver<Record>) -> WriterOutput {
-        for r in queue.iter() {
-            self.handle(r);
+        // Poll, never park in recv: a parked receiver turns the sim thread's next try_send into
+        // a futex wake-up (10-15 us in a VM) on nearly every tick. The queue holds far more
+        // than 1 ms of records, so a 1 ms nap never fills it.
+        loop {
+            match queue.try_recv() {
+                Ok(r) => self.handle(r),
+                Err(TryRecvError::Empty) => std::thread::sleep(WRITER_POLL),
+                Err(TryRecvError::Disconnected) => break,
+            }
         }
         let end = self.ticks as f64 * self.dt_s;
         let (phases, shifts) = self.tracker.finish(end);
@@ -404,6 +420,7 @@ impl Writer {
             meshes,
             last_outputs: self.last_outputs,
             last_tcu: self.last_tcu,
+            tcu_fault_reports: self.tcu_fault_reports,
             journal_error: self.journal_error,
             journal: self.journal,
         }
@@ -440,6 +457,7 @@ fn start_writer(
         safe_state_tick: None,
         last_outputs: None,
         last_tcu: TcuOutputs::default(),
+        tcu_fault_reports: 0,
     };
     std::thread::Builder::new()
         .name("dct-writer".into())
@@ -537,6 +555,8 @@ pub struct RealtimeSummary {
     pub bus: BusSection,
     pub watchdog: WatchdogSection,
     pub journal: JournalSection,
+    /// Times the TCU's status frames went from no fault flag to some.
+    pub tcu_fault_reports: u64,
 }
 
 /// What a run hands back (everything is also in the run directory).
@@ -778,6 +798,7 @@ where
             records_dropped,
             error: journal_error,
         },
+        tcu_fault_reports: out.tcu_fault_reports,
     };
     crate::rundir::write_json(&dir.join("summary.json"), &summary).context("summary.json")?;
     timing
@@ -887,8 +908,18 @@ fn plots(dir: &Path, scenario: &Scenario, s: &RunSummary, r: &Recording) -> anyh
 /// The built-in TCU: the reference TCU behind its frames ([`dct_tcu::can_tcu::CanTcu`]) with
 /// the scenario's calibration, stepping every `cycle_ms` of TCU time on its own thread.
 pub fn builtin_tcu(scenario: &Scenario, cycle_ms: f64) -> anyhow::Result<TcuNode> {
+    builtin_tcu_silent_from(scenario, cycle_ms, None)
+}
+
+/// [`builtin_tcu`], falling silent (every frame it sends dropped) from `silent_from_s` of TCU
+/// time on: the scenario's `[faults] tcu_silent_from_s`.
+pub fn builtin_tcu_silent_from(
+    scenario: &Scenario,
+    cycle_ms: f64,
+    silent_from_s: Option<f64>,
+) -> anyhow::Result<TcuNode> {
     use dct_tcu::can_tcu::node::{run_node, NodeOptions};
-    use dct_tcu::can_tcu::{CanTcu, CanTcuConfig};
+    use dct_tcu::can_tcu::{silent_from, CanTcu, CanTcuConfig};
     let dct_scenario::PlantSpec::DriveLine { tcu, .. } = &scenario.plant else {
         anyhow::bail!("{}: not a driveline scenario", scenario.name);
     };
@@ -898,6 +929,9 @@ pub fn builtin_tcu(scenario: &Scenario, cycle_ms: f64) -> anyhow::Result<TcuNode
     let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
     let cfg = CanTcuConfig {
         cycle_us: (cycle_ms * 1000.0).round() as u64,
+        faults: silent_from_s
+            .map(|t| silent_from(&codec, t))
+            .unwrap_or_default(),
         ..CanTcuConfig::default()
     };
     let can_tcu = CanTcu::new(codec, (**tcu).clone(), cfg).context("the built-in TCU")?;

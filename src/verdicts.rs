@@ -1,6 +1,7 @@
 //! Verdicts: a run's facts judged against the scenario's criteria, written as `verdicts.json`
 //! and `junit.xml` for CI systems.
 
+use crate::realtime::RealtimeRun;
 use crate::summary::RunSummary;
 use dct_report::junit::{write_junit, JunitCase, JunitOutcome};
 use dct_scenario::{judge_all, PhaseFacts, RunFacts, Scenario, ShiftFacts, Verdict};
@@ -58,7 +59,11 @@ pub fn write_verdicts(
                 name: v.name.clone(),
                 classname: format!("scenario.{}", scenario.name),
                 time_s: 0.0,
-                outcome: if v.passed {
+                outcome: if let Some(why) = &v.skipped {
+                    JunitOutcome::Skipped {
+                        message: why.clone(),
+                    }
+                } else if v.passed {
                     JunitOutcome::Passed
                 } else {
                     JunitOutcome::Failed {
@@ -74,4 +79,89 @@ pub fn write_verdicts(
         write_junit(&dir.join("junit.xml"), &scenario.name, &cases)?;
     }
     Ok(verdicts)
+}
+
+/// E2E errors (CRC, length, repeated or skipped alive counter) in a `SupervisionSummary`
+/// (JSON): timeouts are not E2E errors.
+fn supervision_e2e_errors(sup: Option<&serde_json::Value>) -> u64 {
+    let count = |v: &serde_json::Value, key: &str| v.get(key).and_then(|x| x.as_u64()).unwrap_or(0);
+    sup.and_then(|s| s.get("messages"))
+        .and_then(|m| m.as_array())
+        .map(|msgs| {
+            msgs.iter()
+                .map(|m| {
+                    [
+                        "crc_errors",
+                        "wrong_length",
+                        "counter_repeated",
+                        "counter_skipped",
+                    ]
+                    .iter()
+                    .map(|k| count(m, k))
+                    .sum::<u64>()
+                })
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
+/// The facts of a real-time run: the summary's, plus deadline misses (timing report), E2E
+/// errors the bench counted on the TCU's frames, the E2E faults the TCU noticed on the
+/// bench's frames (the built-in TCU's own supervision counts; for an external TCU, the
+/// times its `TCU_Status` fault flags came up) and the safe state (the watchdog's or the
+/// bench fallback's). `timing_relaxed`: why deadline verdicts do not
+/// bind (a VM), if they do not.
+pub fn realtime_facts(run: &RealtimeRun, timing_relaxed: Option<String>) -> RunFacts {
+    let s = &run.summary;
+    let bench = &s.bus.bench;
+    let e2e_errors = supervision_e2e_errors(bench.get("supervision"));
+    // The built-in TCU's own count of what it refused; an external TCU only tells through
+    // its status flags.
+    let builtin_noticed = s
+        .bus
+        .tcu
+        .as_ref()
+        .and_then(|t| t.pointer("/tcu/supervision"))
+        .map(|sup| supervision_e2e_errors(Some(sup)));
+    let fallback_safe = bench
+        .pointer("/fallback/safe_events")
+        .and_then(|x| x.as_u64())
+        .unwrap_or(0);
+    RunFacts {
+        deadline_misses: run.timing.deadline_misses,
+        e2e_errors,
+        tcu_detected_faults: builtin_noticed.unwrap_or(s.tcu_fault_reports),
+        entered_safe_state: s.watchdog.safe_state_tick.is_some() || fallback_safe > 0,
+        bus: true,
+        timing_relaxed,
+        ..facts_from_summary(&s.run)
+    }
+}
+
+/// Why deadline verdicts are relaxed in this environment: inside the vcan VM (`DCT_IN_VM=1`,
+/// TCG emulation ~40x slower, vCPUs are host threads), or when asked (`--relax-timing`).
+pub fn timing_relaxed(asked: bool) -> Option<String> {
+    if std::env::var("DCT_IN_VM").is_ok_and(|v| v == "1") {
+        Some("DCT_IN_VM=1: qemu TCG VM, deadlines there say nothing about real hardware".into())
+    } else if asked {
+        Some("--relax-timing: a shared, non-real-time machine".into())
+    } else {
+        None
+    }
+}
+
+/// One line per verdict (PASS / FAIL / SKIP), for the console.
+pub fn verdict_lines(verdicts: &[Verdict]) -> Vec<String> {
+    verdicts
+        .iter()
+        .map(|v| match &v.skipped {
+            Some(why) => format!("  SKIP  {}: {why}", v.name),
+            None => format!(
+                "  {}  {}: {}",
+                if v.passed { "PASS" } else { "FAIL" },
+                v.name,
+                v.detail
+            ),
+        })
+        .collect()
 }

@@ -61,8 +61,8 @@ pub struct PhaseFacts {
     pub rattle_index_w: f64,
 }
 
-/// What a run measured, for the verdicts. Lockstep runs have no deadlines and no bus: those
-/// counts are zero there.
+/// What a run measured, for the verdicts. Lockstep runs have no deadlines and no bus
+/// (`bus` false): their bus and timing criteria are skipped, never passed silently.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct RunFacts {
     pub shifts: Vec<ShiftFacts>,
@@ -72,6 +72,14 @@ pub struct RunFacts {
     pub e2e_errors: u64,
     pub tcu_detected_faults: u64,
     pub entered_safe_state: bool,
+    /// The run had a real-time loop and a bus (`dct-bench run`): deadline, E2E, TCU-fault and
+    /// safe-state criteria apply.
+    #[serde(default)]
+    pub bus: bool,
+    /// Why deadline verdicts are not binding on this run (e.g. in the TCG VM); `None`: they
+    /// are.
+    #[serde(default)]
+    pub timing_relaxed: Option<String>,
 }
 
 /// The outcome of one criterion.
@@ -85,6 +93,9 @@ pub struct Verdict {
     pub limit: f64,
     /// What was measured where, in words.
     pub detail: String,
+    /// Not judged, and why (JUnit `<skipped>`); `passed` is then true.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
 }
 
 fn worst<I: Iterator<Item = (f64, String)>>(values: I) -> Option<(f64, String)> {
@@ -117,8 +128,45 @@ impl CriterionSpec {
         Ok(())
     }
 
-    /// The verdict of this criterion on a run.
+    /// Criteria that need a bus and a real-time loop (not applicable in lockstep).
+    pub fn needs_bus(&self) -> bool {
+        matches!(
+            self.kind,
+            CriterionKind::MaxDeadlineMisses
+                | CriterionKind::MaxE2eErrors
+                | CriterionKind::MinTcuDetectedFaults
+                | CriterionKind::SafeState
+        )
+    }
+
+    /// The verdict of this criterion on a run: skipped when it does not apply (a bus
+    /// criterion in lockstep) or is relaxed (deadlines in a VM), judged otherwise.
     pub fn judge(&self, f: &RunFacts) -> Verdict {
+        let mut v = self.measure(f);
+        if self.needs_bus() && !f.bus {
+            v.passed = true;
+            v.skipped = Some(format!(
+                "not applicable: a lockstep run has no bus and no real-time loop ({})",
+                v.detail
+            ));
+        } else if self.kind == CriterionKind::MaxDeadlineMisses {
+            if let Some(why) = &f.timing_relaxed {
+                v.skipped = Some(format!(
+                    "timing relaxed ({why}): {}, {}",
+                    v.detail,
+                    if v.passed {
+                        "within the limit"
+                    } else {
+                        "over the limit, not counted"
+                    }
+                ));
+                v.passed = true;
+            }
+        }
+        v
+    }
+
+    fn measure(&self, f: &RunFacts) -> Verdict {
         let per_shift = |value: fn(&ShiftFacts) -> f64| {
             worst(f.shifts.iter().map(|s| {
                 (
@@ -219,6 +267,7 @@ impl CriterionSpec {
             measured,
             limit: self.limit,
             detail,
+            skipped: None,
         }
     }
 }
@@ -271,6 +320,8 @@ mod tests {
             e2e_errors: 0,
             tcu_detected_faults: 2,
             entered_safe_state: false,
+            bus: true,
+            timing_relaxed: None,
         }
     }
 
@@ -340,6 +391,33 @@ mod tests {
         );
         assert!(!spec(CriterionKind::SafeState, 1.0).judge(&facts()).passed);
         assert!(spec(CriterionKind::SafeState, 0.0).judge(&facts()).passed);
+    }
+
+    #[test]
+    fn bus_criteria_are_skipped_in_lockstep_and_deadlines_when_relaxed() {
+        let mut f = facts();
+        f.bus = false;
+        f.e2e_errors = 5;
+        let v = spec(CriterionKind::MaxE2eErrors, 0.0).judge(&f);
+        assert!(
+            v.passed && v.skipped.as_deref().is_some_and(|s| s.contains("lockstep")),
+            "{v:?}"
+        );
+        let v = spec(CriterionKind::MaxShiftTimeS, 0.8).judge(&f);
+        assert!(!v.passed && v.skipped.is_none(), "{v:?}");
+        let mut f = facts();
+        f.timing_relaxed = Some("in the VM".into());
+        let v = spec(CriterionKind::MaxDeadlineMisses, 3.0).judge(&f);
+        assert!(
+            v.passed
+                && v.skipped
+                    .as_deref()
+                    .is_some_and(|s| s.contains("in the VM")),
+            "{v:?}"
+        );
+        // Relaxing timing leaves the other bus criteria binding.
+        f.e2e_errors = 1;
+        assert!(!spec(CriterionKind::MaxE2eErrors, 0.0).judge(&f).passed);
     }
 
     #[test]

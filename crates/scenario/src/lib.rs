@@ -3,6 +3,7 @@
 
 pub mod criteria;
 pub mod driver;
+pub mod faults;
 pub mod load;
 pub mod scenario;
 
@@ -10,5 +11,6 @@ pub use criteria::{
     judge_all, CriterionKind, CriterionSpec, PhaseFacts, RunFacts, ShiftFacts, Verdict,
 };
 pub use driver::{DriverProfile, DriverSample};
+pub use faults::ScenarioFaults;
 pub use load::{load_toml, ConfigError};
 pub use scenario::{PlantSpec, Scenario, TcuKind};

@@ -61,6 +61,9 @@ pub struct ScenarioFile {
     /// Acceptance criteria: each gives a verdict (and a JUnit test case).
     #[serde(default)]
     pub criteria: Vec<crate::criteria::CriterionSpec>,
+    /// Faults to inject (`[faults]`); read with [`crate::faults::ScenarioFaults::load`].
+    #[serde(default)]
+    pub faults: Option<crate::faults::ScenarioFaults>,
 }
 
 /// The plant a scenario runs.
@@ -134,6 +137,9 @@ impl Scenario {
         for (i, c) in f.criteria.iter().enumerate() {
             c.validate(&format!("criteria[{i}]"))
                 .map_err(|(k, m)| bad(&k, m))?;
+        }
+        if let Some(faults) = &f.faults {
+            faults.validate().map_err(|(k, m)| bad(&k, m))?;
         }
         if let Some(rt) = &f.rt {
             rt.validate().map_err(|e| bad("rt", e.to_string()))?;
