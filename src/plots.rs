@@ -1,7 +1,8 @@
 //! The run's PNG plots, from a lockstep recording: the paper's Figs. 3, 9-12, the rattle map
 //! of Figs. 4-7 and the wavelet scalograms of Figs. 13-15.
 
-use crate::lockstep::{LockstepRun, RigRecording};
+use crate::lockstep::{LockstepRun, Recording, RigRecording};
+use crate::summary::RunSummary;
 use dct_model::driveline::{pinion, BODY_COUNT, CL1, CL2, F, MESH_NAMES};
 use dct_model::rattle::MeshCondition;
 use dct_model::RigParams;
@@ -31,12 +32,17 @@ pub fn mesh_frequency_hz(run: &LockstepRun, g: usize, teeth: u32, every: usize) 
         .collect()
 }
 
-pub fn driveline_plots(dir: &Path, scenario: &Scenario, run: &LockstepRun) -> anyhow::Result<()> {
+/// The time plots of a run from its recording (full rate or decimated): speeds (paper Figs.
+/// 9-10), relative motion of the six pairs (Figs. 11-12) and the rattle map (Figs. 4-7).
+pub fn time_plots(
+    dir: &Path,
+    scenario: &Scenario,
+    s: &RunSummary,
+    r: &Recording,
+) -> anyhow::Result<()> {
     let PlantSpec::DriveLine { params, .. } = &scenario.plant else {
         anyhow::bail!("not a driveline scenario");
     };
-    let r = &run.recording;
-    let s = &run.summary;
     let shift_labels: Vec<String> = s
         .shifts
         .iter()
@@ -111,6 +117,18 @@ pub fn driveline_plots(dir: &Path, scenario: &Scenario, run: &LockstepRun) -> an
             &states,
         )?;
     }
+    Ok(())
+}
+
+pub fn driveline_plots(dir: &Path, scenario: &Scenario, run: &LockstepRun) -> anyhow::Result<()> {
+    let PlantSpec::DriveLine { params, .. } = &scenario.plant else {
+        anyhow::bail!("not a driveline scenario");
+    };
+    time_plots(dir, scenario, &run.summary, &run.recording)?;
+    let (r, s) = (&run.recording, &run.summary);
+    let xs: Vec<Vec<f64>> = (0..6)
+        .map(|m| r.mesh_x_m.iter().map(|x| x[m]).collect())
+        .collect();
     let fs = scenario.rate_hz;
     let freqs = wavelet::log_spaced_hz(20.0, (fs / 2.0 * 0.6).min(3000.0), 72);
     for g in [2usize, 3, 4] {

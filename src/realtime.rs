@@ -822,87 +822,10 @@ where
     })
 }
 
-/// The cheap plots of a lockstep run, from the (decimated) series: speeds, relative motion,
+/// The cheap plots of a real-time run, from the (decimated) series: speeds, relative motion,
 /// rattle map. The scalograms need the full-rate series and are left to `sim`.
 fn plots(dir: &Path, scenario: &Scenario, s: &RunSummary, r: &Recording) -> anyhow::Result<()> {
-    use dct_model::driveline::F;
-    use dct_model::rattle::MeshCondition;
-    use dct_report::plots::{self, MeshState, TimeWindow};
-    let dct_scenario::PlantSpec::DriveLine { params, .. } = &scenario.plant else {
-        anyhow::bail!("not a driveline scenario");
-    };
-    let rpm = 30.0 / std::f64::consts::PI;
-    let col = |i: usize| -> Vec<f64> { r.speed_rad_s.iter().map(|v| v[i] * rpm).collect() };
-    let labels: Vec<String> = s
-        .shifts
-        .iter()
-        .map(|sh| format!("{}-{}", sh.from, sh.to))
-        .collect();
-    let windows: Vec<TimeWindow> = s
-        .shifts
-        .iter()
-        .zip(&labels)
-        .filter(|(sh, _)| sh.t_end_s > sh.t_start_s)
-        .map(|(sh, l)| (sh.t_start_s, sh.t_end_s, l.as_str()))
-        .collect();
-    let (f, c1, c2) = (col(F), col(CL1), col(CL2));
-    plots::speeds_png(
-        &dir.join("speeds.png"),
-        &format!("{}: flywheel and clutch speeds (real time)", s.scenario),
-        &r.t_s,
-        &[
-            ("flywheel", &f),
-            ("clutch 1 (odd shaft)", &c1),
-            ("clutch 2 (even shaft)", &c2),
-        ],
-        "speed [rpm]",
-        &windows,
-    )?;
-    let xs: Vec<Vec<f64>> = (0..6)
-        .map(|m| r.mesh_x_m.iter().map(|x| x[m]).collect())
-        .collect();
-    let pairs: Vec<(&str, &[f64])> = (0..6).map(|m| (MESH_NAMES[m], xs[m].as_slice())).collect();
-    plots::relative_motion_png(
-        &dir.join("relative_motion.png"),
-        &format!(
-            "{}: relative motion of the six pairs, +/-b band",
-            s.scenario
-        ),
-        &r.t_s,
-        &pairs,
-        params.mesh.half_backlash_m,
-        &windows,
-    )?;
-    let phase_windows: Vec<TimeWindow> = s
-        .phases
-        .iter()
-        .filter(|p| p.t1_s > p.t0_s)
-        .map(|p| (p.t0_s, p.t1_s, p.name.as_str()))
-        .collect();
-    if !phase_windows.is_empty() {
-        let states: Vec<Vec<MeshState>> = MESH_NAMES
-            .iter()
-            .map(|m| {
-                s.phases
-                    .iter()
-                    .filter(|p| p.t1_s > p.t0_s)
-                    .map(|p| match p.condition(m) {
-                        Some(MeshCondition::Loaded) => MeshState::Loaded,
-                        Some(MeshCondition::Rattling) => MeshState::Rattling,
-                        _ => MeshState::Quiet,
-                    })
-                    .collect()
-            })
-            .collect();
-        plots::rattle_map_png(
-            &dir.join("rattle_map.png"),
-            &format!("{}: rattle map", s.scenario),
-            &MESH_NAMES,
-            &phase_windows,
-            &states,
-        )?;
-    }
-    Ok(())
+    crate::plots::time_plots(dir, scenario, s, r)
 }
 
 /// The built-in TCU: the reference TCU behind its frames ([`dct_tcu::can_tcu::CanTcu`]) with
