@@ -46,7 +46,8 @@ impl Recording {
         }
     }
 
-    fn push(&mut self, o: &DriveLineOutputs, tcu: &TcuOutputs) {
+    /// Appends one tick: the plant's outputs and the TCU's phase and gear.
+    pub fn push(&mut self, o: &DriveLineOutputs, tcu: &TcuOutputs) {
         self.t_s.push(o.time_s);
         self.speed_rad_s.push(o.speed_rad_s);
         self.mesh_x_m.push(o.mesh.map(|m| m.x_m));

@@ -320,22 +320,6 @@ struct Writer {
     tcu_fault_reports: u64,
 }
 
-fn push_recording(rec: &mut Recording, o: &DriveLineOutputs, tcu: &TcuOutputs) {
-    rec.t_s.push(o.time_s);
-    rec.speed_rad_s.push(o.speed_rad_s);
-    rec.mesh_x_m.push(o.mesh.map(|m| m.x_m));
-    rec.mesh_force_n.push(o.mesh.map(|m| m.force_n));
-    rec.clutch_torque_nm.push(o.clutch.map(|c| c.torque_nm));
-    rec.clutch_slip_rad_s.push(o.clutch.map(|c| c.slip_rad_s));
-    rec.clutch_force_n.push(o.clutch.map(|c| c.clamp_force_n));
-    rec.fork_mm.push(o.synchro.map(|s| s.fork_position_mm));
-    rec.engaged_gear.push(o.synchro.map(|s| s.engaged_gear));
-    rec.engine_torque_nm.push(o.engine_torque_nm);
-    rec.output_torque_nm.push(o.output_torque_nm);
-    rec.phase.push(tcu.phase);
-    rec.gear.push(tcu.current_gear);
-}
-
 impl Writer {
     fn journal_io(&mut self, r: std::io::Result<()>) {
         if let Err(e) = r {
@@ -379,7 +363,7 @@ impl Writer {
                     s.add(&t.outputs.mesh[i]);
                 }
                 if t.tick % self.every == 0 {
-                    push_recording(&mut self.rec, &t.outputs, &t.tcu);
+                    self.rec.push(&t.outputs, &t.tcu);
                 }
                 self.ticks = t.tick + 1;
                 if t.tcu.faults != 0 && self.last_tcu.faults == 0 {
