@@ -24,6 +24,11 @@ fn runup_a() -> &'static LockstepRun {
     RUN.get_or_init(|| run("runup_a"))
 }
 
+fn runup_b() -> &'static LockstepRun {
+    static RUN: OnceLock<LockstepRun> = OnceLock::new();
+    RUN.get_or_init(|| run("runup_b"))
+}
+
 /// Goes through summary.json, as a CI script would.
 fn as_json(s: &RunSummary) -> RunSummary {
     let text = serde_json::to_string(s).expect("summary serialises");
@@ -68,6 +73,10 @@ fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
         }
     }
     // Fig. 5, 2nd pre-selected: the even shaft, now driven from We, rattles as well: the worst phase.
+    // In (a) this phase is the synchronisation: the cone's Coulomb torque pulls the even shaft
+    // up from rest and holds g2 on its back flank (loaded, ~470 N), and the crossing starts in
+    // the tick the dog engages, so g2 is not asserted here (docs/model.md). With the dog engaged
+    // and 1st still running, g2 does rattle: see the (b) check below.
     let pre = phase(&s, "preselect 2");
     for m in ["g3", "g5", "g4", "g6"] {
         assert!(
@@ -93,9 +102,47 @@ fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
 }
 
 #[test]
+fn second_gear_engaged_while_first_runs_rattles_with_third_and_fifth() {
+    // The state of the paper's Fig. 5 caption ("1st gear running, 2nd gear pre-selected") with
+    // 2nd's dog engaged: in (b) it lasts from the start to the 1-2 crossing. The even shaft is
+    // driven from We through g2 and bounces on it.
+    let r = runup_b();
+    let s = as_json(&r.summary);
+    let p = phase(&s, "running 1");
+    let rec = &r.recording;
+    let k0 = rec
+        .t_s
+        .iter()
+        .position(|&t| t > p.t0_s)
+        .expect("phase in the run");
+    let k1 = rec
+        .t_s
+        .iter()
+        .rposition(|&t| t <= p.t1_s)
+        .expect("phase in the run");
+    assert!(k1 > k0 + 1000, "a phase of at least 0.1 s: {p:?}");
+    assert!(
+        rec.engaged_gear[k0..=k1].iter().all(|g| *g == [1, 2]),
+        "1st and 2nd engaged through the phase"
+    );
+    for m in ["g2", "g3", "g5"] {
+        assert!(
+            p.rattling.iter().any(|r| r == m),
+            "running 1 with 2nd engaged: {m} rattles: {p:?}"
+        );
+    }
+    for m in ["g1", "wo_d"] {
+        assert!(
+            p.loaded.iter().any(|l| l == m),
+            "{m} carries the torque: {p:?}"
+        );
+    }
+}
+
+#[test]
 fn strategy_b_lowers_the_shift_phase_speed_oscillation() {
     let a = as_json(&runup_a().summary);
-    let b = as_json(&run("runup_b").summary);
+    let b = as_json(&runup_b().summary);
     assert_eq!(a.final_gear, 4, "run-up (a) reaches 4th");
     assert_eq!(b.final_gear, 4, "run-up (b) reaches 4th");
     assert_eq!(a.shifts.len(), 3);
@@ -224,7 +271,7 @@ fn shifts_report_duration_torque_interruption_slip_energy_and_tie_up() {
         assert!(sh.output_torque_min_nm <= sh.output_torque_before_nm);
         assert!(sh.tie_up_nm >= 0.0);
     }
-    let b = as_json(&run("runup_b").summary);
+    let b = as_json(&runup_b().summary);
     let energy = |s: &RunSummary| {
         s.phases
             .iter()
