@@ -52,6 +52,28 @@ pub const SILENT_GRACE_AFTER_CATCH_UP_US: u64 = 100_000;
 /// shortest TCU message timeout (`TCU_ClutchCmd`, 3 x 2 ms). Smaller misses cannot.
 pub const CATCH_UP_LAG_US: f64 = 1500.0;
 
+/// Holds a silent TCU back from the watchdog for [`SILENT_GRACE_AFTER_CATCH_UP_US`] after
+/// each tick that started [`CATCH_UP_LAG_US`] or more late (see there why).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct SilentAfterCatchUp {
+    /// Simulated µs of the last such tick.
+    last_catch_up_us: Option<u64>,
+}
+
+impl SilentAfterCatchUp {
+    /// The flag to publish for the tick at simulated `now_us` that started `lag_us`
+    /// (simulated µs) late, when the bus supervision says `peer_silent`.
+    pub fn update(&mut self, now_us: u64, lag_us: f64, peer_silent: bool) -> bool {
+        if lag_us >= CATCH_UP_LAG_US {
+            self.last_catch_up_us = Some(now_us);
+        }
+        let settled = self
+            .last_catch_up_us
+            .is_none_or(|t| now_us.saturating_sub(t) >= SILENT_GRACE_AFTER_CATCH_UP_US);
+        peer_silent && settled
+    }
+}
+
 /// The executive's settings for a bench run when the scenario has no `[rt]` table: the
 /// executive's defaults, but a warning on deadline misses and the safe state when the TCU
 /// goes silent.
@@ -136,8 +158,7 @@ pub struct SimTask<B: BenchSide> {
     shared: Arc<RtShared>,
     health: Arc<PeerHealth>,
     live: Arc<LiveBench>,
-    /// Simulated µs of the last tick that started [`CATCH_UP_LAG_US`] or more late.
-    last_catch_up_us: Option<u64>,
+    silent_hold: SilentAfterCatchUp,
     /// Wall ns per simulated ns.
     time_scale: f64,
     /// Set in the last tick: the built-in TCU stops before it could see the bench go quiet.
@@ -164,7 +185,7 @@ impl<B: BenchSide> SimTask<B> {
             shared,
             health,
             live,
-            last_catch_up_us: None,
+            silent_hold: SilentAfterCatchUp::default(),
             time_scale: 1.0,
             peer_stop: None,
         }
@@ -242,14 +263,11 @@ impl<B: BenchSide> TickTask for SimTask<B> {
         };
         self.push(Record::Tick(record));
         let now_us = ctx.sim_time_ns / 1000;
-        if ctx.lag_ns as f64 / self.time_scale >= CATCH_UP_LAG_US * 1e3 {
-            self.last_catch_up_us = Some(now_us);
-        }
-        let settled = self
-            .last_catch_up_us
-            .is_none_or(|t| now_us.saturating_sub(t) >= SILENT_GRACE_AFTER_CATCH_UP_US);
-        self.shared
-            .set_tcu_silent(self.health.is_silent() && settled);
+        let lag_us = ctx.lag_ns as f64 / self.time_scale / 1e3;
+        let silent = self
+            .silent_hold
+            .update(now_us, lag_us, self.health.is_silent());
+        self.shared.set_tcu_silent(silent);
         self.live.gear.store(tcu.current_gear, Ordering::Relaxed);
         let last = k + 1 >= self.ticks;
         if last || self.shared.stop_requested() {
@@ -597,6 +615,9 @@ where
     F: Fn(&Scenario) -> Result<B, String>,
 {
     rt.validate().map_err(anyhow::Error::msg)?;
+    // Before any thread starts: the TCU, link and writer threads inherit this mask and
+    // stay off the sim thread's core (restored when the run returns).
+    let off_sim_cpu = dct_rt::sched::keep_off_sim_cpu(rt);
     let dir = opts.out.clone();
     std::fs::create_dir_all(&dir)
         .with_context(|| format!("cannot create run directory {}", dir.display()))?;
@@ -727,7 +748,9 @@ where
             return Err(anyhow::Error::msg(e).context("the real-time loop could not run"));
         }
     };
-    let timing = outcome.report;
+    let mut timing = outcome.report;
+    timing.grants.other_threads_cpus = off_sim_cpu.as_ref().map(|g| g.cpus.clone());
+    drop(off_sim_cpu);
     let (core, records_dropped, tx_refused) = outcome.task.finish();
     let mut out = writer
         .join()
@@ -851,4 +874,31 @@ pub fn builtin_tcu_silent_from(
         let report = run_node(bus, can_tcu, &opts, None, &stop)?;
         Ok(serde_json::to_value(report)?)
     }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_silent_tcu_is_held_back_for_the_grace_after_a_catch_up_only() {
+        let mut hold = SilentAfterCatchUp::default();
+        // No catch-up yet: a silent TCU is reported at once, a talking one never.
+        assert!(hold.update(1_000, 0.0, true));
+        assert!(!hold.update(1_100, 0.0, false));
+        // A lag just under the threshold changes nothing.
+        assert!(hold.update(1_200, CATCH_UP_LAG_US - 1.0, true));
+        // A tick 2 ms late at t = 10 ms: the TCU looks silent only because the bench ran
+        // ahead of it; held back until the grace has passed...
+        let t0 = 10_000;
+        assert!(!hold.update(t0, 2_000.0, true));
+        assert!(!hold.update(t0 + SILENT_GRACE_AFTER_CATCH_UP_US - 100, 0.0, true));
+        // ...then reported again.
+        assert!(hold.update(t0 + SILENT_GRACE_AFTER_CATCH_UP_US, 0.0, true));
+        // Each new catch-up restarts the grace.
+        let t1 = t0 + 2 * SILENT_GRACE_AFTER_CATCH_UP_US;
+        assert!(!hold.update(t1, CATCH_UP_LAG_US, true));
+        assert!(!hold.update(t1 + SILENT_GRACE_AFTER_CATCH_UP_US / 2, 0.0, true));
+        assert!(hold.update(t1 + SILENT_GRACE_AFTER_CATCH_UP_US, 0.0, true));
+    }
 }

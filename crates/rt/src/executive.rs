@@ -90,7 +90,7 @@ where
     cfg.validate()?;
     let machine = MachineInfo::detect();
     let mut watchdog = Watchdog::new(cfg, Arc::clone(&shared));
-    let allowed = sched::allowed_cpus();
+    let allowed = sched::process_cpus();
     let sim_cpu = if cfg.pin_cpu && !cfg.unpaced {
         sched::choose_cpu(cfg, &allowed).ok()
     } else {
@@ -102,6 +102,9 @@ where
         .filter(|&c| Some(c) != sim_cpu)
         .collect();
     let clock = &clock;
+    // The sim thread warns with it while the report takes the original.
+    let machine_for_sim = machine.clone();
+    let machine_ref = &machine_for_sim;
 
     thread::scope(|s| {
         let wd = thread::Builder::new()
@@ -149,6 +152,9 @@ where
             move || -> SimResult<T> {
                 let _guard = FinishGuard(&sim_shared);
                 let grants = sched::apply_to_current_thread(cfg);
+                for w in crate::report::setup_warnings(cfg, machine_ref, &grants) {
+                    tracing::warn!("{w}");
+                }
                 let tid = current_tid();
                 let mut task = task;
                 let mut lp = TickLoop::new(cfg, clock, Arc::clone(&sim_shared))?;

@@ -21,6 +21,9 @@ pub struct MachineInfo {
     /// /proc/sys/kernel/sched_rt_runtime_us: RT tasks are throttled after this much CPU
     /// per second (-1 = never). A spinning SCHED_FIFO loop runs into it.
     pub sched_rt_runtime_us: Option<i64>,
+    /// /proc/sys/kernel/sched_rt_period_us: the window of that budget.
+    #[serde(default)]
+    pub sched_rt_period_us: Option<i64>,
 }
 
 fn read_trim(path: &str) -> Option<String> {
@@ -101,20 +104,73 @@ impl MachineInfo {
             preemption,
             cpu_model: cpu_model(&std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default()),
             cpus_online: usize::try_from(online).unwrap_or(0),
-            cpus_allowed: crate::sched::allowed_cpus(),
+            cpus_allowed: crate::sched::process_cpus(),
             clocksource: read_trim(
                 "/sys/devices/system/clocksource/clocksource0/current_clocksource",
             )
             .unwrap_or_else(|| "unknown".into()),
             sched_rt_runtime_us: read_trim("/proc/sys/kernel/sched_rt_runtime_us")
                 .and_then(|s| s.parse().ok()),
+            sched_rt_period_us: read_trim("/proc/sys/kernel/sched_rt_period_us")
+                .and_then(|s| s.parse().ok()),
         }
     }
+}
+
+/// Why a SCHED_FIFO loop that spins `spin_share` of each period (0..1) will be stopped by
+/// the kernel's RT throttling, if it will: with `sched_rt_runtime_us` below the RT period
+/// (`sched_rt_period_us`, 1 s by default), RT tasks get at most runtime/period of a CPU, and
+/// the rest of each second (50 ms by default) they are not run at all: a stall of hundreds
+/// of ticks every second. None when the loop leaves enough idle time or throttling is off.
+pub fn rt_throttling_warning(
+    runtime_us: Option<i64>,
+    period_us: Option<i64>,
+    spin_share: f64,
+) -> Option<String> {
+    let runtime = runtime_us?;
+    let period = period_us.unwrap_or(1_000_000);
+    if runtime < 0 || period <= 0 {
+        return None;
+    }
+    let allowed = runtime as f64 / period as f64;
+    // The loop also computes in the part it does not spin: only a margin this close to the
+    // whole period is sure to exceed the share; leave 10 % of it for the tick itself.
+    (spin_share + 0.1 >= allowed).then(|| {
+        format!(
+            "RT throttling is on (kernel.sched_rt_runtime_us = {runtime} of {period}): a loop \
+             spinning {:.0} % of each period will be stopped for {:.0} ms every {:.1} s; \
+             for a dedicated spinning core run `sysctl -w kernel.sched_rt_runtime_us=-1` \
+             (scripts/bench-timing does so for its run)",
+            spin_share * 100.0,
+            (period - runtime) as f64 / 1e3,
+            period as f64 / 1e6
+        )
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rt_throttling_warns_only_when_the_spin_outlasts_the_rt_share() {
+        // Pure spinning against the default 950 ms of 1 s: warned, with the 50 ms stop.
+        let w = rt_throttling_warning(Some(950_000), Some(1_000_000), 1.0).expect("warned");
+        assert!(
+            w.contains("50 ms") && w.contains("sched_rt_runtime_us=-1"),
+            "{w}"
+        );
+        // Half a period of spin leaves the CPU idle half the time: no warning.
+        assert_eq!(
+            rt_throttling_warning(Some(950_000), Some(1_000_000), 0.5),
+            None
+        );
+        // Throttling off, or the setting unknown: nothing to say.
+        assert_eq!(rt_throttling_warning(Some(-1), Some(1_000_000), 1.0), None);
+        assert_eq!(rt_throttling_warning(None, None, 1.0), None);
+        // A tighter share catches a smaller spin.
+        assert!(rt_throttling_warning(Some(500_000), Some(1_000_000), 0.45).is_some());
+    }
 
     #[test]
     fn preemption_model_reads_every_source() {

@@ -56,6 +56,10 @@ pub struct TimingReport {
     pub policy_actions: PolicyActions,
     pub machine: MachineInfo,
     pub grants: RtGrants,
+    /// What about the set-up makes these figures worse than the machine allows (e.g. RT
+    /// throttling under a spinning loop); also printed as warnings when the run starts.
+    #[serde(default)]
+    pub warnings: Vec<String>,
     /// Thread id of the sim thread (cyclictest's PID column).
     pub sim_thread_tid: i64,
     pub wake_latency_histogram: Vec<HistBin>,
@@ -72,6 +76,20 @@ pub struct ReportContext {
     pub machine: MachineInfo,
     pub queue_overflows: u64,
     pub sim_thread_tid: i64,
+}
+
+/// The report's `warnings`: set-up facts that cost deadlines.
+pub fn setup_warnings(cfg: &RtConfig, machine: &MachineInfo, grants: &RtGrants) -> Vec<String> {
+    let mut w = Vec::new();
+    if grants.sched_fifo.granted && !cfg.unpaced {
+        let share = (cfg.wall_spin_margin_ns() / cfg.wall_period_ns()).clamp(0.0, 1.0);
+        w.extend(crate::machine::rt_throttling_warning(
+            machine.sched_rt_runtime_us,
+            machine.sched_rt_period_us,
+            share,
+        ));
+    }
+    w
 }
 
 impl TimingReport {
@@ -107,6 +125,7 @@ impl TimingReport {
             miss_ticks: r.miss_ticks().to_vec(),
             queue_overflows: ctx.queue_overflows,
             policy_actions,
+            warnings: setup_warnings(cfg, &ctx.machine, &ctx.grants),
             machine: ctx.machine,
             grants: ctx.grants,
             sim_thread_tid: ctx.sim_thread_tid,

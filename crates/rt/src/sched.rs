@@ -33,6 +33,10 @@ pub struct RtGrants {
     pub affinity: Grant,
     /// The CPU the sim thread was pinned to, if it was.
     pub cpu: Option<usize>,
+    /// The CPUs the run's other threads (bus, TCU, writer, watchdog) were kept on, when
+    /// they were kept off the sim thread's ([`keep_off_sim_cpu`]).
+    #[serde(default)]
+    pub other_threads_cpus: Option<Vec<usize>>,
 }
 
 impl RtGrants {
@@ -43,6 +47,7 @@ impl RtGrants {
             mlockall: Grant::not_requested(),
             affinity: Grant::not_requested(),
             cpu: None,
+            other_threads_cpus: None,
         }
     }
 }
@@ -60,6 +65,14 @@ pub fn allowed_cpus() -> Vec<usize> {
             .filter(|&c| libc::CPU_ISSET(c, &set))
             .collect()
     }
+}
+
+/// The CPUs the process could use when it first asked: [`keep_off_sim_cpu`] narrows the
+/// mask of the threads it guards, and the sim thread, started from one of them, must still
+/// be able to choose its own CPU from the whole set.
+pub fn process_cpus() -> Vec<usize> {
+    static CPUS: std::sync::OnceLock<Vec<usize>> = std::sync::OnceLock::new();
+    CPUS.get_or_init(allowed_cpus).clone()
 }
 
 /// Pin the calling thread to `cpus`.
@@ -121,6 +134,53 @@ pub fn choose_cpu(cfg: &RtConfig, allowed: &[usize]) -> Result<usize, String> {
     }
 }
 
+/// While alive, keeps the calling thread, and every thread it starts (they inherit its
+/// mask), off the CPU the sim thread will be pinned to: the bus, TCU and writer threads
+/// then never take the loop's core. Dropping it restores the previous mask.
+pub struct OffSimCpu {
+    previous: Vec<usize>,
+    /// The CPUs the calling thread now runs on.
+    pub cpus: Vec<usize>,
+}
+
+impl Drop for OffSimCpu {
+    fn drop(&mut self) {
+        // Best effort: failing only leaves this thread on fewer CPUs.
+        let _ = pin_current_thread(&self.previous);
+    }
+}
+
+/// The CPUs left to the other threads when the sim thread takes `sim_cpu`; empty when
+/// there are none (one CPU: everything shares it).
+pub fn cpus_besides(sim_cpu: usize, allowed: &[usize]) -> Vec<usize> {
+    allowed.iter().copied().filter(|&c| c != sim_cpu).collect()
+}
+
+/// [`OffSimCpu`] for a run with `cfg`: None when the sim thread is not pinned, or when no
+/// other CPU is allowed, or the mask cannot be set (a warning; the run goes on).
+pub fn keep_off_sim_cpu(cfg: &RtConfig) -> Option<OffSimCpu> {
+    if cfg.unpaced || !cfg.pin_cpu {
+        return None;
+    }
+    let previous = allowed_cpus();
+    let allowed = process_cpus();
+    let sim_cpu = choose_cpu(cfg, &allowed).ok()?;
+    let cpus = cpus_besides(sim_cpu, &allowed);
+    if cpus.is_empty() {
+        tracing::warn!(
+            "only cpu {sim_cpu} is allowed: the bus, TCU and writer threads share the sim thread's core"
+        );
+        return None;
+    }
+    match pin_current_thread(&cpus) {
+        Ok(()) => Some(OffSimCpu { previous, cpus }),
+        Err(e) => {
+            tracing::warn!("cannot keep the other threads off cpu {sim_cpu}: {e}");
+            None
+        }
+    }
+}
+
 /// Apply the configured privileges to the calling thread (call it on the sim thread).
 /// Each failure is a `tracing` warning and a `granted: false` in the result.
 pub fn apply_to_current_thread(cfg: &RtConfig) -> RtGrants {
@@ -129,7 +189,7 @@ pub fn apply_to_current_thread(cfg: &RtConfig) -> RtGrants {
         return g;
     }
     if cfg.pin_cpu {
-        let allowed = allowed_cpus();
+        let allowed = process_cpus();
         g.affinity = match choose_cpu(cfg, &allowed) {
             Ok(cpu) => match pin_current_thread(&[cpu]) {
                 Ok(()) => {
@@ -188,6 +248,59 @@ fn refused(what: &str, detail: String) -> Grant {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cpus_besides_leaves_out_only_the_sim_cpu() {
+        assert_eq!(cpus_besides(1, &[0, 1]), vec![0]);
+        assert_eq!(cpus_besides(3, &[0, 1, 2, 3]), vec![0, 1, 2]);
+        assert!(cpus_besides(0, &[0]).is_empty());
+    }
+
+    #[test]
+    fn keep_off_sim_cpu_moves_this_thread_and_its_children_and_restores_on_drop() {
+        // On a thread of its own: the mask must not leak into the harness.
+        std::thread::spawn(|| {
+            let before = allowed_cpus();
+            if before.len() < 2 {
+                eprintln!(
+                    "SKIPPED: keep_off_sim_cpu needs 2 allowed CPUs, this process has {before:?}"
+                );
+                return;
+            }
+            let cfg = RtConfig {
+                pin_cpu: true,
+                cpu: None,
+                sched_fifo_priority: 0,
+                mlockall: false,
+                ..RtConfig::default()
+            };
+            let sim_cpu = *before.last().expect("non-empty");
+            {
+                let guard = keep_off_sim_cpu(&cfg).expect("kept off");
+                assert!(!guard.cpus.contains(&sim_cpu), "{:?}", guard.cpus);
+                assert_eq!(allowed_cpus(), guard.cpus);
+                let child = std::thread::spawn(allowed_cpus).join().expect("child");
+                assert_eq!(child, guard.cpus, "a thread started now inherits the mask");
+                // The sim thread, started from a guarded thread, can still take its CPU.
+                let sim_cfg = cfg.clone();
+                let sim = std::thread::spawn(move || {
+                    let g = apply_to_current_thread(&sim_cfg);
+                    (g.cpu, allowed_cpus())
+                })
+                .join()
+                .expect("sim thread");
+                assert_eq!(sim, (Some(sim_cpu), vec![sim_cpu]));
+            }
+            assert_eq!(allowed_cpus(), before, "restored on drop");
+            let unpinned = RtConfig {
+                pin_cpu: false,
+                ..RtConfig::default()
+            };
+            assert!(keep_off_sim_cpu(&unpinned).is_none());
+        })
+        .join()
+        .expect("test thread");
+    }
 
     #[test]
     fn cpu_choice_prefers_the_configured_cpu_and_rejects_foreign_ones() {
