@@ -60,6 +60,43 @@ pub struct PolicyActions {
     pub aborted_by: Option<Condition>,
 }
 
+/// Warn lines per condition at most this often (wall ns): a run that misses thousands of
+/// deadlines must not bury its own status line; every firing is still counted and kept.
+pub const WARN_LOG_INTERVAL_NS: u64 = 1_000_000_000;
+
+/// Rate limit of the warn log, per condition.
+#[derive(Debug, Default)]
+struct WarnThrottle {
+    last_ns: [Option<u64>; 4],
+    suppressed: [u64; 4],
+}
+
+impl WarnThrottle {
+    fn slot(c: Condition) -> usize {
+        match c {
+            Condition::DeadlineMiss => 0,
+            Condition::ConsecutiveMisses => 1,
+            Condition::HeartbeatStall => 2,
+            Condition::SilentTcu => 3,
+        }
+    }
+
+    /// Some(lines suppressed since the last one) when a line may be logged at `now_ns`.
+    fn admit(&mut self, c: Condition, now_ns: u64) -> Option<u64> {
+        let i = Self::slot(c);
+        match self.last_ns[i] {
+            Some(t) if now_ns.saturating_sub(t) < WARN_LOG_INTERVAL_NS => {
+                self.suppressed[i] += 1;
+                None
+            }
+            _ => {
+                self.last_ns[i] = Some(now_ns);
+                Some(std::mem::take(&mut self.suppressed[i]))
+            }
+        }
+    }
+}
+
 /// The watchdog's state between polls.
 pub struct Watchdog {
     cfg: WatchdogConfig,
@@ -72,6 +109,7 @@ pub struct Watchdog {
     stalled: bool,
     tcu_silent: bool,
     actions: PolicyActions,
+    warn_log: WarnThrottle,
 }
 
 impl Watchdog {
@@ -88,6 +126,7 @@ impl Watchdog {
             stalled: false,
             tcu_silent: false,
             actions: PolicyActions::default(),
+            warn_log: WarnThrottle::default(),
         }
     }
 
@@ -197,7 +236,13 @@ impl Watchdog {
         let name = condition.name();
         match policy {
             Policy::Count => return,
-            Policy::Warn => tracing::warn!("watchdog: {name}: {detail}"),
+            Policy::Warn => match self.warn_log.admit(condition, now_ns) {
+                Some(0) => tracing::warn!("watchdog: {name}: {detail}"),
+                Some(n) => tracing::warn!(
+                    "watchdog: {name}: {detail} ({n} more warning(s) in the last second not logged)"
+                ),
+                None => {}
+            },
             Policy::SafeState => {
                 tracing::warn!("watchdog: {name}: {detail}; entering the safe state");
                 self.shared.request_safe_state();
@@ -443,6 +488,20 @@ mod tests {
         r.ticks(3);
         r.shared.mark_finished();
         assert_eq!(r.wd.check(r.clock.now_ns() + 10_000_000_000), 0);
+    }
+
+    #[test]
+    fn warn_lines_are_limited_to_one_per_second_per_condition() {
+        let mut t = WarnThrottle::default();
+        let s = WARN_LOG_INTERVAL_NS;
+        assert_eq!(t.admit(Condition::DeadlineMiss, 0), Some(0));
+        assert_eq!(t.admit(Condition::DeadlineMiss, s / 2), None);
+        assert_eq!(t.admit(Condition::DeadlineMiss, s - 1), None);
+        // Another condition has its own budget.
+        assert_eq!(t.admit(Condition::SilentTcu, s / 2), Some(0));
+        // A second on: logged, with the count of the two held back.
+        assert_eq!(t.admit(Condition::DeadlineMiss, s), Some(2));
+        assert_eq!(t.admit(Condition::DeadlineMiss, 2 * s), Some(0));
     }
 
     #[test]
