@@ -32,6 +32,8 @@ enum Command {
     },
     /// Run a scenario in real time on the executive, the TCU on a bus (default: the
     /// built-in reference TCU on the in-process virtual bus, and the embedded run-up).
+    /// Exits 0 when every verdict passed, 1 when one failed, 3 when a tick hung after a
+    /// watchdog abort (hung.json written), other non-zero on a setup error.
     Run {
         /// Scenario file; none: the embedded default (the paper's run-up, strategy a).
         scenario: Option<PathBuf>,
@@ -448,6 +450,7 @@ fn main() -> anyhow::Result<()> {
                     live_status: !quiet,
                     unprivileged: no_rt,
                     plots: !no_plots,
+                    hung_exit_code: Some(realtime::HUNG_EXIT_CODE),
                     ..realtime::RealtimeOptions::default()
                 },
             })?;

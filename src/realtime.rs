@@ -497,7 +497,16 @@ pub struct RealtimeOptions {
     pub unprivileged: bool,
     /// Speeds, relative-motion and rattle-map plots.
     pub plots: bool,
+    /// When a tick hangs past an abort (see [`dct_rt::hang_guard`]): `hung.json` is always
+    /// written; with Some(code) the process then exits with it (the CLI: [`HUNG_EXIT_CODE`]),
+    /// with None (tests, embedders) the run stays hung.
+    pub hung_exit_code: Option<i32>,
 }
+
+/// `dct-bench run`'s exit code when a tick never returned after an abort.
+pub const HUNG_EXIT_CODE: i32 = 3;
+/// Wall time a tick may go on past an abort before the run is declared hung (× time scale).
+pub const HUNG_GRACE: Duration = Duration::from_secs(2);
 
 impl Default for RealtimeOptions {
     fn default() -> Self {
@@ -510,6 +519,7 @@ impl Default for RealtimeOptions {
             live_status: true,
             unprivileged: false,
             plots: true,
+            hung_exit_code: None,
         }
     }
 }
@@ -582,6 +592,33 @@ fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String {
             ""
         },
     )
+}
+
+/// A tick never returned after an abort: say so on stderr and in `hung.json` (the other
+/// reports need the loop's end and cannot be written), then exit when asked to.
+fn report_hung(path: &Path, h: &dct_rt::hang_guard::Hung, exit_code: Option<i32>) {
+    let doc = serde_json::json!({
+        "error": "a tick did not return after the watchdog's abort: the run is hung",
+        "aborted_by": h.aborted_by.name(),
+        "waited_after_abort_ms": h.waited_ns as f64 / 1e6,
+        "last_status": h.status,
+    });
+    let written = serde_json::to_string_pretty(&doc)
+        .map_err(std::io::Error::other)
+        .and_then(|t| std::fs::write(path, t));
+    eprintln!(
+        "\nerror: tick {} did not return {:.1} s after the watchdog aborted the run ({}); {}",
+        h.status.ticks,
+        h.waited_ns as f64 / 1e9,
+        h.aborted_by.name(),
+        match written {
+            Ok(()) => format!("wrote {}", path.display()),
+            Err(e) => format!("could not write {}: {e}", path.display()),
+        }
+    );
+    if let Some(code) = exit_code {
+        std::process::exit(code);
+    }
 }
 
 /// The resolved executive settings of a run.
@@ -709,6 +746,17 @@ where
     let task = SimTask::new(core, port, rec_tx, ticks, shared.clone(), live.clone())
         .with_peer_stop(tcu_stop.clone())
         .with_time_scale(rt.time_scale);
+
+    let hung_file = dir.join("hung.json");
+    let hung_exit = opts.hung_exit_code;
+    dct_rt::hang_guard::spawn(
+        shared.clone(),
+        MonotonicClock::new(),
+        HUNG_GRACE.mul_f64(rt.time_scale.max(1.0)),
+        Duration::from_millis(100),
+        move |h| report_hung(&hung_file, &h, hung_exit),
+    )
+    .context("cannot start the hang guard thread")?;
 
     let dt_s = scenario.tick_s();
     let tty = std::io::stderr().is_terminal();

@@ -13,6 +13,7 @@ pub mod clock;
 pub mod config;
 pub mod error;
 pub mod executive;
+pub mod hang_guard;
 pub mod machine;
 pub mod report;
 pub mod sched;
