@@ -173,6 +173,9 @@ pub struct DriveLine {
     meshes: [Mesh; MESH_COUNT],
     mesh_bodies: [(usize, usize); MESH_COUNT],
     mesh_flank: [Flank; MESH_COUNT],
+    /// Meshes that switch contact by the discrete gradient (their contact is too short for the
+    /// substep to resolve: the final drive's light pinions).
+    mesh_discrete_gradient: [bool; MESH_COUNT],
     clutches: [Clutch; 2],
     synchro: [ShaftSynchro; 2],
     synchro_params: [[SynchroniserParams; 3]; 2],
@@ -283,6 +286,12 @@ impl DriveLine {
                 fd.d_inertia_kg_m2,
             ),
         ];
+        let mesh_discrete_gradient = meshes.each_ref().map(|m| {
+            let omega_h = (m.mean_stiffness_n_m / m.equivalent_mass_kg).sqrt() * p.solver.substep_s;
+            p.solver
+                .discrete_gradient_above_omega_h
+                .is_some_and(|limit| omega_h > limit)
+        });
         let mut mesh_bodies = [(0, 0); MESH_COUNT];
         for (g, mb) in mesh_bodies.iter_mut().enumerate().take(6) {
             *mb = (pinion(g + 1), wheel(g + 1));
@@ -330,6 +339,7 @@ impl DriveLine {
             meshes,
             mesh_bodies,
             mesh_flank: [Flank::Free; MESH_COUNT],
+            mesh_discrete_gradient,
             clutches: [
                 Clutch::new(&p.clutch1, init.clutch1_force_n),
                 Clutch::new(&p.clutch2, init.clutch2_force_n),
@@ -478,6 +488,19 @@ impl DriveLine {
         let mut mesh_stiffness_n = [0.0; MESH_COUNT];
         for (i, m) in self.meshes.iter().enumerate() {
             let (p, w) = self.mesh_bodies[i];
+            if self.mesh_discrete_gradient[i] {
+                let (x, xd) =
+                    m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
+                if let Some(f) = m.switching_force(m.pinion_radius_m * self.theta[p], x, xd, h) {
+                    tau[p] -= f * m.pinion_radius_m;
+                    tau[w] += f * m.wheel_radius_m;
+                    mesh_elastic_n[i] = f;
+                    tick_meshes[i].force_n = f;
+                    tick_meshes[i].max_contact_force_n =
+                        tick_meshes[i].max_contact_force_n.max(f.abs());
+                    continue;
+                }
+            }
             if self.mesh_flank[i] == Flank::Free {
                 continue;
             }
@@ -485,17 +508,10 @@ impl DriveLine {
             let c = m.contact(m.pinion_radius_m * self.theta[p], x, xd, true);
             tau[p] += (c.stiffness_force_n - c.force_n) * m.pinion_radius_m;
             tau[w] += c.force_n * m.wheel_radius_m;
-            // The part of the force that is not the conservative spring.
-            let (k, _) = m.stiffness_at(m.pinion_radius_m * self.theta[p]);
-            let b = m.half_backlash_m;
-            let penetration = if x > 0.0 { x - b } else { x + b };
-            mesh_dissipative_n[i] = if c.flank == Flank::Free {
-                0.0
-            } else {
-                c.force_n - k * penetration
-            };
             if c.flank != Flank::Free {
-                mesh_elastic_n[i] = k * penetration;
+                // The part of the force that is not the conservative spring.
+                mesh_dissipative_n[i] = c.force_n - c.spring_force_n;
+                mesh_elastic_n[i] = c.spring_force_n;
                 mesh_stiffness_n[i] = c.stiffness_force_n;
             }
             tick_meshes[i].force_n = c.force_n;

@@ -51,6 +51,8 @@ pub struct MeshContact {
     /// Force on the pinion along X from the varying stiffness (`−½ K'(X) δ²`, N): it keeps the
     /// parametric spring conservative. Zero when free.
     pub stiffness_force_n: f64,
+    /// The spring part `K(X) δ` of the force (N), before the no-pull clamp; zero when free.
+    pub spring_force_n: f64,
     /// Potential energy in the teeth (J).
     pub elastic_energy_j: f64,
 }
@@ -171,7 +173,8 @@ impl Mesh {
         } else {
             0.0
         };
-        let mut force = k * penetration + c * xdot;
+        let spring = k * penetration;
+        let mut force = spring + c * xdot;
         // The teeth push, they never pull (Modelica ElastoBacklash does the same).
         force = match flank {
             Flank::Drive => force.max(0.0),
@@ -182,8 +185,41 @@ impl Mesh {
             flank,
             force_n: force,
             stiffness_force_n: -0.5 * dk * penetration * penetration,
+            spring_force_n: spring,
             elastic_energy_j: 0.5 * k * penetration * penetration,
         }
+    }
+
+    /// Contact force for a substep of `h` in which the teeth are predicted to meet or part
+    /// (`x + h ẋ` on the other side of a flank than `x`), `None` otherwise: the discrete gradient
+    /// `(V(x + h ẋ) − V(x)) / (h ẋ)` of the contact potential `V = ½ K(X) δ²`. The explicit
+    /// `K δ` at the start of such a substep switches the spring on (or off) a fraction of a
+    /// substep late; where a contact lasts only a few substeps (the final drive's 1.37e-5 kg m²
+    /// pinions, omega h ~ 0.9 at 5 us) that error pumps energy into every impact. The gradient
+    /// does the spring's work over the predicted path exactly. Never pulling; no damping or
+    /// slope force in that substep.
+    #[inline]
+    pub fn switching_force(&self, x_pinion_m: f64, x: f64, xdot: f64, h: f64) -> Option<f64> {
+        let b = self.half_backlash_m;
+        let dx = h * xdot;
+        let x1 = x + dx;
+        let apart_now = x < b && x > -b;
+        let apart_then = x1 < b && x1 > -b;
+        if apart_now == apart_then || dx == 0.0 {
+            return None;
+        }
+        let (k, _) = self.stiffness_at(x_pinion_m);
+        let potential = |y: f64| {
+            let d = if y >= b {
+                y - b
+            } else if y <= -b {
+                y + b
+            } else {
+                0.0
+            };
+            0.5 * k * d * d
+        };
+        Some((potential(x1) - potential(x)) / dx)
     }
 
     /// Squeeze-film damping coefficient `S(h)` (N s/m) for teeth apart at `|x| < b`, moving at
@@ -264,6 +300,31 @@ mod tests {
         assert_eq!(c.force_n, 0.0);
         let c = m.contact(0.0, -b - 1e-6, 0.0, true);
         assert!(c.force_n < 0.0 && c.flank == Flank::Back);
+    }
+
+    #[test]
+    fn switching_force_does_the_spring_work_over_the_predicted_path_and_never_pulls() {
+        let m = first_gear();
+        let b = m.half_backlash_m;
+        let h = 5e-6;
+        let (k, _) = m.stiffness_at(0.0);
+        // Staying apart or staying in contact: not a switching substep.
+        assert!(m.switching_force(0.0, 0.0, 1.0, h).is_none());
+        assert!(m.switching_force(0.0, b + 1e-6, 0.01, h).is_none());
+        // Entering the drive flank: work = V(x1) - V(x0) = V(x1).
+        let (x0, v) = (b - 2e-6, 1.0);
+        let f = m.switching_force(0.0, x0, v, h).expect("entry");
+        let d1 = x0 + h * v - b;
+        assert!(
+            f > 0.0 && f < k * d1,
+            "a fraction of the end spring force: {f}"
+        );
+        assert!((f * h * v - 0.5 * k * d1 * d1).abs() < 1e-12 * k * d1 * d1);
+        // Leaving the back flank: pushes the teeth apart (negative), gives back V(x0).
+        let (x0, v) = (-b - 1e-6, 1.0);
+        let f = m.switching_force(0.0, x0, v, h).expect("exit");
+        assert!(f < 0.0 && f > -k * 1e-6);
+        assert!((f * h * v + 0.5 * k * 1e-12).abs() < 1e-12 * k * 1e-12);
     }
 
     #[test]

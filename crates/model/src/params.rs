@@ -202,6 +202,11 @@ pub struct SolverParams {
     pub substep_s: f64,
     /// Projected Gauss-Seidel sweeps over the clutch and cone friction constraints.
     pub friction_iterations: u32,
+    /// Meshes whose contact is resolved more coarsely than this (`omega h`, with `omega` the
+    /// pair's `sqrt(K_mean / m_eq)`) enter and leave contact by the discrete gradient of the
+    /// contact potential (driveline only; absent: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub discrete_gradient_above_omega_h: Option<f64>,
 }
 
 /// The six-speed DCT driveline: everything the plant needs.
@@ -347,7 +352,11 @@ impl SolverParams {
             &format!("{at}.friction_iterations"),
             self.friction_iterations as u64,
             1,
-        )
+        )?;
+        if let Some(v) = self.discrete_gradient_above_omega_h {
+            positive(&format!("{at}.discrete_gradient_above_omega_h"), v)?;
+        }
+        Ok(())
     }
 }
 

@@ -21,7 +21,10 @@ fn rig_params() -> RigParams {
 
 /// A lossless plant: no damping, no friction, no drag, no oil, no engine, no road load.
 fn lossless() -> DriveLine {
-    let mut p = plant_params();
+    lossless_with(plant_params())
+}
+
+fn lossless_with(mut p: DriveLineParams) -> DriveLine {
     p.shafts.damping_ratio = 0.0;
     p.mesh.contact_damping_ratio = 0.0;
     p.mesh.oil_viscosity_pa_s = 0.0;
@@ -30,9 +33,10 @@ fn lossless() -> DriveLine {
     for s in p.synchronisers.iter_mut() {
         s.dog_damping_ratio = 0.0;
     }
-    // Without any damping the default 5 us substep is not stable here (an open question in
-    // the issue notes: the stiffest mode estimated by hand sits at omega*h ~ 1); 2.5 us is.
-    p.solver.substep_s = 2.5e-6;
+    // At the shipped 5 us substep: the final drive's light pinions (omega h ~ 0.9 on their
+    // meshes) switch contact by the discrete gradient. Without it this run blows up within 1 s
+    // (and at 2.5 us within 2.5 s): see the check below.
+    assert_eq!(p.solver.substep_s, 5e-6, "the shipped substep");
     let init = InitialState {
         engine_speed_rpm: 3000.0,
         vehicle_speed_km_h: 30.0,
@@ -59,14 +63,14 @@ fn lossless() -> DriveLine {
 }
 
 #[test]
-fn energy_is_conserved_without_losses_over_one_second() {
+fn energy_is_conserved_without_losses_over_three_seconds() {
     let mut d = lossless();
     let e0 = d.outputs().energy;
     let total0 = e0.kinetic_j + e0.elastic_j;
     let inputs = DriveLineInputs::default();
     let mut impacts = 0u64;
     let mut worst: f64 = 0.0;
-    for _ in 0..10_000 {
+    for _ in 0..30_000 {
         let o = d.step(&inputs, 1e-4);
         impacts += o
             .mesh
@@ -87,6 +91,40 @@ fn energy_is_conserved_without_losses_over_one_second() {
     assert!(
         worst < 1e-3,
         "energy drifted by {worst:.2e} of {total0:.1} J"
+    );
+    let o = d.outputs();
+    assert!(
+        o.mesh.iter().all(|m| m.x_m.abs() < 1e-3) && o.speed_rad_s.iter().all(|w| w.is_finite()),
+        "the rattle stays bounded: {:?}",
+        o.mesh.map(|m| m.x_m)
+    );
+}
+
+#[test]
+fn without_the_discrete_gradient_switch_the_final_drive_gains_energy_at_5_us() {
+    // The check above must be able to fail: the same run with the explicit contact switch.
+    let mut p = plant_params();
+    p.solver.discrete_gradient_above_omega_h = None;
+    let mut d = lossless_with(p);
+    let total0 = d.outputs().energy.kinetic_j + d.outputs().energy.elastic_j;
+    let inputs = DriveLineInputs::default();
+    let mut worst: f64 = 0.0;
+    for _ in 0..30_000 {
+        let e = d.step(&inputs, 1e-4).energy;
+        let err = ((e.kinetic_j + e.elastic_j) - total0).abs() / total0;
+        worst = if err.is_finite() {
+            worst.max(err)
+        } else {
+            f64::INFINITY
+        };
+        if !worst.is_finite() {
+            break;
+        }
+    }
+    eprintln!("explicit switch: worst relative energy error {worst:.2e}");
+    assert!(
+        worst > 1e-3,
+        "expected the explicit switch to drift: {worst:.2e}"
     );
 }
 
