@@ -74,7 +74,7 @@ fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
     }
     // Fig. 5, 2nd pre-selected: the even shaft, now driven from We, rattles as well: the worst phase.
     // In (a) this phase is the synchronisation: the cone's Coulomb torque pulls the even shaft
-    // up from rest and holds g2 on its back flank (loaded, ~470 N), and the crossing starts in
+    // up from rest and holds g2 on its back flank (~470 N), and the crossing starts in
     // the tick the dog engages, so g2 is not asserted here (docs/model.md). With the dog engaged
     // and 1st still running, g2 does rattle: see the (b) check below.
     let pre = phase(&s, "preselect 2");
