@@ -40,8 +40,10 @@ use std::time::Duration;
 
 /// The candump -L log of both directions, in the run directory.
 pub const CANDUMP_FILE: &str = "candump.log";
-/// Records the sim thread may be ahead of the writer (~0.8 s at 10 kHz).
-pub const RECORD_QUEUE: usize = 8192;
+/// Records the sim thread may be ahead of the writer: 5 s at 10 kHz (~58 MB, allocated
+/// and locked at start), so a writer delayed by a loaded machine catches up instead of
+/// the journal losing ticks (a dropped record ends what replay can check).
+pub const RECORD_QUEUE: usize = 50_000;
 /// After the loop has caught up from a lag of at least [`CATCH_UP_LAG_US`], simulated µs
 /// before a silent TCU is reported to the watchdog: while the bench catches up its simulated
 /// time runs ahead of the TCU's clock, so the TCU's messages time out without the TCU being
@@ -436,6 +438,7 @@ fn start_writer(
     initial: &DriveLineOutputs,
     series_every: usize,
     queue: Receiver<Record>,
+    priority: u8,
 ) -> anyhow::Result<JoinHandle<WriterOutput>> {
     let path = dir.join(JOURNAL_FILE);
     let file = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -463,7 +466,12 @@ fn start_writer(
     };
     std::thread::Builder::new()
         .name("dct-writer".into())
-        .spawn(move || writer.run(queue))
+        .spawn(move || {
+            // Below the bus threads, above ordinary load: a compiler on the other core
+            // must not starve the journal (it sleeps 1 ms whenever the queue is empty).
+            fifo_for_this_thread(priority);
+            writer.run(queue)
+        })
         .context("cannot start the writer thread")
 }
 
@@ -741,7 +749,14 @@ where
     .context("cannot start the bench's CAN link threads")?;
 
     let (rec_tx, rec_rx) = crossbeam_channel::bounded(RECORD_QUEUE);
-    let writer = start_writer(&dir, scenario, &initial, setup.series_every, rec_rx)?;
+    let writer = start_writer(
+        &dir,
+        scenario,
+        &initial,
+        setup.series_every,
+        rec_rx,
+        bus_priority(rt).saturating_sub(1),
+    )?;
     let live = Arc::new(LiveBench::default());
     let task = SimTask::new(core, port, rec_tx, ticks, shared.clone(), live.clone())
         .with_peer_stop(tcu_stop.clone())
@@ -927,6 +942,19 @@ pub fn builtin_tcu_silent_from(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_record_queue_holds_seconds_of_records_in_bounded_memory() {
+        let bytes = RECORD_QUEUE * std::mem::size_of::<Record>();
+        eprintln!(
+            "record {} B, queue {} records = {:.1} MB",
+            std::mem::size_of::<Record>(),
+            RECORD_QUEUE,
+            bytes as f64 / 1e6
+        );
+        assert!(RECORD_QUEUE >= 20_000, "at least 2 s at 10 kHz");
+        assert!(bytes <= 128 << 20, "{bytes} B preallocated (and locked)");
+    }
 
     #[test]
     fn a_silent_tcu_is_held_back_for_the_grace_after_a_catch_up_only() {
