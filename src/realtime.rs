@@ -952,7 +952,7 @@ mod tests {
             RECORD_QUEUE,
             bytes as f64 / 1e6
         );
-        assert!(RECORD_QUEUE >= 20_000, "at least 2 s at 10 kHz");
+        const { assert!(RECORD_QUEUE >= 20_000, "at least 2 s at 10 kHz") };
         assert!(bytes <= 128 << 20, "{bytes} B preallocated (and locked)");
     }
 
