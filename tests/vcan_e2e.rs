@@ -5,10 +5,24 @@
 //! verdicts and says so) and `DCT_TIME_SCALE` (40: TCG runs floating point ~40x slower).
 //!
 //! Without vcan0 the tests print `SKIPPED: ...` and fail, unless `DCT_ALLOW_NO_VCAN=1`.
-//! The full 10 s run-up to 4th (~7 min of wall time in the VM) is
-//! `full_runup_over_socketcan_reaches_4th`, run by hand:
-//! `scripts/vcan-vm/nextest -p dct-bench -- --run-ignored only -E 'test(full_runup)'`.
+//!
+//! `vcan_full_runup_a_and_b_reach_4th_and_b_rattles_less` is the paper's result over the
+//! bus: the full 10 s run-up with strategy (a), then (b), each must shift 1-2, 2-3, 3-4 as in
+//! lockstep and end in 4th (bench and TCU), pass every criterion, never enter the safe state
+//! and never have dct-tcu time out on the bench's frames before the run ends; then (b)'s
+//! rattle impact energy (Σ over the phases of rattle_index_w × duration, the figure
+//! tests/paper_results.rs prints) must be below (a)'s. Both figures, and the same over the
+//! shift phases only, are printed. Lockstep: (a) 48.05 J, (b) 5.76 J (shift phases: 44.1 J,
+//! 0.58 J); (a)'s is mostly its 3-4 pre-selection (98 W for 0.43 s).
+//!
+//! Wall time at DCT_TIME_SCALE=40: ~7 min per run-up, ~14.3 min for the test. Lower scales
+//! do not hold: the bench lags in bursts in the nearly saturated VM, by more than the TCU's
+//! 6 ms x scale timeout, and dct-tcu drops to its safe state (scale 20: lag up to 1.9 s, 4
+//! link losses, final gear 6 instead of 4). At 40 it can fail too when others load the host
+//! (docs/vcan-vm.md has the figures); the failure then says by how much the bench lagged.
+//! By hand: `scripts/vcan-vm/nextest -p dct-bench -- --run-ignored only -E 'test(/vcan_full/)'`.
 
+use dct_bench::summary::RunSummary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
@@ -185,18 +199,165 @@ fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
     );
 }
 
+/// What one full run-up over vcan0 showed.
+struct RunUp {
+    strategy: &'static str,
+    wall_s: f64,
+    /// Σ rattle_index_w × duration over all phases (J): the figure tests/paper_results.rs prints.
+    rattle_energy_j: f64,
+    /// The same over the shift phases only (preselect, crossing, inertia).
+    shift_rattle_energy_j: f64,
+    max_lag_ms: f64,
+}
+
+/// Rattle impact energy of the phases `keep` selects: Σ rattle_index_w × (t1 − t0), J.
+fn rattle_energy(s: &RunSummary, keep: impl Fn(&str) -> bool) -> f64 {
+    s.phases
+        .iter()
+        .filter(|p| keep(&p.kind))
+        .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
+        .sum()
+}
+
+/// The paper's 10 s run-up with strategy `strategy`, bench and dct-tcu over vcan0: it must
+/// be the lockstep run's shift sequence (1-2, 2-3, 3-4, ending in 4th in the bench and in the
+/// TCU), with every criterion passed, no safe state and no TCU timeout on the bench's frames.
+fn full_runup(strategy: &'static str) -> RunUp {
+    let d = tempfile::tempdir().expect("temp dir");
+    let sc = runup(d.path(), strategy, 10.0, 4);
+    let t0 = std::time::Instant::now();
+    let (code, stdout, out) = bench_against_tcu(d.path(), &sc, strategy);
+    let wall_s = t0.elapsed().as_secs_f64();
+    let junit = std::fs::read_to_string(out.join("junit.xml")).expect("junit.xml");
+    assert!(junit.contains("name=\"reaches gear 4\""), "{junit}");
+    assert!(
+        !junit.contains("<failure"),
+        "({strategy}) a criterion failed over {IFACE}:\n{junit}"
+    );
+    assert_eq!(code, 0, "({strategy}) {stdout}");
+    check_candump(&out);
+    check_timing_relaxed_in_vm(&stdout, &junit);
+
+    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    let s: RunSummary = serde_json::from_str(&text).expect("summary.json parses");
+    let raw: serde_json::Value = serde_json::from_str(&text).expect("summary.json parses");
+    let shifts: Vec<(u8, u8)> = s.shifts.iter().map(|x| (x.from, x.to)).collect();
+    assert_eq!(
+        shifts,
+        [(1, 2), (2, 3), (3, 4)],
+        "({strategy}) the lockstep run-up's shifts"
+    );
+    assert_eq!(s.final_gear, 4, "({strategy}) the bench ends in 4th");
+    let wd = raw
+        .get("watchdog")
+        .expect("summary.json has a watchdog section");
+    assert_eq!(
+        wd.pointer("/stop_reason/kind").and_then(|k| k.as_str()),
+        Some("completed"),
+        "({strategy}) {wd}"
+    );
+    assert!(
+        wd.get("safe_state_tick").is_some_and(|t| t.is_null()),
+        "({strategy}) the bench's watchdog entered the safe state: {wd}"
+    );
+    let timing: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("timing.json")).expect("timing.json"),
+    )
+    .expect("timing.json parses");
+    let max_lag_ms = timing
+        .get("max_lag_us")
+        .and_then(|x| x.as_f64())
+        .unwrap_or(f64::NAN)
+        / 1e3;
+
+    let tcu: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("tcu.json")).expect("tcu.json"),
+    )
+    .expect("tcu.json parses");
+    assert_eq!(
+        tcu.pointer("/tcu/final_gear").and_then(|g| g.as_u64()),
+        Some(4),
+        "({strategy}) dct-tcu ends in 4th: {tcu}"
+    );
+    // The bench stops sending when its run ends, before dct-tcu gets SIGTERM: that last
+    // timeout is the end of the run. Any other one is the TCU losing the bench mid-run.
+    let lost = tcu
+        .pointer("/tcu/counts/lost_events")
+        .and_then(|g| g.as_u64())
+        .expect("tcu.json has counts.lost_events");
+    let lost_at_end = tcu.pointer("/tcu/link").and_then(|l| l.as_str()) == Some("lost");
+    let lost_mid_run = lost.saturating_sub(u64::from(lost_at_end));
+    // The shortest receive timeout of the TCU's supervision (BENCH_ClutchFb's), simulated ms.
+    let timeout_ms = tcu
+        .pointer("/tcu/supervision/messages")
+        .and_then(|m| m.as_array())
+        .into_iter()
+        .flatten()
+        .filter_map(|m| m.get("timeout_ms").and_then(|t| t.as_f64()))
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "({strategy}) dct-tcu: {lost} link loss(es), {} at the end of the run; bench lag max {max_lag_ms:.0} ms wall (the TCU's shortest timeout: {timeout_ms} ms x {} = {:.0} ms wall)",
+        u64::from(lost_at_end),
+        time_scale(),
+        timeout_ms * time_scale()
+    );
+    assert_eq!(
+        lost_mid_run,
+        0,
+        "({strategy}) dct-tcu timed out on the bench's frames mid-run (the bench lagged by up to {max_lag_ms:.0} ms of wall time; a larger DCT_TIME_SCALE?): {}",
+        tcu.pointer("/tcu/counts").unwrap_or(&tcu)
+    );
+    let shift_phase = |k: &str| matches!(k, "preselect" | "crossing" | "inertia");
+    let r = RunUp {
+        strategy,
+        wall_s,
+        rattle_energy_j: rattle_energy(&s, |_| true),
+        shift_rattle_energy_j: rattle_energy(&s, shift_phase),
+        max_lag_ms,
+    };
+    r.print();
+    r
+}
+
+impl RunUp {
+    fn print(&self) {
+        eprintln!(
+            "run-up ({}) over {IFACE}: {:.0} s wall at time scale {}, bench lag max {:.0} ms; rattle impact energy {:.2} J, in the shift phases {:.2} J",
+            self.strategy,
+            self.wall_s,
+            time_scale(),
+            self.max_lag_ms,
+            self.rattle_energy_j,
+            self.shift_rattle_energy_j
+        );
+    }
+}
+
+/// The paper's result over SocketCAN, as in lockstep: strategy (a), then (b), each a full
+/// 10 s run-up to 4th with dct-tcu as a separate process, and (b) rattles less than (a).
 #[test]
-#[ignore = "needs vcan and ~7 min in the VM: run by hand (see the module doc)"]
-fn full_runup_over_socketcan_reaches_4th() {
+#[ignore = "needs vcan: run by scripts/test-all in the VM"]
+fn vcan_full_runup_a_and_b_reach_4th_and_b_rattles_less() {
     if !vcan_available() {
         return;
     }
-    let d = tempfile::tempdir().expect("temp dir");
-    let sc = runup(d.path(), "a", 10.0, 4);
-    let (code, stdout, out) = bench_against_tcu(d.path(), &sc, "a");
-    let junit = std::fs::read_to_string(out.join("junit.xml")).expect("junit.xml");
-    assert!(!junit.contains("<failure"), "{junit}");
-    assert_eq!(code, 0, "{stdout}");
-    check_candump(&out);
-    check_timing_relaxed_in_vm(&stdout, &junit);
+    let runs = [full_runup("a"), full_runup("b")];
+    for r in &runs {
+        r.print();
+    }
+    let [a, b] = &runs;
+    eprintln!(
+        "rattle impact energy over the run-up (Σ phase rattle_index_w × duration, as tests/paper_results.rs): (a) {:.2} J, (b) {:.2} J",
+        a.rattle_energy_j, b.rattle_energy_j
+    );
+    assert!(
+        a.rattle_energy_j > 0.0 && b.rattle_energy_j > 0.0,
+        "both run-ups rattle"
+    );
+    assert!(
+        b.rattle_energy_j < a.rattle_energy_j,
+        "strategy (b) must rattle less than (a): (a) {:.2} J, (b) {:.2} J",
+        a.rattle_energy_j,
+        b.rattle_energy_j
+    );
 }
