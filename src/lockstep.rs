@@ -6,6 +6,7 @@ use dct_model::driveline::{BODY_COUNT, CL1, CL2, MESH_COUNT, MESH_NAMES};
 use dct_model::rattle::{MeshStats, RattleThresholds};
 use dct_model::{DriveLine, DriveLineInputs, DriveLineOutputs, Rig, SynchroCommand};
 use dct_scenario::{DriverProfile, DriverSample, PlantSpec, Scenario};
+use dct_tcu::controller::shaft_of;
 use dct_tcu::{ShiftPhase, SyncFeedback, Tcu, TcuInputs, TcuOutputs};
 use std::collections::BTreeMap;
 
@@ -100,10 +101,17 @@ pub fn plant_inputs(t: &TcuOutputs, d: &DriverSample) -> DriveLineInputs {
     }
 }
 
-/// Cuts a run into phases of constant (TCU phase, gear, target gear) and keeps per-phase
-/// mesh statistics; also tracks shifts.
+/// Cuts a run into phases of constant (TCU phase, gear, target gear, target's dog engaged) and
+/// keeps per-phase mesh statistics; also tracks shifts. The TCU's pre-selection is cut in two on
+/// the plant's synchroniser feedback: "synchronising N" while the fork travels and the cone
+/// slips (N's dog not engaged), "preselect N" once N is engaged and the TCU waits for the
+/// crossing (the paper's Fig. 5 "2nd gear pre-selected"). The cut uses the feedback of the
+/// previous tick, the one the lockstep TCU decided on, so a crossing that starts as soon as
+/// the dog engages leaves no one-tick "preselect" behind.
 pub struct PhaseTracker {
-    current: Option<(ShiftPhase, u8, u8, f64)>,
+    current: Option<(PhaseKey, f64)>,
+    /// Gear engaged on each shaft at the previous tick (None before the first).
+    engaged_before: Option<[u8; 2]>,
     stats: [MeshStats; MESH_COUNT],
     phases: Vec<PhaseRecord>,
     shifts: Vec<ShiftRecord>,
@@ -132,8 +140,23 @@ struct OpenShift {
     tie_up_nm: f64,
 }
 
-fn phase_name(phase: ShiftPhase, gear: u8, target: u8) -> String {
+/// (TCU phase, gear, target gear, synchronising): what a phase is made of.
+type PhaseKey = (ShiftPhase, u8, u8, bool);
+
+/// Kind of the pre-selection part before the target gear's dog engages.
+pub const SYNCHRONISING: &str = "synchronising";
+
+fn phase_kind(phase: ShiftPhase, synchronising: bool) -> &'static str {
+    if phase == ShiftPhase::Preselect && synchronising {
+        SYNCHRONISING
+    } else {
+        phase.name()
+    }
+}
+
+fn phase_name(phase: ShiftPhase, gear: u8, target: u8, synchronising: bool) -> String {
     match phase {
+        ShiftPhase::Preselect if synchronising => format!("{SYNCHRONISING} {target}"),
         ShiftPhase::Preselect => format!("preselect {target}"),
         ShiftPhase::Crossing | ShiftPhase::Inertia => format!("{} {gear}-{target}", phase.name()),
         _ => format!("{} {gear}", phase.name()),
@@ -158,6 +181,7 @@ impl PhaseTracker {
         PhaseTracker {
             window_ticks,
             current: None,
+            engaged_before: None,
             stats: [MeshStats::with_window(window_ticks); MESH_COUNT],
             phases: Vec::new(),
             shifts: Vec::new(),
@@ -182,10 +206,10 @@ impl PhaseTracker {
     }
 
     pub fn close_phase(&mut self, t1: f64) {
-        if let Some((phase, gear, target, t0)) = self.current.take() {
+        if let Some(((phase, gear, target, synchronising), t0)) = self.current.take() {
             let mut rec = PhaseRecord::new(
-                phase_name(phase, gear, target),
-                phase.name(),
+                phase_name(phase, gear, target, synchronising),
+                phase_kind(phase, synchronising),
                 gear,
                 target,
                 t0,
@@ -206,14 +230,21 @@ impl PhaseTracker {
     }
 
     pub fn tick(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
-        let key = (tcu.phase, tcu.current_gear, tcu.target_gear);
+        let target = tcu.target_gear;
+        let engaged_now = o.synchro.map(|s| s.engaged_gear);
+        let engaged = self.engaged_before.unwrap_or(engaged_now);
+        self.engaged_before = Some(engaged_now);
+        let synchronising = tcu.phase == ShiftPhase::Preselect
+            && (1..=6).contains(&target)
+            && engaged[shaft_of(target)] != target;
+        let key = (tcu.phase, tcu.current_gear, target, synchronising);
         let changed = match self.current {
-            Some((p, g, n, _)) => (p, g, n) != key,
+            Some((k, _)) => k != key,
             None => true,
         };
         if changed {
             self.close_phase(t);
-            self.current = Some((key.0, key.1, key.2, t));
+            self.current = Some((key, t));
         }
         for (i, s) in self.stats.iter_mut().enumerate() {
             s.add(&o.mesh[i]);

@@ -72,16 +72,49 @@ fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
             );
         }
     }
-    // Fig. 5, 2nd pre-selected: the even shaft, now driven from We, rattles as well: the worst phase.
-    // In (a) this phase is the synchronisation: the cone's Coulomb torque pulls the even shaft
-    // up from rest and holds g2 on its back flank (~470 N), and the crossing starts in
-    // the tick the dog engages, so g2 is not asserted here (docs/model.md). With the dog engaged
-    // and 1st still running, g2 does rattle: see the (b) check below.
+    // Before Fig. 5: the synchronisation of 2nd (fork travel, cone slipping, dog not engaged).
+    // The cone's Coulomb torque pulls the even shaft up from rest and holds g2 on its back flank
+    // (~470 N): g2 does not rattle, the free wheels of both shafts do (docs/model.md).
+    let sync = phase(&s, "synchronising 2");
+    assert_eq!(sync.kind, "synchronising");
+    assert_eq!(set(&sync.rattling), ["g3", "g4", "g5", "g6"], "{sync:?}");
+    // Fig. 5, 2nd pre-selected (dog engaged, 1st still running, waiting for the crossing): the
+    // even shaft, now driven from We through g2, rattles as well: the worst phase.
     let pre = phase(&s, "preselect 2");
-    for m in ["g3", "g5", "g4", "g6"] {
+    assert_eq!(pre.kind, "preselect");
+    assert!(
+        (sync.t1_s - pre.t0_s).abs() < 1e-9,
+        "pre-selected right after the synchronisation: {sync:?} {pre:?}"
+    );
+    let rec = &runup_a().recording;
+    let k0 = rec
+        .t_s
+        .iter()
+        .position(|&t| t > pre.t0_s)
+        .expect("phase in the run");
+    let k1 = rec
+        .t_s
+        .iter()
+        .rposition(|&t| t < pre.t1_s)
+        .expect("phase in the run");
+    assert!(
+        k1 > k0 + 200,
+        "2nd engaged for more than a rattle window (20 ms) before the crossing: {pre:?}"
+    );
+    assert!(
+        rec.engaged_gear[k0..=k1].iter().all(|g| *g == [1, 2]),
+        "1st and 2nd engaged through the phase"
+    );
+    for m in ["g2", "g3", "g4", "g5", "g6"] {
         assert!(
             pre.rattling.iter().any(|r| r == m),
             "preselect 2: {m} rattles: {pre:?}"
+        );
+    }
+    for m in ["g1", "wo_d"] {
+        assert!(
+            pre.loaded.iter().any(|l| l == m),
+            "preselect 2: {m} carries the torque: {pre:?}"
         );
     }
     // Fig. 6, crossing: 3rd and 5th of the odd shaft, 4th and 6th of the even.
@@ -90,7 +123,7 @@ fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
     // Fig. 7, 2nd running: only 4th and 6th.
     let run2 = phase(&s, "running 2");
     assert_eq!(set(&run2.rattling), ["g4", "g6"], "{run2:?}");
-    let worst = [phase(&s, "running 1"), pre, cross, run2]
+    let worst = [phase(&s, "running 1"), sync, pre, cross, run2]
         .iter()
         .map(|p| p.rattling.len())
         .max();

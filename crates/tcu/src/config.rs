@@ -13,6 +13,20 @@ pub enum ShiftStrategy {
     PreselectAfterEngagement,
 }
 
+/// A number for every shift, or a list of 5 (checked by `validate`).
+fn one_or_five<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Vec<f64>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(f64),
+        Many(Vec<f64>),
+    }
+    Ok(match OneOrMany::deserialize(d)? {
+        OneOrMany::One(x) => vec![x; 5],
+        OneOrMany::Many(v) => v,
+    })
+}
+
 /// Calibration of the reference TCU.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -30,8 +44,10 @@ pub struct TcuConfig {
     /// Downshift from gear i+2 to i+1 below this engine speed (rpm); 5 entries for 2->1..6->5.
     pub downshift_rpm: Vec<f64>,
     /// Strategy (a): start pre-selecting when the engine is predicted to reach the upshift speed
-    /// within this time, so that the crossing can begin at the upshift speed (s).
-    pub preselect_lead_s: f64,
+    /// within this time, so that the crossing can begin at the upshift speed (s). One number for
+    /// every upshift, or 5 entries for 1->2..5->6 (the synchronisation time differs per gear).
+    #[serde(deserialize_with = "one_or_five")]
+    pub preselect_lead_s: Vec<f64>,
     /// Time constant of the engine-acceleration estimate behind that prediction (s).
     pub acceleration_filter_s: f64,
     /// Pedal above which a kickdown (one gear down) is requested when the engine has room.
@@ -115,6 +131,25 @@ impl TcuConfig {
                 return Err(e(name, format!("entries must be positive, got {bad}")));
             }
         }
+        if self.preselect_lead_s.len() != 5 {
+            return Err(e(
+                "preselect_lead_s",
+                format!(
+                    "needs one number or 5 entries (one per upshift), got {}",
+                    self.preselect_lead_s.len()
+                ),
+            ));
+        }
+        if let Some(bad) = self
+            .preselect_lead_s
+            .iter()
+            .find(|x| !(x.is_finite() && **x >= 0.0))
+        {
+            return Err(e(
+                "preselect_lead_s",
+                format!("entries must be zero or positive, got {bad}"),
+            ));
+        }
         for i in 0..5 {
             if self.downshift_rpm[i]
                 >= self.upshift_rpm_light_pedal[i].min(self.upshift_rpm_full_pedal[i])
@@ -166,5 +201,42 @@ impl TcuConfig {
             ));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SHIPPED: &str = include_str!("../../../bench-configs/tcu_reference.toml");
+
+    fn with_lead(lead: &str) -> Result<TcuConfig, String> {
+        let text: String = SHIPPED
+            .lines()
+            .map(|l| {
+                if l.starts_with("preselect_lead_s") {
+                    format!("preselect_lead_s = {lead}")
+                } else {
+                    l.to_string()
+                }
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        let c: TcuConfig = toml::from_str(&text).map_err(|e| e.to_string())?;
+        c.validate("tcu").map_err(|e| e.to_string())?;
+        Ok(c)
+    }
+
+    #[test]
+    fn preselect_lead_is_one_number_or_one_per_upshift() {
+        let one = with_lead("0.4").expect("a single lead parses");
+        assert_eq!(one.preselect_lead_s, vec![0.4; 5]);
+        let five = with_lead("[0.8, 0.3, 0.3, 0.2, 0.1]").expect("5 leads parse");
+        assert_eq!(five.preselect_lead_s, vec![0.8, 0.3, 0.3, 0.2, 0.1]);
+        let short = with_lead("[0.8, 0.3]").expect_err("2 entries are refused");
+        assert!(short.contains("preselect_lead_s"), "{short}");
+        let negative = with_lead("[0.8, 0.3, 0.3, -0.2, 0.1]").expect_err("negative refused");
+        assert!(negative.contains("preselect_lead_s"), "{negative}");
+        assert!(with_lead("\"long\"").is_err(), "a string is refused");
     }
 }

@@ -423,7 +423,13 @@ impl Tcu {
         let rpm = i.engine_speed_rad_s / RPM;
         let upshift = self.upshift_rpm(g, pedal);
         let ready = i.sync[shaft_of(g + 1)].engaged_gear == g + 1;
-        let predicted = rpm + self.engine_accel_rpm_s.max(0.0) * self.cfg.preselect_lead_s;
+        let lead = self
+            .cfg
+            .preselect_lead_s
+            .get(usize::from(g.saturating_sub(1)))
+            .copied()
+            .unwrap_or(0.0);
+        let predicted = rpm + self.engine_accel_rpm_s.max(0.0) * lead;
         (auto
             && self.cfg.strategy == ShiftStrategy::PreselectBeforeShift
             && g < self.cfg.top_gear
@@ -562,6 +568,33 @@ mod tests {
         );
         let out = *tcu.step(&inputs(0.04, 3960.0, [1, 2]));
         assert_eq!(out.phase, ShiftPhase::Crossing);
+    }
+
+    #[test]
+    fn strategy_a_lead_is_taken_per_upshift() {
+        // Engine ramping at 2000 rpm/s in 1st towards the 3950 rpm upshift: when does the TCU
+        // leave Running? The lead of the 1-2 upshift (entry 0) decides, not the others.
+        let leave_running = |lead: [f64; 5]| {
+            let mut c = cfg(ShiftStrategy::PreselectBeforeShift);
+            c.preselect_lead_s = lead.to_vec();
+            let mut tcu = Tcu::new(c);
+            launch_and_lock(&mut tcu, [1, 0]);
+            (0..2000)
+                .map(|k| 0.02 + f64::from(k) * 1e-3)
+                .find(|&t| {
+                    let rpm = 1500.0 + 2000.0 * (t - 0.01);
+                    tcu.step(&inputs(t, rpm, [1, 0])).phase != ShiftPhase::Running
+                })
+                .expect("the upshift comes")
+        };
+        let late = leave_running([0.0, 0.8, 0.8, 0.8, 0.8]);
+        let early = leave_running([0.3, 0.0, 0.0, 0.0, 0.0]);
+        // At 3950 rpm without lead (1.235 s); about 0.3 s before it with.
+        assert!((late - 1.235).abs() < 0.002, "no 1-2 lead: {late}");
+        assert!(
+            late - early > 0.15 && late - early <= 0.3 + 1e-9,
+            "0.3 s lead: {early} vs {late}"
+        );
     }
 
     #[test]
