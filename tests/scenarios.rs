@@ -106,7 +106,7 @@ fn every_shipped_scenario_loads_with_its_faults() {
     }
     assert!(n >= 9, "only {n} scenarios shipped");
     let silent = ScenarioFaults::load(&scenario_path("tcu_silent_mid_shift")).expect("faults");
-    assert_eq!(silent.tcu_silent_from_s, Some(2.45));
+    assert_eq!(silent.tcu_silent_from_s, Some(1.95));
     let e2e = ScenarioFaults::load(&scenario_path("e2e_faults")).expect("faults");
     assert_eq!(e2e.bench.len(), 2);
 }
@@ -186,6 +186,30 @@ fn a_silent_tcu_mid_shift_takes_the_bench_to_its_safe_state() {
         "{junit}"
     );
     assert!(out.contains("SAFE STATE from tick"), "{out}");
+    // "Mid-shift": the safe state comes during the 1-2 crossing, both clutches working.
+    let s: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("summary.json")).expect("summary.json"),
+    )
+    .expect("summary.json parses");
+    let tick = s
+        .pointer("/watchdog/safe_state_tick")
+        .and_then(|t| t.as_u64())
+        .expect("safe_state_tick");
+    let t_s = tick as f64 / 10_000.0;
+    let phases = s
+        .pointer("/phases")
+        .and_then(|p| p.as_array())
+        .expect("phases");
+    let during = phases
+        .iter()
+        .find(|p| {
+            let t0 = p["t0_s"].as_f64().unwrap_or(f64::NAN);
+            let t1 = p["t1_s"].as_f64().unwrap_or(f64::NAN);
+            t0 <= t_s && t_s < t1
+        })
+        .and_then(|p| p["name"].as_str())
+        .unwrap_or("none");
+    assert_eq!(during, "crossing 1-2", "safe state at {t_s} s: {phases:?}");
 }
 
 /// A copy of a shipped scenario in `dir` (with the files it names), edited by `edit`.
@@ -205,7 +229,7 @@ fn edited_copy(dir: &Path, name: &str, edit: impl Fn(String) -> String) -> PathB
 fn without_the_silence_the_safe_state_criterion_fails_and_the_run_exits_1() {
     let d = tempfile::tempdir().expect("temp dir");
     let p = edited_copy(d.path(), "tcu_silent_mid_shift", |t| {
-        t.replace("tcu_silent_from_s = 2.45", "")
+        t.replace("tcu_silent_from_s = 1.95", "")
     });
     let out_dir = d.path().join("run");
     let (code, out, junit) = run(&p, &out_dir);
