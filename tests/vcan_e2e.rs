@@ -15,11 +15,12 @@
 //! shift phases only, are printed. Lockstep: (a) 48.05 J, (b) 5.76 J (shift phases: 44.1 J,
 //! 0.58 J); (a)'s is mostly its 3-4 pre-selection (98 W for 0.43 s).
 //!
-//! Wall time at DCT_TIME_SCALE=40: ~7 min per run-up, ~14.3 min for the test. Lower scales
-//! do not hold: the bench lags in bursts in the nearly saturated VM, by more than the TCU's
-//! 6 ms x scale timeout, and dct-tcu drops to its safe state (scale 20: lag up to 1.9 s, 4
-//! link losses, final gear 6 instead of 4). At 40 it can fail too when others load the host
-//! (docs/vcan-vm.md has the figures); the failure then says by how much the bench lagged.
+//! Wall time: ~8.4 min per run-up at DCT_TIME_SCALE=50 (test-all's), ~17 min for the test;
+//! ~7 min per run-up at 40. Lower scales do not hold: the bench lags in bursts in the nearly
+//! saturated VM, by more than the TCU's 6 ms x scale timeout, and dct-tcu drops to its safe state (scale 20: lag up to 1.9 s, 4
+//! link losses, final gear 6 instead of 4); at 40 run-up (a) was right in 2 of 4 runs, at 50
+//! in 1 of 1 (lag 226 ms, timeout 300 ms). docs/vcan-vm.md has the figures; a failure says
+//! by how much the bench lagged.
 //! By hand: `scripts/vcan-vm/nextest -p dct-bench -- --run-ignored only -E 'test(/vcan_full/)'`.
 
 use dct_bench::summary::RunSummary;
@@ -352,7 +353,7 @@ fn vcan_full_runup_a_and_b_reach_4th_and_b_rattles_less() {
     );
     assert!(
         a.rattle_energy_j > 0.0 && b.rattle_energy_j > 0.0,
-        "both run-ups rattle"
+        "both run-ups rattle (lockstep: (a) 48 J, (b) 5.8 J); 0 J with meshes listed as rattling means dct-bench run wrote rattle_index_w = 0 in every phase (its PhaseTracker without the meshes' equivalent masses)"
     );
     assert!(
         b.rattle_energy_j < a.rattle_energy_j,
