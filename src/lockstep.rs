@@ -176,7 +176,14 @@ fn tie_up_nm(t1: f64, t2: f64) -> f64 {
 }
 
 impl PhaseTracker {
-    pub fn new(thresholds: RattleThresholds, speeds: [f64; 2], dt_s: f64) -> PhaseTracker {
+    /// `equivalent_mass_kg`: each pair's equivalent mass, for the rattle index (impact
+    /// power) of each phase: without it every phase's `rattle_index_w` would be 0.
+    pub fn new(
+        thresholds: RattleThresholds,
+        speeds: [f64; 2],
+        dt_s: f64,
+        equivalent_mass_kg: [f64; MESH_COUNT],
+    ) -> PhaseTracker {
         let window_ticks = ((thresholds.rattle_window_s / dt_s).round() as u64).max(1);
         PhaseTracker {
             window_ticks,
@@ -190,13 +197,8 @@ impl PhaseTracker {
             trend: speeds,
             output_trend_nm: 0.0,
             trend_tau_s: 0.02,
-            equivalent_mass_kg: [0.0; MESH_COUNT],
+            equivalent_mass_kg,
         }
-    }
-
-    /// The pairs' equivalent masses (kg), for the rattle index (impact power) of each phase.
-    pub fn set_equivalent_masses(&mut self, masses_kg: [f64; MESH_COUNT]) {
-        self.equivalent_mass_kg = masses_kg;
     }
 
     /// Closes the last phase at `t_end_s` and gives the phases and shifts.
@@ -358,8 +360,8 @@ pub fn run_driveline(
             plant.outputs().speed_rad_s[CL2],
         ],
         dt,
+        std::array::from_fn(|i| plant.mesh(i).equivalent_mass_kg),
     );
-    tracker.set_equivalent_masses(std::array::from_fn(|i| plant.mesh(i).equivalent_mass_kg));
     let mut whole = [MeshStats::default(); MESH_COUNT];
     let driver: &DriverProfile = &scenario.driver;
     let start_energy = plant.outputs().energy;

@@ -439,6 +439,7 @@ fn start_writer(
     series_every: usize,
     queue: Receiver<Record>,
     priority: u8,
+    equivalent_mass_kg: [f64; MESH_COUNT],
 ) -> anyhow::Result<JoinHandle<WriterOutput>> {
     let path = dir.join(JOURNAL_FILE);
     let file = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -454,6 +455,7 @@ fn start_writer(
             thresholds,
             [initial.speed_rad_s[CL1], initial.speed_rad_s[CL2]],
             scenario.tick_s(),
+            equivalent_mass_kg,
         ),
         whole: [MeshStats::default(); MESH_COUNT],
         dt_s: scenario.tick_s(),
@@ -756,6 +758,7 @@ where
         setup.series_every,
         rec_rx,
         bus_priority(rt).saturating_sub(1),
+        core.mesh_equivalent_masses_kg(),
     )?;
     let live = Arc::new(LiveBench::default());
     let task = SimTask::new(core, port, rec_tx, ticks, shared.clone(), live.clone())

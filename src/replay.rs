@@ -142,6 +142,11 @@ impl<B: BenchSide> PlantCore<B> {
         tick * self.period_ns / 1000
     }
 
+    /// Each gear pair's equivalent mass, kg (for the rattle index).
+    pub fn mesh_equivalent_masses_kg(&self) -> [f64; dct_model::driveline::MESH_COUNT] {
+        std::array::from_fn(|i| self.plant.mesh(i).equivalent_mass_kg)
+    }
+
     pub fn outputs(&self) -> &DriveLineOutputs {
         self.plant.outputs()
     }

@@ -90,6 +90,18 @@ fn a_run_writes_every_report_and_logs_both_directions() {
     assert!(s["bus"]["link"]["tx_frames"].as_u64().unwrap() > 100);
     assert!(!s["bus"]["tcu"].is_null(), "the built-in TCU's report");
     assert!(!s["phases"].as_array().unwrap().is_empty());
+    // 0.5 s of the launch: g3 and g5 rattle, and the rattle index (impact power) says so.
+    let launch = s["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "launch 1")
+        .expect("a launch phase");
+    assert!(
+        launch["rattling"].as_array().is_some_and(|r| !r.is_empty())
+            && launch["rattle_index_w"].as_f64().is_some_and(|w| w > 0.0),
+        "rattling meshes with a rattle index: {launch}"
+    );
 
     // The journal holds every TCU frame applied, and one digest per tick.
     let j = Journal::read(&dir.join(JOURNAL_FILE)).unwrap();
