@@ -19,7 +19,7 @@
 //! ~7 min per run-up at 40. Lower scales do not hold: the bench lags in bursts in the nearly
 //! saturated VM, by more than the TCU's 6 ms x scale timeout, and dct-tcu drops to its safe state (scale 20: lag up to 1.9 s, 4
 //! link losses, final gear 6 instead of 4); at 40 run-up (a) was right in 2 of 4 runs, at 50
-//! in 1 of 1 (lag 226 ms, timeout 300 ms). docs/vcan-vm.md has the figures; a failure says
+//! (a) and (b) in 1 of 1 each (lag 226 / 212 ms, timeout 300 ms; the test 1013 s). docs/vcan-vm.md has the figures; a failure says
 //! by how much the bench lagged.
 //! By hand: `scripts/vcan-vm/nextest -p dct-bench -- --run-ignored only -E 'test(/vcan_full/)'`.
 
