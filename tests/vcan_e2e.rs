@@ -206,7 +206,7 @@ struct RunUp {
     wall_s: f64,
     /// Σ rattle_index_w × duration over all phases (J): the figure tests/paper_results.rs prints.
     rattle_energy_j: f64,
-    /// The same over the shift phases only (preselect, crossing, inertia).
+    /// The same over the shift phases only (synchronising, preselect, crossing, inertia).
     shift_rattle_energy_j: f64,
     max_lag_ms: f64,
 }
@@ -308,7 +308,7 @@ fn full_runup(strategy: &'static str) -> RunUp {
         "({strategy}) dct-tcu timed out on the bench's frames mid-run (the bench lagged by up to {max_lag_ms:.0} ms of wall time; a larger DCT_TIME_SCALE?): {}",
         tcu.pointer("/tcu/counts").unwrap_or(&tcu)
     );
-    let shift_phase = |k: &str| matches!(k, "preselect" | "crossing" | "inertia");
+    let shift_phase = |k: &str| matches!(k, "synchronising" | "preselect" | "crossing" | "inertia");
     let r = RunUp {
         strategy,
         wall_s,
