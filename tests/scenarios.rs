@@ -121,10 +121,7 @@ fn launch_from_rest_passes_in_lockstep() {
     // Lockstep has no bus: the safe-state criterion is skipped, not passed.
     assert!(skipped(&junit, "no safe state"), "{junit}");
     assert!(out.contains("SKIP  no safe state"), "{out}");
-    let v: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(d.path().join("verdicts.json")).expect("verdicts.json"),
-    )
-    .expect("json");
+    let v = read_json(&d.path().join("verdicts.json"));
     assert_eq!(v.as_array().map(Vec::len), Some(5));
 }
 
@@ -134,10 +131,7 @@ fn paddle_up_down_shifts_on_the_presses() {
     let (code, out, junit) = sim("paddle_up_down", d.path());
     assert_eq!(code, 0, "{out}");
     assert!(passed(&junit, "reaches 3rd on the paddles"), "{junit}");
-    let s: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(d.path().join("summary.json")).expect("summary.json"),
-    )
-    .expect("json");
+    let s = read_json(&d.path().join("summary.json"));
     let shifts: Vec<(u64, u64)> = s["shifts"]
         .as_array()
         .expect("shifts")
@@ -187,15 +181,13 @@ fn a_silent_tcu_mid_shift_takes_the_bench_to_its_safe_state() {
     );
     assert!(out.contains("SAFE STATE from tick"), "{out}");
     // "Mid-shift": the safe state comes during the 1-2 crossing, both clutches working.
-    let s: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(d.path().join("summary.json")).expect("summary.json"),
-    )
-    .expect("summary.json parses");
+    let s = read_json(&d.path().join("summary.json"));
     let tick = s
         .pointer("/watchdog/safe_state_tick")
         .and_then(|t| t.as_u64())
         .expect("safe_state_tick");
-    let t_s = tick as f64 / 10_000.0;
+    let rate_hz = s["rate_hz"].as_f64().expect("rate_hz");
+    let t_s = tick as f64 / rate_hz;
     let phases = s
         .pointer("/phases")
         .and_then(|p| p.as_array())
@@ -210,6 +202,13 @@ fn a_silent_tcu_mid_shift_takes_the_bench_to_its_safe_state() {
         .and_then(|p| p["name"].as_str())
         .unwrap_or("none");
     assert_eq!(during, "crossing 1-2", "safe state at {t_s} s: {phases:?}");
+}
+
+/// A JSON file a run wrote.
+fn read_json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 /// A copy of a shipped scenario in `dir` (with the files it names), edited by `edit`.

@@ -96,11 +96,9 @@ where
     } else {
         None
     };
-    let others: Vec<usize> = allowed
-        .iter()
-        .copied()
-        .filter(|&c| Some(c) != sim_cpu)
-        .collect();
+    let others = sim_cpu
+        .map(|c| sched::cpus_besides(c, &allowed))
+        .unwrap_or_default();
     let clock = &clock;
     // The sim thread warns with it while the report takes the original.
     let machine_for_sim = machine.clone();
@@ -110,7 +108,7 @@ where
         let wd = thread::Builder::new()
             .name("dct-watchdog".into())
             .spawn_scoped(s, move || {
-                if sim_cpu.is_some() && !others.is_empty() {
+                if !others.is_empty() {
                     // Best effort: a failure only means it may share the sim's core.
                     let _ = sched::pin_current_thread(&others);
                 }
