@@ -1,4 +1,4 @@
-//! Performance figures of the plant (issue 2): cost of one 100 us tick at the default substep
+//! Performance figures of the plant: cost of one 100 us tick at the default substep
 //! (median, p99, p99.9, max over the whole run-up), and wall time of the 10 s run-up in lockstep
 //! with the reference TCU, on one core. Prints figures; asserts nothing (see README).
 //!

@@ -1,4 +1,4 @@
-//! Where the sim thread's time goes (issue 3): the per-tick work of `dct-bench run`'s sim
+//! Where the sim thread's time goes: the per-tick work of `dct-bench run`'s sim
 //! thread, rebuilt from the public APIs and timed part by part, without the executive (or
 //! inside it, `--pace executive`):
 //!

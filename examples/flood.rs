@@ -1,4 +1,4 @@
-//! Issue 4, "what it must show" 3: a flood of 10,000 frames/s of unknown IDs on the bus does
+//! A flood of 10,000 frames/s of unknown IDs on the bus does
 //! not change the simulation thread's miss count. Runs the bench's real-time loop
 //! (`dct_bench::realtime::run`, as `dct-bench run` does, built-in TCU on the virtual bus)
 //! in pairs for the same simulated time, once plain and once with the flood, interleaved

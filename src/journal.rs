@@ -1,4 +1,4 @@
-//! The input journal of a real-time run (design.md, "Determinism contract").
+//! The input journal of a real-time run (docs/design.md, "Determinism contract").
 //!
 //! The plant's output is a function of the config and the sequence of tick-stamped input
 //! frames. The journal records exactly that sequence (every TCU frame applied, with the tick

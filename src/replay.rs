@@ -1,5 +1,5 @@
 //! Replay: re-simulate a recorded real-time run from its config and input journal, as fast as
-//! the machine allows, and check every tick's digest (design.md, "Determinism contract").
+//! the machine allows, and check every tick's digest (docs/design.md, "Determinism contract").
 //!
 //! [`PlantCore`] is the one deterministic step both sides share: the real-time sim thread
 //! drives it tick by tick with the frames it drains from the bus, replay with the frames of

@@ -55,7 +55,7 @@ fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
     let s = as_json(&runup_a().summary);
     // Fig. 4, 1st gear running: the unloaded gears of the loaded odd shaft rattle, the even
     // shaft is quiet. (The paper also has We rattling here; this model's We floats free and
-    // quiet: see the issue note.)
+    // quiet: see docs/model.md, "Where the model and the paper differ".)
     for name in ["launch 1", "running 1"] {
         let p = phase(&s, name);
         assert_eq!(set(&p.rattling), ["g3", "g5"], "{name}: {p:?}");
@@ -216,7 +216,7 @@ fn gear_2_rattle_sits_at_the_mesh_frequency() {
     let teeth = f64::from(params.gears[1].pinion_teeth);
     // The pre-selection phases in which gear 2 rattles, at least 0.3 s long: the paper's example
     // (2-2.6 s) is the pre-selection and crossing of a shift. In running phases and in the
-    // crossing this model puts the ridge at the engine's 4th order instead (see the issue note),
+    // crossing this model puts the ridge at the engine's 4th order instead (docs/model.md),
     // so they are not asserted here.
     let windows: Vec<(f64, f64)> = r
         .summary

@@ -1,4 +1,4 @@
-//! The shipped scenarios: every one loads; each of issue 5's gives its expected verdicts in
+//! The shipped scenarios: every one loads; each scenario with faults or criteria gives its expected verdicts in
 //! junit.xml, through the `dct-bench` binary (`sim` in lockstep where no bus is needed,
 //! `run` on the virtual bus with the built-in TCU otherwise), and the exit code follows.
 

@@ -1,4 +1,4 @@
-//! The 18-body torsional DCT driveline (paper eq. 1-20, corrected by physics.md): engine and
+//! The 18-body torsional DCT driveline (paper eq. 1-20, corrected as docs/model.md says): engine and
 //! flywheel, two clutches, the odd and even primary shafts with their pinions, six wheels on the
 //! secondary shafts with their synchronisers, the final-drive pinions Wo and We, and the
 //! differential wheel D carrying the vehicle.

@@ -1,4 +1,4 @@
-//! Four-cylinder four-stroke engine built from a pressure cycle (physics.md, "Engine"), and the
+//! Four-cylinder four-stroke engine built from a pressure cycle (docs/model.md, "Engine"), and the
 //! simple engine controller that sets its load.
 //!
 //! Per cylinder: a polytropic compression/expansion with a Wiebe heat release, integrated once

@@ -1,5 +1,5 @@
 //! dct-model: the plant. The torsional dual-clutch-transmission driveline of Brancati, Pagano,
-//! Rocca (Appl. Sci. 2023, 13, 4828) as corrected by `shared/physics.md`, and the paper's
+//! Rocca (Appl. Sci. 2023, 13, 4828) as corrected in `docs/model.md`, and the paper's
 //! single-pair rattle rig.
 //!
 //! Pure: `step(inputs, dt) -> outputs` over a state it owns. No threads, clocks, I/O or CAN,

@@ -1,5 +1,5 @@
 //! One gear mesh: backlash, time-varying mesh stiffness, contact damping and the oil squeeze
-//! film between unloaded teeth (paper eq. 21-29 as corrected by physics.md).
+//! film between unloaded teeth (paper eq. 21-29 as corrected in docs/model.md).
 //!
 //! Sign convention: `x = r_p θ_p − r_w θ_w` along the pitch line, pinion minus wheel.
 //! `x ≥ b`: the pinion's drive flank is in contact (pinion drives the wheel).
@@ -341,7 +341,7 @@ mod tests {
         );
         let at_flank = m.squeeze_coefficient(b, 1.0);
         assert!(at_flank.is_finite() && at_flank > near);
-        // Magnitude check by hand for gear 1 at h = h_min (see physics.md): about 3.4e3 N s/m.
+        // Magnitude check by hand for gear 1 at h = h_min (see docs/model.md): about 3.4e3 N s/m.
         assert!((2.5e3..4.5e3).contains(&at_flank), "S(h_min) = {at_flank}");
     }
 }

@@ -23,7 +23,7 @@ impl Shaft {
     }
 }
 
-/// Tooth geometry and stiffness shared by every mesh (physics.md, "Gear meshes").
+/// Tooth geometry and stiffness shared by every mesh (docs/model.md, "Gear meshes").
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MeshCommon {
@@ -75,7 +75,7 @@ pub struct FinalDriveParams {
     pub d_inertia_kg_m2: f64,
 }
 
-/// Torsional shafts of the two primary shafts (physics.md, "Bodies").
+/// Torsional shafts of the two primary shafts (docs/model.md, "Bodies").
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ShaftParams {
@@ -88,7 +88,7 @@ pub struct ShaftParams {
     pub damping_ratio: f64,
 }
 
-/// Drag on free wheels: bearing and churning (physics.md).
+/// Drag on free wheels: bearing and churning (docs/model.md).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DragParams {
@@ -98,7 +98,7 @@ pub struct DragParams {
     pub fade_speed_rad_s: f64,
 }
 
-/// Wet clutch with Stribeck friction and its actuator (physics.md, "Clutches").
+/// Wet clutch with Stribeck friction and its actuator (docs/model.md, "Clutches").
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ClutchParams {
@@ -137,7 +137,7 @@ pub struct SynchroniserParams {
     pub fork_speed_mm_s_per_n: f64,
 }
 
-/// Four-cylinder four-stroke engine built from a pressure cycle (physics.md, "Engine").
+/// Four-cylinder four-stroke engine built from a pressure cycle (docs/model.md, "Engine").
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EngineParams {
@@ -176,7 +176,7 @@ pub struct EngineControllerParams {
     pub load_lag_s: f64,
 }
 
-/// Vehicle and road load, referred to the differential wheel D (physics.md, "Vehicle").
+/// Vehicle and road load, referred to the differential wheel D (docs/model.md, "Vehicle").
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleParams {
@@ -226,7 +226,7 @@ pub struct DriveLineParams {
     pub solver: SolverParams,
 }
 
-/// The single unloaded pair on the paper's rig (Fig. 3; physics.md last section).
+/// The single unloaded pair on the paper's rig (Fig. 3; docs/model.md last section).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RigParams {

@@ -1,4 +1,4 @@
-//! dct-rt: the real-time executive (../shared/design.md, "Threads and data flow").
+//! dct-rt: the real-time executive (docs/design.md, "Threads and data flow").
 //!
 //! A sim thread runs [`TickLoop`] at a fixed rate (10 kHz by default) on absolute
 //! CLOCK_MONOTONIC deadlines, sleeping until a margin before each release and spinning

@@ -31,7 +31,7 @@ fn the_dbc_has_what_the_issue_lists() {
         assert!(d.e2e.is_some(), "{} is not E2E protected", d.name);
         assert!(d.transmitter.is_some(), "{} has no transmitter", d.name);
     }
-    // Clutch commands fast, status slow (issue 4).
+    // Clutch commands fast, status slow.
     let cycle = |n: &str| codec.message(n).map(|m| m.def().cycle_time_ms);
     assert!(cycle("TCU_ClutchCmd").unwrap().unwrap() <= 5);
     assert!(cycle("TCU_Status").unwrap().unwrap() >= 10);
