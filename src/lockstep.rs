@@ -140,6 +140,36 @@ struct OpenShift {
     tie_up_nm: f64,
 }
 
+impl OpenShift {
+    /// The shift's record, ended at `t` (`completed` false: the run ended first).
+    fn record(&self, t: f64, completed: bool) -> ShiftRecord {
+        let rms = if self.osc_n > 0 {
+            (self.osc_sum / self.osc_n as f64).sqrt()
+        } else {
+            0.0
+        };
+        let interruption = if self.output_before_nm > 1.0 {
+            (1.0 - self.output_min_nm / self.output_before_nm).max(0.0)
+        } else {
+            0.0
+        };
+        ShiftRecord {
+            from: self.from,
+            to: self.to,
+            t_start_s: self.t_start_s,
+            t_end_s: t,
+            duration_s: t - self.t_start_s,
+            completed,
+            speed_oscillation_rms_rad_s: rms,
+            output_torque_before_nm: self.output_before_nm,
+            output_torque_min_nm: self.output_min_nm,
+            torque_interruption: interruption,
+            clutch_slip_energy_j: self.slip_energy_j,
+            tie_up_nm: self.tie_up_nm,
+        }
+    }
+}
+
 /// (TCU phase, gear, target gear, synchronising): what a phase is made of.
 type PhaseKey = (ShiftPhase, u8, u8, bool);
 
@@ -204,6 +234,10 @@ impl PhaseTracker {
     /// Closes the last phase at `t_end_s` and gives the phases and shifts.
     pub fn finish(mut self, t_end_s: f64) -> (Vec<PhaseRecord>, Vec<ShiftRecord>) {
         self.close_phase(t_end_s);
+        // A shift still under way when the run ended started all the same: kept, marked.
+        if let Some(sh) = self.open_shift.take() {
+            self.shifts.push(sh.record(t_end_s, false));
+        }
         (self.phases, self.shifts)
     }
 
@@ -280,29 +314,7 @@ impl PhaseTracker {
                 });
             }
             (false, Some(sh)) => {
-                let rms = if sh.osc_n > 0 {
-                    (sh.osc_sum / sh.osc_n as f64).sqrt()
-                } else {
-                    0.0
-                };
-                let interruption = if sh.output_before_nm > 1.0 {
-                    (1.0 - sh.output_min_nm / sh.output_before_nm).max(0.0)
-                } else {
-                    0.0
-                };
-                self.shifts.push(ShiftRecord {
-                    from: sh.from,
-                    to: sh.to,
-                    t_start_s: sh.t_start_s,
-                    t_end_s: t,
-                    duration_s: t - sh.t_start_s,
-                    speed_oscillation_rms_rad_s: rms,
-                    output_torque_before_nm: sh.output_before_nm,
-                    output_torque_min_nm: sh.output_min_nm,
-                    torque_interruption: interruption,
-                    clutch_slip_energy_j: sh.slip_energy_j,
-                    tie_up_nm: sh.tie_up_nm,
-                });
+                self.shifts.push(sh.record(t, true));
                 self.open_shift = None;
             }
             _ => {}

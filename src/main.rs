@@ -2,7 +2,7 @@ use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use dct_bench::{lockstep, realtime, replay, rundir, verdicts};
 use dct_rt::RtShared;
-use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, TcuKind};
+use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, ScenarioOutcome, TcuKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
@@ -32,8 +32,10 @@ enum Command {
     },
     /// Run a scenario in real time on the executive, the TCU on a bus (default: the
     /// built-in reference TCU on the in-process virtual bus, and the embedded run-up).
-    /// Exits 0 when every verdict passed, 1 when one failed, 3 when a tick hung after a
-    /// watchdog abort (hung.json written), other non-zero on a setup error.
+    /// Exits 0 when every verdict passed, 1 when the TCU failed a criterion, 4 when no TCU
+    /// criterion failed but the bench is at fault (verdicts INVALID because the bench fell
+    /// silent longer than the TCU's timeouts, or deadline criteria failed), 3 when a tick hung
+    /// after a watchdog abort (hung.json written), 2 on a setup error.
     Run {
         /// Scenario file; none: the embedded default (the paper's run-up, strategy a).
         scenario: Option<PathBuf>,
@@ -109,29 +111,39 @@ fn progress_bar(quiet: bool) -> ProgressBar {
     pb
 }
 
-/// Prints the verdicts, writes verdicts.json / junit.xml; true when none failed.
-fn judge(out: &Path, scenario: &Scenario, facts: &dct_scenario::RunFacts) -> anyhow::Result<bool> {
+/// Prints the verdicts and the conclusion, writes verdicts.json / junit.xml.
+fn judge(
+    out: &Path,
+    scenario: &Scenario,
+    facts: &dct_scenario::RunFacts,
+) -> anyhow::Result<ScenarioOutcome> {
     if scenario.criteria.is_empty() {
-        return Ok(true);
+        return Ok(ScenarioOutcome::Pass);
     }
     let v = verdicts::write_verdicts(out, scenario, facts).context("writing the verdicts")?;
     println!("verdicts ({}):", out.join("junit.xml").display());
     for line in verdicts::verdict_lines(&v) {
         println!("{line}");
     }
-    let failed = v.iter().filter(|x| !x.passed).count();
-    if failed > 0 {
-        println!("FAILED: {failed} of {} criteria", v.len());
-    }
-    Ok(failed == 0)
+    println!("{}", verdicts::conclusion(&v));
+    Ok(ScenarioOutcome::of(&v))
 }
 
-/// Ok(false): a criterion failed.
-fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> anyhow::Result<bool> {
+fn sim(
+    scenario_path: &Path,
+    out: &Path,
+    series_every: usize,
+    quiet: bool,
+) -> anyhow::Result<ScenarioOutcome> {
     let scenario = Scenario::load(scenario_path)?;
-    if !ScenarioFaults::load(scenario_path)?.is_empty() {
+    let faults_not_injected = !ScenarioFaults::load(scenario_path)?.is_empty();
+    if faults_not_injected {
         println!("note: [faults] are not injected in lockstep (no bus); use `dct-bench run`");
     }
+    let facts = |s: &dct_bench::summary::RunSummary| dct_scenario::RunFacts {
+        faults_not_injected,
+        ..verdicts::facts_from_summary(s)
+    };
     std::fs::create_dir_all(out)
         .with_context(|| format!("cannot create run directory {}", out.display()))?;
     rundir::write_json(&out.join("config.json"), &scenario)?;
@@ -146,7 +158,7 @@ fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> an
             rundir::write_series_csv(&out.join("series.csv"), &run.recording, series_every)?;
             dct_bench::plots::driveline_plots(out, &scenario, &run).context("writing plots")?;
             print_summary(&run.summary, out);
-            judge(out, &scenario, &verdicts::facts_from_summary(&run.summary))
+            judge(out, &scenario, &facts(&run.summary))
         }
         PlantSpec::Rig { params } => {
             let (summary, rec) =
@@ -156,7 +168,7 @@ fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> an
             rundir::write_rig_csv(&out.join("series.csv"), &rec)?;
             dct_bench::plots::rig_plots(out, params, &rec).context("writing plots")?;
             print_summary(&summary, out);
-            judge(out, &scenario, &verdicts::facts_from_summary(&summary))
+            judge(out, &scenario, &facts(&summary))
         }
     }
 }
@@ -219,8 +231,7 @@ struct RunArgs {
     relax_timing: bool,
 }
 
-/// Ok(false): a criterion failed.
-fn run(args: RunArgs) -> anyhow::Result<bool> {
+fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     let name = match &args.scenario {
         Some(p) => p
             .file_stem()
@@ -398,17 +409,36 @@ fn init_tracing() {
         .try_init();
 }
 
-/// Exit code 1 when a criterion failed (the verdicts are written and printed by then).
-fn exit_on_failed_verdict(all_passed: bool) -> anyhow::Result<()> {
-    if !all_passed {
-        std::process::exit(1);
+/// `dct-bench run`'s and `sim`'s exit code when the TCU failed a criterion (or a required
+/// criterion had nothing to judge).
+const EXIT_TCU_FAILED: i32 = 1;
+/// ... when no TCU criterion failed but the bench is at fault: verdicts INVALID because the
+/// bench fell silent longer than the TCU's timeouts, or the bench's own criteria failed.
+const EXIT_BENCH_FAULT: i32 = 4;
+
+/// Exits with the scenario's code (the verdicts are written and printed by then).
+fn exit_with(outcome: ScenarioOutcome) -> anyhow::Result<()> {
+    match outcome {
+        ScenarioOutcome::Pass => Ok(()),
+        ScenarioOutcome::Fail => std::process::exit(EXIT_TCU_FAILED),
+        ScenarioOutcome::BenchFault => std::process::exit(EXIT_BENCH_FAULT),
     }
-    Ok(())
 }
 
-fn main() -> anyhow::Result<()> {
+/// The exit code of a setup error (a missing file, a broken config, a bad option): the
+/// error chain is printed, without a backtrace (those are for panics).
+const EXIT_SETUP_ERROR: i32 = 2;
+
+fn main() {
     let cli = Cli::parse();
     init_tracing();
+    if let Err(e) = dispatch(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(EXIT_SETUP_ERROR);
+    }
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Sim {
             scenario,
@@ -419,7 +449,7 @@ fn main() -> anyhow::Result<()> {
             if series_every == 0 {
                 bail!("--series-every must be at least 1");
             }
-            exit_on_failed_verdict(sim(&scenario, &out, series_every, quiet)?)
+            exit_with(sim(&scenario, &out, series_every, quiet)?)
         }
         Command::Run {
             scenario,
@@ -454,7 +484,7 @@ fn main() -> anyhow::Result<()> {
                     ..realtime::RealtimeOptions::default()
                 },
             })?;
-            exit_on_failed_verdict(ok)
+            exit_with(ok)
         }
         Command::Replay { run_dir } => std::process::exit(replay_cmd(&run_dir)),
     }

@@ -95,6 +95,8 @@ pub struct ShiftRecord {
     pub t_start_s: f64,
     pub t_end_s: f64,
     pub duration_s: f64,
+    /// False when the run ended before the shift did (its figures cover what was run).
+    pub completed: bool,
     /// RMS deviation of the two input shafts' speeds from their 20 ms trend over the shift.
     pub speed_oscillation_rms_rad_s: f64,
     /// Output (final-drive) torque, 20 ms filtered, when the shift began and its minimum (N m).

@@ -4,7 +4,9 @@
 use crate::realtime::RealtimeRun;
 use crate::summary::RunSummary;
 use dct_report::junit::{write_junit, JunitCase, JunitOutcome};
-use dct_scenario::{judge_all, PhaseFacts, RunFacts, Scenario, ShiftFacts, Verdict};
+use dct_scenario::{
+    judge_all, Outcome, PhaseFacts, RunFacts, Scenario, ScenarioOutcome, ShiftFacts, Verdict,
+};
 use std::path::Path;
 
 /// The facts a summary holds; bus and deadline counts are added by the caller that has them.
@@ -17,7 +19,9 @@ pub fn facts_from_summary(s: &RunSummary) -> RunFacts {
                 from: x.from,
                 to: x.to,
                 t_start_s: x.t_start_s,
+                t_end_s: x.t_end_s,
                 duration_s: x.duration_s,
+                completed: x.completed,
                 torque_interruption: x.torque_interruption,
                 clutch_slip_energy_j: x.clutch_slip_energy_j,
                 tie_up_nm: x.tie_up_nm,
@@ -29,6 +33,9 @@ pub fn facts_from_summary(s: &RunSummary) -> RunFacts {
             .map(|p| PhaseFacts {
                 name: p.name.clone(),
                 kind: p.kind.clone(),
+                gear: p.gear,
+                t0_s: p.t0_s,
+                t1_s: p.t1_s,
                 rattle_index_w: p.rattle_index_w,
             })
             .collect(),
@@ -59,26 +66,43 @@ pub fn write_verdicts(
                 name: v.name.clone(),
                 classname: format!("scenario.{}", scenario.name),
                 time_s: 0.0,
-                outcome: if let Some(why) = &v.skipped {
-                    JunitOutcome::Skipped {
-                        message: why.clone(),
-                    }
-                } else if v.passed {
-                    JunitOutcome::Passed
-                } else {
-                    JunitOutcome::Failed {
-                        message: v.detail.clone(),
-                        detail: format!(
-                            "{:?}: measured {} against limit {}",
-                            v.kind, v.measured, v.limit
-                        ),
-                    }
-                },
+                outcome: junit_outcome(v),
             })
             .collect();
         write_junit(&dir.join("junit.xml"), &scenario.name, &cases)?;
     }
     Ok(verdicts)
+}
+
+/// How a verdict shows in JUnit: a failure only when the TCU failed (or a required
+/// criterion had nothing to judge), an error when the bench invalidated it, skipped when it
+/// did not apply or was optional with nothing to judge.
+fn junit_outcome(v: &Verdict) -> JunitOutcome {
+    let reason = v.reason.clone().unwrap_or_default();
+    let figures = format!(
+        "{:?}: measured {} against limit {}",
+        v.kind,
+        v.measured.map_or("nothing".into(), |m| m.to_string()),
+        v.limit.map_or("-".into(), |l| l.to_string())
+    );
+    match v.outcome {
+        Outcome::Pass => JunitOutcome::Passed,
+        Outcome::Fail => JunitOutcome::Failed {
+            message: v.detail.clone(),
+            detail: figures,
+        },
+        Outcome::NotJudged if !v.optional => JunitOutcome::Failed {
+            message: format!("NOT JUDGED: {}", v.detail),
+            detail: reason,
+        },
+        Outcome::NotJudged | Outcome::Skipped => JunitOutcome::Skipped {
+            message: format!("{}: {reason}", v.detail),
+        },
+        Outcome::Invalid => JunitOutcome::Error {
+            message: format!("INVALID (bench fault): {reason}"),
+            detail: format!("{}; {figures}", v.detail),
+        },
+    }
 }
 
 /// E2E errors (CRC, length, repeated or skipped alive counter) in a `SupervisionSummary`
@@ -132,6 +156,8 @@ pub fn realtime_facts(run: &RealtimeRun, timing_relaxed: Option<String>) -> RunF
         e2e_errors,
         tcu_detected_faults: builtin_noticed.unwrap_or(s.tcu_fault_reports),
         entered_safe_state: s.watchdog.safe_state_tick.is_some() || fallback_safe > 0,
+        // The watchdog's entry has its tick; the bench fallback's has no time of its own.
+        safe_state_at_s: s.watchdog.safe_state_tick.map(|k| k as f64 / s.run.rate_hz),
         bus: true,
         timing_relaxed,
         ..facts_from_summary(&s.run)
@@ -150,18 +176,54 @@ pub fn timing_relaxed(asked: bool) -> Option<String> {
     }
 }
 
-/// One line per verdict (PASS / FAIL / SKIP), for the console.
+/// One line per verdict (PASS / FAIL / NOT JUDGED / SKIP / INVALID), for the console.
 pub fn verdict_lines(verdicts: &[Verdict]) -> Vec<String> {
     verdicts
         .iter()
-        .map(|v| match &v.skipped {
-            Some(why) => format!("  SKIP  {}: {why}", v.name),
-            None => format!(
-                "  {}  {}: {}",
-                if v.passed { "PASS" } else { "FAIL" },
-                v.name,
-                v.detail
-            ),
+        .map(|v| {
+            let why = match (&v.outcome, &v.reason) {
+                (Outcome::Pass | Outcome::Fail, _) | (_, None) => String::new(),
+                (_, Some(r)) => format!(" [{r}]"),
+            };
+            format!("  {:<10}  {}: {}{why}", v.outcome.label(), v.name, v.detail)
         })
         .collect()
+}
+
+/// The scenario's one-line conclusion, for the console.
+pub fn conclusion(verdicts: &[Verdict]) -> String {
+    let n = |o: Outcome| verdicts.iter().filter(|v| v.outcome == o).count();
+    let failing = verdicts.iter().filter(|v| v.fails_scenario()).count();
+    match ScenarioOutcome::of(verdicts) {
+        ScenarioOutcome::Pass if n(Outcome::Skipped) == verdicts.len() => format!(
+            "NOTHING JUDGED: none of the {} criteria applies to this run (see SKIP above)",
+            verdicts.len()
+        ),
+        ScenarioOutcome::Pass => format!(
+            "PASS: {} criteria{}",
+            verdicts.len(),
+            match n(Outcome::Skipped) {
+                0 => String::new(),
+                k => format!(" ({k} not applicable to this run)"),
+            }
+        ),
+        ScenarioOutcome::Fail => format!(
+            "FAILED: {failing} of {} criteria{}",
+            verdicts.len(),
+            match n(Outcome::Invalid) {
+                0 => String::new(),
+                k => format!(" ({k} more INVALID: the bench fell silent later in the run)"),
+            }
+        ),
+        ScenarioOutcome::BenchFault => format!(
+            "BENCH FAULT: {} of {} criteria INVALID, {} of the bench's own failed; the TCU \
+             failed none that could be judged",
+            n(Outcome::Invalid),
+            verdicts.len(),
+            verdicts
+                .iter()
+                .filter(|v| v.judges == dct_scenario::Judges::Bench && v.fails_scenario())
+                .count()
+        ),
+    }
 }

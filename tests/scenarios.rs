@@ -29,7 +29,10 @@ fn bench(args: &[&str], out: &Path) -> (i32, String, String) {
 }
 
 fn sim(name: &str, out: &Path) -> (i32, String, String) {
-    let p = scenario_path(name);
+    sim_path(&scenario_path(name), out)
+}
+
+fn sim_path(p: &Path, out: &Path) -> (i32, String, String) {
     bench(
         &[
             "sim",
@@ -120,9 +123,9 @@ fn launch_from_rest_passes_in_lockstep() {
     assert!(passed(&junit, "clutch heat at most 12 kJ per shift"));
     // Lockstep has no bus: the safe-state criterion is skipped, not passed.
     assert!(skipped(&junit, "no safe state"), "{junit}");
-    assert!(out.contains("SKIP  no safe state"), "{out}");
+    assert!(console_says(&out, "SKIP", "no safe state"), "{out}");
     let v = read_json(&d.path().join("verdicts.json"));
-    assert_eq!(v.as_array().map(Vec::len), Some(5));
+    assert_eq!(v.as_array().map(Vec::len), Some(6));
 }
 
 #[test]
@@ -204,6 +207,32 @@ fn a_silent_tcu_mid_shift_takes_the_bench_to_its_safe_state() {
     assert_eq!(during, "crossing 1-2", "safe state at {t_s} s: {phases:?}");
 }
 
+/// The console has a verdict line `OUTCOME  NAME: ...`.
+fn console_says(out: &str, outcome: &str, name: &str) -> bool {
+    out.lines().any(|l| {
+        l.trim_start()
+            .strip_prefix(outcome)
+            .is_some_and(|rest| rest.trim_start().starts_with(&format!("{name}:")))
+    })
+}
+
+#[test]
+fn kickdown_without_the_kickdown_fails_instead_of_passing_on_nothing() {
+    let d = tempfile::tempdir().expect("temp dir");
+    let p = edited_copy(d.path(), "kickdown", |t| {
+        t.replace(
+            "pedal = [[0.0, 0.4], [3.5, 0.4], [3.55, 1.0]]",
+            "pedal = [[0.0, 0.4]]",
+        )
+    });
+    let out_dir = d.path().join("run");
+    let (code, out, junit) = sim_path(&p, &out_dir);
+    assert_eq!(code, 1, "{out}");
+    assert!(failed(&junit, "shifts 1-2, 2-1, 1-2"), "{junit}");
+    assert!(console_says(&out, "FAIL", "shifts 1-2, 2-1, 1-2"), "{out}");
+    assert!(out.contains("shifts 1-2; expected 1-2, 2-1, 1-2"), "{out}");
+}
+
 /// A JSON file a run wrote.
 fn read_json(path: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(path)
@@ -238,7 +267,7 @@ fn without_the_silence_the_safe_state_criterion_fails_and_the_run_exits_1() {
         "{junit}"
     );
     assert!(
-        out.contains("FAIL  the bench reaches its safe state"),
+        console_says(&out, "FAIL", "the bench reaches its safe state"),
         "{out}"
     );
 }

@@ -2,7 +2,7 @@
 
 use dct_bench::lockstep::run_driveline;
 use dct_bench::verdicts::{facts_from_summary, write_verdicts};
-use dct_scenario::{CriterionKind, CriterionSpec, Scenario};
+use dct_scenario::{CriterionKind, CriterionSpec, Outcome, Scenario};
 use std::path::Path;
 
 fn scenario() -> Scenario {
@@ -25,7 +25,15 @@ fn the_run_up_passes_its_criteria_and_a_strict_one_fails_in_junit() {
     let dir = tempfile::tempdir().expect("temp dir");
     let verdicts = write_verdicts(dir.path(), &sc, &facts).expect("verdicts written");
     for v in &verdicts {
-        assert!(v.passed, "{v:?}");
+        // Bus and deadline criteria do not apply in lockstep; everything else passes.
+        let expected = if v.kind == CriterionKind::MaxDeadlineMisses
+            || v.kind == CriterionKind::MaxE2eErrors
+        {
+            Outcome::Skipped
+        } else {
+            Outcome::Pass
+        };
+        assert_eq!(v.outcome, expected, "{v:?}");
     }
     let junit = std::fs::read_to_string(dir.path().join("junit.xml")).expect("junit.xml");
     assert!(
@@ -36,11 +44,13 @@ fn the_run_up_passes_its_criteria_and_a_strict_one_fails_in_junit() {
     sc.criteria.push(CriterionSpec {
         name: "shift within 10 ms".into(),
         kind: CriterionKind::MaxShiftTimeS,
-        limit: 0.01,
+        limit: Some(0.01),
         phase: None,
+        sequence: None,
+        optional: false,
     });
     let verdicts = write_verdicts(dir.path(), &sc, &facts).expect("verdicts written");
-    let failed: Vec<_> = verdicts.iter().filter(|v| !v.passed).collect();
+    let failed: Vec<_> = verdicts.iter().filter(|v| v.fails_scenario()).collect();
     assert_eq!(failed.len(), 1);
     assert!(failed[0].detail.contains("shift"), "{:?}", failed[0]);
     let junit = std::fs::read_to_string(dir.path().join("junit.xml")).expect("junit.xml");

@@ -35,6 +35,14 @@ pub enum JunitOutcome {
         /// Free text, shown when the case is opened.
         detail: String,
     },
+    /// The case could not be judged because the test set-up itself failed (the bench, not
+    /// the unit under test): JUnit's `<error>`, which CI systems show apart from failures.
+    Error {
+        /// One line, shown in CI summaries.
+        message: String,
+        /// Free text, shown when the case is opened.
+        detail: String,
+    },
     /// The criterion was not evaluated (e.g. no data for it), and why.
     Skipped {
         /// Why it was skipped.
@@ -73,9 +81,13 @@ pub fn junit_xml(suite_name: &str, cases: &[JunitCase]) -> String {
         .iter()
         .filter(|c| matches!(c.outcome, JunitOutcome::Skipped { .. }))
         .count();
+    let errors = cases
+        .iter()
+        .filter(|c| matches!(c.outcome, JunitOutcome::Error { .. }))
+        .count();
     let total_s: f64 = cases.iter().map(|c| clean_time(c.time_s)).sum();
     let counts = format!(
-        r#"tests="{}" failures="{failures}" errors="0" skipped="{skipped}" time="{total_s:.3}""#,
+        r#"tests="{}" failures="{failures}" errors="{errors}" skipped="{skipped}" time="{total_s:.3}""#,
         cases.len()
     );
     let name = escape(suite_name);
@@ -98,6 +110,14 @@ pub fn junit_xml(suite_name: &str, cases: &[JunitCase]) -> String {
                 let _ = writeln!(
                     xml,
                     ">\n      <failure message=\"{}\" type=\"failure\">{}</failure>\n    </testcase>",
+                    escape(message),
+                    escape(detail)
+                );
+            }
+            JunitOutcome::Error { message, detail } => {
+                let _ = writeln!(
+                    xml,
+                    ">\n      <error message=\"{}\" type=\"bench_fault\">{}</error>\n    </testcase>",
                     escape(message),
                     escape(detail)
                 );
@@ -179,6 +199,15 @@ mod tests {
                     message: "no shift <happened>".into(),
                 },
             },
+            JunitCase {
+                name: "gear reached".into(),
+                classname: "scenario.upshift".into(),
+                time_s: 0.0,
+                outcome: JunitOutcome::Error {
+                    message: "INVALID: the bench fell silent".into(),
+                    detail: "8 ms > 6 ms".into(),
+                },
+            },
         ]
     }
 
@@ -193,17 +222,17 @@ mod tests {
             .find(|n| n.has_tag_name("testsuite"))
             .expect("suite");
         assert_eq!(suite.attribute("name"), Some("dct <bench> & \"co\""));
-        assert_eq!(suite.attribute("tests"), Some("3"));
+        assert_eq!(suite.attribute("tests"), Some("4"));
         assert_eq!(suite.attribute("failures"), Some("1"));
         assert_eq!(suite.attribute("skipped"), Some("1"));
-        assert_eq!(suite.attribute("errors"), Some("0"));
+        assert_eq!(suite.attribute("errors"), Some("1"));
         assert_eq!(suite.attribute("time"), Some("10.250"));
 
         let tc: Vec<_> = suite
             .children()
             .filter(|n| n.has_tag_name("testcase"))
             .collect();
-        assert_eq!(tc.len(), 3);
+        assert_eq!(tc.len(), 4);
         assert_eq!(tc[0].attribute("name"), Some("deadline_misses <= 0"));
         assert!(
             tc[0].children().all(|n| !n.is_element()),
@@ -228,6 +257,15 @@ mod tests {
             .find(|n| n.has_tag_name("skipped"))
             .expect("skipped");
         assert_eq!(skipped.attribute("message"), Some("no shift <happened>"));
+        let error = tc[3]
+            .children()
+            .find(|n| n.has_tag_name("error"))
+            .expect("error");
+        assert_eq!(
+            error.attribute("message"),
+            Some("INVALID: the bench fell silent")
+        );
+        assert!(tc[3].children().all(|n| !n.has_tag_name("failure")));
     }
 
     #[test]

@@ -1,6 +1,12 @@
-//! Acceptance criteria a TCU engineer checks, and their verdicts. A scenario lists them in
-//! `[[criteria]]`; a run measures the facts (`RunFacts`) and every criterion gives a verdict.
+//! Acceptance criteria a TCU engineer checks. A scenario lists them in `[[criteria]]`; a run
+//! measures the facts ([`RunFacts`]) and every criterion gives a [`Verdict`].
+//!
+//! Evidence is judged only where the exchange with the TCU was sound: once the bench has
+//! fallen silent longer than the TCU tolerates (a [`crate::facts::BenchFault`]), a TCU
+//! criterion can still FAIL on what happened before, but can no longer PASS: it is INVALID.
 
+use crate::facts::{RunFacts, ShiftFacts};
+use crate::verdict::{Judges, Outcome, Verdict};
 use serde::{Deserialize, Serialize};
 
 /// What a criterion measures.
@@ -17,7 +23,7 @@ pub enum CriterionKind {
     MaxRattleIndexW,
     /// Every shift's clutch tie-up torque (N m): at most `limit`.
     MaxTieUpNm,
-    /// Deadline misses of the real-time loop: at most `limit`.
+    /// Deadline misses of the real-time loop: at most `limit`. Judges the bench.
     MaxDeadlineMisses,
     /// E2E errors (CRC, counter) the bench saw on the TCU's frames: at most `limit`.
     MaxE2eErrors,
@@ -27,6 +33,9 @@ pub enum CriterionKind {
     MinGearReached,
     /// The bench entered its safe state: `limit` 1 means it must, 0 that it must not.
     SafeState,
+    /// The shifts, in order, are exactly `sequence` (e.g. `["1-2", "2-1", "1-2"]`): the
+    /// events the scenario exists for.
+    ShiftSequence,
 }
 
 /// One criterion as the scenario writes it.
@@ -35,67 +44,30 @@ pub enum CriterionKind {
 pub struct CriterionSpec {
     pub name: String,
     pub kind: CriterionKind,
-    pub limit: f64,
+    /// Every kind but `shift_sequence` needs one.
+    #[serde(default)]
+    pub limit: Option<f64>,
     /// For `max_rattle_index_w`: only phases of this kind (`running`, `preselect`, `crossing`...).
     #[serde(default)]
     pub phase: Option<String>,
-}
-
-/// A shift as a run measured it.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct ShiftFacts {
-    pub from: u8,
-    pub to: u8,
-    pub t_start_s: f64,
-    pub duration_s: f64,
-    pub torque_interruption: f64,
-    pub clutch_slip_energy_j: f64,
-    pub tie_up_nm: f64,
-}
-
-/// A phase as a run measured it.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct PhaseFacts {
-    pub name: String,
-    pub kind: String,
-    pub rattle_index_w: f64,
-}
-
-/// What a run measured, for the verdicts. Lockstep runs have no deadlines and no bus
-/// (`bus` false): their bus and timing criteria are skipped, never passed silently.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct RunFacts {
-    pub shifts: Vec<ShiftFacts>,
-    pub phases: Vec<PhaseFacts>,
-    pub max_gear: u8,
-    pub deadline_misses: u64,
-    pub e2e_errors: u64,
-    pub tcu_detected_faults: u64,
-    pub entered_safe_state: bool,
-    /// The run had a real-time loop and a bus (`dct-bench run`): deadline, E2E, TCU-fault and
-    /// safe-state criteria apply.
+    /// For `shift_sequence`: the shifts expected, `"FROM-TO"` each.
     #[serde(default)]
-    pub bus: bool,
-    /// Why deadline verdicts are not binding on this run (e.g. in the TCG VM); `None`: they
-    /// are.
+    pub sequence: Option<Vec<String>>,
+    /// A run with nothing to judge (no shift, no phase of that kind) does not fail the
+    /// scenario. Default false: nothing to judge fails.
     #[serde(default)]
-    pub timing_relaxed: Option<String>,
+    pub optional: bool,
 }
 
-/// The outcome of one criterion.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Verdict {
-    pub name: String,
-    pub kind: CriterionKind,
-    pub passed: bool,
-    /// The worst value measured (or the count).
-    pub measured: f64,
-    pub limit: f64,
-    /// What was measured where, in words.
-    pub detail: String,
-    /// Not judged, and why (JUnit `<skipped>`); `passed` is then true.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub skipped: Option<String>,
+/// What a measurement came to before the validity of the evidence is considered.
+struct Measured {
+    /// `None`: nothing to judge.
+    passed: Option<bool>,
+    value: Option<f64>,
+    detail: String,
+    /// The outcome stands even when a bench fault follows (a shift over its limit before
+    /// the fault, a gear reached, a sequence completed): later evidence cannot overturn it.
+    stands: bool,
 }
 
 fn worst<I: Iterator<Item = (f64, String)>>(values: I) -> Option<(f64, String)> {
@@ -105,25 +77,62 @@ fn worst<I: Iterator<Item = (f64, String)>>(values: I) -> Option<(f64, String)> 
     })
 }
 
+/// True when `t` lies in the sound part of the run (before the first bench fault).
+fn sound(t: f64, valid_until: Option<f64>) -> bool {
+    valid_until.is_none_or(|u| t <= u)
+}
+
+/// "FROM-TO" to (from, to).
+fn parse_shift(s: &str) -> Option<(u8, u8)> {
+    let (a, b) = s.split_once('-')?;
+    let (a, b): (u8, u8) = (a.trim().parse().ok()?, b.trim().parse().ok()?);
+    ((0..=6).contains(&a) && (0..=6).contains(&b) && a != b).then_some((a, b))
+}
+
 impl CriterionSpec {
     pub fn validate(&self, at: &str) -> Result<(), (String, String)> {
-        if !self.limit.is_finite() || self.limit < 0.0 {
-            return Err((
-                format!("{at}.limit"),
-                format!("must be a finite number >= 0, got {}", self.limit),
-            ));
-        }
-        if self.kind == CriterionKind::SafeState && self.limit != 0.0 && self.limit != 1.0 {
-            return Err((
-                format!("{at}.limit"),
-                "safe_state takes 1 (must enter) or 0 (must not)".into(),
-            ));
+        let err = |key: &str, msg: String| Err((format!("{at}.{key}"), msg));
+        match (self.kind, self.limit) {
+            (CriterionKind::ShiftSequence, Some(_)) => {
+                return err(
+                    "limit",
+                    "shift_sequence takes `sequence`, not `limit`".into(),
+                )
+            }
+            (CriterionKind::ShiftSequence, None) => {}
+            (_, None) => return err("limit", "missing: this kind needs a limit".into()),
+            (_, Some(l)) if !l.is_finite() || l < 0.0 => {
+                return err("limit", format!("must be a finite number >= 0, got {l}"))
+            }
+            (CriterionKind::SafeState, Some(l)) if l != 0.0 && l != 1.0 => {
+                return err(
+                    "limit",
+                    "safe_state takes 1 (must enter) or 0 (must not)".into(),
+                )
+            }
+            _ => {}
         }
         if self.phase.is_some() && self.kind != CriterionKind::MaxRattleIndexW {
-            return Err((
-                format!("{at}.phase"),
-                "only max_rattle_index_w filters by phase".into(),
-            ));
+            return err("phase", "only max_rattle_index_w filters by phase".into());
+        }
+        match (&self.sequence, self.kind) {
+            (None, CriterionKind::ShiftSequence) => {
+                return err("sequence", "missing: e.g. [\"1-2\", \"2-3\"]".into())
+            }
+            (Some(_), k) if k != CriterionKind::ShiftSequence => {
+                return err("sequence", "only shift_sequence takes a sequence".into())
+            }
+            (Some(seq), _) => {
+                for (i, s) in seq.iter().enumerate() {
+                    if parse_shift(s).is_none() {
+                        return err(
+                            &format!("sequence[{i}]"),
+                            format!("`{s}` is not a shift: FROM-TO with gears 0..6, e.g. \"1-2\""),
+                        );
+                    }
+                }
+            }
+            _ => {}
         }
         Ok(())
     }
@@ -139,135 +148,257 @@ impl CriterionSpec {
         )
     }
 
+    /// Whom the criterion judges: deadline misses are the bench's, the rest the TCU's.
+    pub fn judges(&self) -> Judges {
+        if self.kind == CriterionKind::MaxDeadlineMisses {
+            Judges::Bench
+        } else {
+            Judges::Tcu
+        }
+    }
+
+    fn limit(&self) -> f64 {
+        self.limit.unwrap_or(0.0)
+    }
+
     /// The verdict of this criterion on a run: skipped when it does not apply (a bus
-    /// criterion in lockstep) or is relaxed (deadlines in a VM), judged otherwise.
+    /// criterion in lockstep) or is relaxed (deadlines in a VM); INVALID when a bench fault
+    /// came before the evidence was complete; judged otherwise.
     pub fn judge(&self, f: &RunFacts) -> Verdict {
-        let mut v = self.measure(f);
-        if self.needs_bus() && !f.bus {
-            v.passed = true;
-            v.skipped = Some(format!(
-                "not applicable: a lockstep run has no bus and no real-time loop ({})",
-                v.detail
+        let valid_until = match self.judges() {
+            Judges::Tcu => f.valid_until_s(),
+            Judges::Bench => None,
+        };
+        let m = self.measure(f, valid_until);
+        let stands = m.stands;
+        let mut v = Verdict {
+            name: self.name.clone(),
+            kind: self.kind,
+            judges: self.judges(),
+            outcome: match m.passed {
+                Some(true) => Outcome::Pass,
+                Some(false) => Outcome::Fail,
+                None => Outcome::NotJudged,
+            },
+            optional: self.optional,
+            measured: m.value,
+            limit: self.limit,
+            detail: m.detail,
+            reason: None,
+        };
+        if f.faults_not_injected {
+            v.outcome = Outcome::Skipped;
+            v.reason = Some(
+                "not applicable: the scenario's [faults] cannot be injected in lockstep (no bus): \
+                 this run is not the one its criteria are about; use `dct-bench run`"
+                    .into(),
+            );
+        } else if self.needs_bus() && !f.bus {
+            v.outcome = Outcome::Skipped;
+            v.reason =
+                Some("not applicable: a lockstep run has no bus and no real-time loop".into());
+        } else if self.kind == CriterionKind::MaxDeadlineMisses && f.timing_relaxed.is_some() {
+            let why = f.timing_relaxed.as_deref().unwrap_or_default();
+            v.reason = Some(format!(
+                "timing relaxed ({why}): {}",
+                if v.outcome == Outcome::Pass {
+                    "within the limit"
+                } else {
+                    "over the limit, not counted"
+                }
             ));
-        } else if self.kind == CriterionKind::MaxDeadlineMisses {
-            if let Some(why) = &f.timing_relaxed {
-                v.skipped = Some(format!(
-                    "timing relaxed ({why}): {}, {}",
-                    v.detail,
-                    if v.passed {
-                        "within the limit"
-                    } else {
-                        "over the limit, not counted"
-                    }
-                ));
-                v.passed = true;
-            }
+            v.outcome = Outcome::Skipped;
+        } else if let Some(fault) = valid_until
+            .and_then(|_| f.bench_faults.first())
+            .filter(|_| !stands)
+        {
+            v.outcome = Outcome::Invalid;
+            v.reason = Some(format!(
+                "the bench fell silent for {:.1} ms at {:.3} s (over the TCU's timeouts: {}); \
+                 what the TCU did from then on is the bench's doing, not the TCU's",
+                fault.max_lag_ms,
+                fault.start_s,
+                fault.timeouts_crossed.join(", ")
+            ));
+        } else if v.outcome == Outcome::NotJudged {
+            v.reason = Some(if self.optional {
+                "nothing to judge; optional, does not fail the scenario".into()
+            } else {
+                "nothing to judge: the run never did what this criterion is about, which fails \
+                 the scenario (mark it `optional = true` if that is fine)"
+                    .into()
+            });
         }
         v
     }
 
-    fn measure(&self, f: &RunFacts) -> Verdict {
+    /// An upper limit over the worst of `values` in the sound part of the run.
+    fn upper(&self, w: Option<(f64, String)>, what: &str) -> Measured {
+        match w {
+            Some((v, where_)) => Measured {
+                passed: Some(v <= self.limit()),
+                value: Some(v),
+                detail: format!("worst {what} {v:.4} ({where_}), limit {}", self.limit()),
+                // One shift over the limit is a failure whatever comes later.
+                stands: v > self.limit(),
+            },
+            None => Measured {
+                passed: None,
+                value: None,
+                detail: format!("no {what} to judge (nothing happened)"),
+                stands: false,
+            },
+        }
+    }
+
+    /// A count against a lower (`at_least`) or upper limit.
+    fn count(&self, n: u64, at_least: bool, what: String) -> Measured {
+        let v = n as f64;
+        Measured {
+            passed: Some(if at_least {
+                v >= self.limit()
+            } else {
+                v <= self.limit()
+            }),
+            value: Some(v),
+            detail: what,
+            // Whole-run counts, with no time of their own: a bench fault voids them.
+            stands: false,
+        }
+    }
+
+    fn measure(&self, f: &RunFacts, valid_until: Option<f64>) -> Measured {
         let per_shift = |value: fn(&ShiftFacts) -> f64| {
-            worst(f.shifts.iter().map(|s| {
-                (
-                    value(s),
-                    format!("shift {}-{} at {:.2} s", s.from, s.to, s.t_start_s),
-                )
-            }))
+            worst(
+                f.shifts
+                    .iter()
+                    .filter(|s| s.completed && sound(s.t_end_s, valid_until))
+                    .map(|s| {
+                        (
+                            value(s),
+                            format!("shift {}-{} at {:.2} s", s.from, s.to, s.t_start_s),
+                        )
+                    }),
+            )
         };
-        let upper = |w: Option<(f64, String)>, what: &str| match w {
-            Some((v, where_)) => (
-                v <= self.limit,
-                v,
-                format!("worst {what} {v:.4} ({where_}), limit {}", self.limit),
-            ),
-            None => (true, 0.0, format!("no {what} to judge (nothing happened)")),
-        };
-        let (passed, measured, detail) = match self.kind {
-            CriterionKind::MaxShiftTimeS => upper(per_shift(|s| s.duration_s), "shift time [s]"),
-            CriterionKind::MaxTorqueInterruption => {
-                upper(per_shift(|s| s.torque_interruption), "torque interruption")
+        let limit = self.limit();
+        match self.kind {
+            CriterionKind::MaxShiftTimeS => {
+                self.upper(per_shift(|s| s.duration_s), "shift time [s]")
             }
-            CriterionKind::MaxClutchSlipEnergyJ => upper(
+            CriterionKind::MaxTorqueInterruption => {
+                self.upper(per_shift(|s| s.torque_interruption), "torque interruption")
+            }
+            CriterionKind::MaxClutchSlipEnergyJ => self.upper(
                 per_shift(|s| s.clutch_slip_energy_j),
                 "clutch slip energy [J]",
             ),
-            CriterionKind::MaxTieUpNm => upper(per_shift(|s| s.tie_up_nm), "tie-up [N m]"),
-            CriterionKind::MaxRattleIndexW => upper(
+            CriterionKind::MaxTieUpNm => self.upper(per_shift(|s| s.tie_up_nm), "tie-up [N m]"),
+            CriterionKind::MaxRattleIndexW => self.upper(
                 worst(
                     f.phases
                         .iter()
                         .filter(|p| self.phase.as_ref().is_none_or(|k| &p.kind == k))
+                        .filter(|p| sound(p.t1_s, valid_until))
                         .map(|p| (p.rattle_index_w, format!("phase `{}`", p.name))),
                 ),
                 "rattle index [W]",
             ),
-            CriterionKind::MaxDeadlineMisses => {
-                let v = f.deadline_misses as f64;
-                (
-                    v <= self.limit,
-                    v,
-                    format!(
-                        "{} deadline misses, limit {}",
-                        f.deadline_misses, self.limit
-                    ),
-                )
-            }
-            CriterionKind::MaxE2eErrors => {
-                let v = f.e2e_errors as f64;
-                (
-                    v <= self.limit,
-                    v,
-                    format!(
-                        "{} E2E errors on the TCU's frames, limit {}",
-                        f.e2e_errors, self.limit
-                    ),
-                )
-            }
-            CriterionKind::MinTcuDetectedFaults => {
-                let v = f.tcu_detected_faults as f64;
-                (
-                    v >= self.limit,
-                    v,
-                    format!(
-                        "the TCU reported {} detected faults, at least {} expected",
-                        f.tcu_detected_faults, self.limit
-                    ),
-                )
-            }
+            CriterionKind::MaxDeadlineMisses => self.count(
+                f.deadline_misses,
+                false,
+                format!("{} deadline misses, limit {limit}", f.deadline_misses),
+            ),
+            CriterionKind::MaxE2eErrors => self.count(
+                f.e2e_errors,
+                false,
+                format!(
+                    "{} E2E errors on the TCU's frames, limit {limit}",
+                    f.e2e_errors
+                ),
+            ),
+            CriterionKind::MinTcuDetectedFaults => self.count(
+                f.tcu_detected_faults,
+                true,
+                format!(
+                    "the TCU reported {} detected faults, at least {limit} expected",
+                    f.tcu_detected_faults
+                ),
+            ),
             CriterionKind::MinGearReached => {
-                let v = f64::from(f.max_gear);
-                (
-                    v >= self.limit,
-                    v,
-                    format!(
-                        "highest gear {}, at least {} expected",
-                        f.max_gear, self.limit
-                    ),
-                )
+                let gear = f
+                    .phases
+                    .iter()
+                    .filter(|p| sound(p.t0_s, valid_until))
+                    .map(|p| p.gear)
+                    .chain(valid_until.is_none().then_some(f.max_gear))
+                    .max()
+                    .unwrap_or(0);
+                Measured {
+                    passed: Some(f64::from(gear) >= limit),
+                    value: Some(f64::from(gear)),
+                    detail: format!("highest gear {gear}, at least {limit} expected"),
+                    stands: f64::from(gear) >= limit,
+                }
             }
-            CriterionKind::SafeState => {
-                let want = self.limit == 1.0;
-                let v = if f.entered_safe_state { 1.0 } else { 0.0 };
-                (
-                    f.entered_safe_state == want,
-                    v,
-                    format!(
-                        "safe state {}entered, {} expected",
-                        if f.entered_safe_state { "" } else { "not " },
-                        if want { "entry" } else { "none" }
-                    ),
-                )
+            CriterionKind::SafeState => self.safe_state(f, valid_until),
+            CriterionKind::ShiftSequence => self.shift_sequence(f, valid_until),
+        }
+    }
+
+    fn safe_state(&self, f: &RunFacts, valid_until: Option<f64>) -> Measured {
+        let want = self.limit() == 1.0;
+        // Entered where the evidence is sound: at a known time before the first bench fault.
+        let entered = match valid_until {
+            None => f.entered_safe_state,
+            Some(u) => f.safe_state_at_s.is_some_and(|t| t <= u),
+        };
+        let detail = format!(
+            "safe state {}entered{}, {} expected",
+            if f.entered_safe_state { "" } else { "not " },
+            f.safe_state_at_s
+                .map(|t| format!(" at {t:.3} s"))
+                .unwrap_or_default(),
+            if want { "entry" } else { "none" }
+        );
+        Measured {
+            // Before a bench fault only an entry is evidence either way.
+            passed: Some(entered == want),
+            value: Some(if f.entered_safe_state { 1.0 } else { 0.0 }),
+            detail,
+            // An entry before the fault is final; "never entered" holds only for a sound run.
+            stands: entered,
+        }
+    }
+
+    fn shift_sequence(&self, f: &RunFacts, valid_until: Option<f64>) -> Measured {
+        let expected = self.sequence.clone().unwrap_or_default();
+        let observed: Vec<String> = f
+            .shifts
+            .iter()
+            .filter(|s| sound(s.t_start_s, valid_until))
+            .map(ShiftFacts::label)
+            .collect();
+        let show = |v: &[String]| {
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.join(", ")
             }
         };
-        Verdict {
-            name: self.name.clone(),
-            kind: self.kind,
-            passed,
-            measured,
-            limit: self.limit,
-            detail,
-            skipped: None,
+        // Before a bench fault the shifts seen must begin the expected sequence; after it,
+        // what is missing cannot be held against the TCU.
+        let passed = match valid_until {
+            None => observed == expected,
+            Some(_) => expected.starts_with(&observed),
+        };
+        Measured {
+            passed: Some(passed),
+            value: Some(observed.len() as f64),
+            detail: format!("shifts {}; expected {}", show(&observed), show(&expected)),
+            // A wrong shift before the fault is final, and so is the whole sequence done;
+            // what came after the fault is the bench's.
+            stands: !passed || observed == expected,
         }
     }
 }
@@ -278,167 +409,5 @@ pub fn judge_all(criteria: &[CriterionSpec], facts: &RunFacts) -> Vec<Verdict> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn facts() -> RunFacts {
-        RunFacts {
-            shifts: vec![
-                ShiftFacts {
-                    from: 1,
-                    to: 2,
-                    t_start_s: 1.5,
-                    duration_s: 0.4,
-                    torque_interruption: 0.3,
-                    clutch_slip_energy_j: 8000.0,
-                    tie_up_nm: 20.0,
-                },
-                ShiftFacts {
-                    from: 2,
-                    to: 3,
-                    t_start_s: 3.5,
-                    duration_s: 0.9,
-                    torque_interruption: 0.2,
-                    clutch_slip_energy_j: 7000.0,
-                    tie_up_nm: 5.0,
-                },
-            ],
-            phases: vec![
-                PhaseFacts {
-                    name: "running 1".into(),
-                    kind: "running".into(),
-                    rattle_index_w: 0.5,
-                },
-                PhaseFacts {
-                    name: "preselect 2".into(),
-                    kind: "preselect".into(),
-                    rattle_index_w: 2.0,
-                },
-            ],
-            max_gear: 3,
-            deadline_misses: 4,
-            e2e_errors: 0,
-            tcu_detected_faults: 2,
-            entered_safe_state: false,
-            bus: true,
-            timing_relaxed: None,
-        }
-    }
-
-    fn spec(kind: CriterionKind, limit: f64) -> CriterionSpec {
-        CriterionSpec {
-            name: format!("{kind:?}"),
-            kind,
-            limit,
-            phase: None,
-        }
-    }
-
-    #[test]
-    fn upper_limits_judge_the_worst_shift() {
-        let v = spec(CriterionKind::MaxShiftTimeS, 0.8).judge(&facts());
-        assert!(
-            !v.passed && v.measured == 0.9 && v.detail.contains("shift 2-3"),
-            "{v:?}"
-        );
-        assert!(
-            spec(CriterionKind::MaxShiftTimeS, 1.0)
-                .judge(&facts())
-                .passed
-        );
-        assert!(!spec(CriterionKind::MaxTieUpNm, 10.0).judge(&facts()).passed);
-        assert!(
-            spec(CriterionKind::MaxClutchSlipEnergyJ, 9000.0)
-                .judge(&facts())
-                .passed
-        );
-        assert!(
-            !spec(CriterionKind::MaxTorqueInterruption, 0.25)
-                .judge(&facts())
-                .passed
-        );
-    }
-
-    #[test]
-    fn rattle_index_can_be_limited_to_a_phase_kind() {
-        let mut c = spec(CriterionKind::MaxRattleIndexW, 1.0);
-        assert!(!c.judge(&facts()).passed);
-        c.phase = Some("running".into());
-        assert!(c.judge(&facts()).passed);
-    }
-
-    #[test]
-    fn counts_gears_and_safe_state() {
-        assert!(
-            !spec(CriterionKind::MaxDeadlineMisses, 3.0)
-                .judge(&facts())
-                .passed
-        );
-        assert!(
-            spec(CriterionKind::MaxE2eErrors, 0.0)
-                .judge(&facts())
-                .passed
-        );
-        assert!(
-            spec(CriterionKind::MinTcuDetectedFaults, 1.0)
-                .judge(&facts())
-                .passed
-        );
-        assert!(
-            !spec(CriterionKind::MinGearReached, 4.0)
-                .judge(&facts())
-                .passed
-        );
-        assert!(!spec(CriterionKind::SafeState, 1.0).judge(&facts()).passed);
-        assert!(spec(CriterionKind::SafeState, 0.0).judge(&facts()).passed);
-    }
-
-    #[test]
-    fn bus_criteria_are_skipped_in_lockstep_and_deadlines_when_relaxed() {
-        let mut f = facts();
-        f.bus = false;
-        f.e2e_errors = 5;
-        let v = spec(CriterionKind::MaxE2eErrors, 0.0).judge(&f);
-        assert!(
-            v.passed && v.skipped.as_deref().is_some_and(|s| s.contains("lockstep")),
-            "{v:?}"
-        );
-        let v = spec(CriterionKind::MaxShiftTimeS, 0.8).judge(&f);
-        assert!(!v.passed && v.skipped.is_none(), "{v:?}");
-        let mut f = facts();
-        f.timing_relaxed = Some("in the VM".into());
-        let v = spec(CriterionKind::MaxDeadlineMisses, 3.0).judge(&f);
-        assert!(
-            v.passed
-                && v.skipped
-                    .as_deref()
-                    .is_some_and(|s| s.contains("in the VM")),
-            "{v:?}"
-        );
-        // Relaxing timing leaves the other bus criteria binding.
-        f.e2e_errors = 1;
-        assert!(!spec(CriterionKind::MaxE2eErrors, 0.0).judge(&f).passed);
-    }
-
-    #[test]
-    fn nothing_to_judge_passes_and_says_so() {
-        let v = spec(CriterionKind::MaxShiftTimeS, 0.1).judge(&RunFacts::default());
-        assert!(v.passed && v.detail.contains("nothing happened"));
-    }
-
-    #[test]
-    fn bad_specs_are_refused() {
-        assert!(spec(CriterionKind::MaxShiftTimeS, -1.0)
-            .validate("criteria[0]")
-            .is_err());
-        assert!(spec(CriterionKind::SafeState, 0.5)
-            .validate("criteria[0]")
-            .is_err());
-        let mut c = spec(CriterionKind::MaxShiftTimeS, 1.0);
-        c.phase = Some("running".into());
-        assert_eq!(
-            c.validate("criteria[2]").unwrap_err().0,
-            "criteria[2].phase"
-        );
-    }
-}
+#[path = "criteria_tests.rs"]
+mod tests;
