@@ -77,9 +77,18 @@ fn runup(dir: &Path, strategy: &str, duration_s: f64, min_gear: u8) -> PathBuf {
             "name = \"reaches 4th gear\"\nkind = \"min_gear_reached\"\nlimit = 4",
             &format!("name = \"reaches gear {min_gear}\"\nkind = \"min_gear_reached\"\nlimit = {min_gear}"),
         );
+    // The upshifts up to `min_gear` are the events of the shortened run.
+    let shifts: Vec<String> = (1..min_gear)
+        .map(|g| format!("\"{g}-{}\"", g + 1))
+        .collect();
+    let text = text.replace(
+        "sequence = [\"1-2\", \"2-3\", \"3-4\"]",
+        &format!("sequence = [{}]", shifts.join(", ")),
+    );
     assert!(
-        text.contains(&format!("name = \"reaches gear {min_gear}\"")),
-        "the run-up's gear criterion has changed: update this test"
+        text.contains(&format!("name = \"reaches gear {min_gear}\""))
+            && text.contains(&format!("sequence = [{}]", shifts.join(", "))),
+        "the run-up's gear or shift-sequence criterion has changed: update this test"
     );
     let p = sc.join(format!("vcan_runup_{strategy}.toml"));
     std::fs::write(&p, text).expect("write scenario");
