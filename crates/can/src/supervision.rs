@@ -127,6 +127,8 @@ impl Accepted {
 #[derive(Clone, Copy, Debug, Default)]
 struct Entry {
     supervised: bool,
+    /// The peer's event-sent message: neither supervised nor foreign.
+    event: bool,
     timeout_us: Option<u64>,
     deadline_us: Option<u64>,
     in_timeout: bool,
@@ -155,12 +157,16 @@ impl RxSupervisor {
             .messages()
             .map(|m| {
                 let d = m.def();
-                let supervised = d.transmitter.as_deref() == Some(peer);
+                let from_peer = d.transmitter.as_deref() == Some(peer);
+                // Event-sent messages (no cycle time: the virtual-time step frames) have no
+                // timeout to supervise; their protocol checks them.
+                let supervised = from_peer && d.cycle_time_ms.is_some();
                 let timeout_us = d
                     .cycle_time_ms
                     .map(|ms| (f64::from(ms) * 1000.0 * config.timeout_cycles.max(1.0)) as u64);
                 Entry {
                     supervised,
+                    event: from_peer && !supervised,
                     timeout_us,
                     ..Entry::default()
                 }
@@ -207,7 +213,7 @@ impl RxSupervisor {
             });
         };
         if !entry.supervised {
-            if result.is_ok() {
+            if result.is_ok() && !entry.event {
                 self.foreign += 1;
             }
             return result.map(|rx| Accepted {

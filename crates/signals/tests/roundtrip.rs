@@ -20,17 +20,40 @@ fn value_signals(codec: &Codec, msg: MessageHandle) -> Vec<SignalHandle> {
         .collect()
 }
 
+/// The virtual-time step protocol's frames: event-sent, the only ones without a cycle time.
+const STEP_PROTOCOL: [&str; 2] = ["BENCH_TimeSync", "TCU_StepDone"];
+
 #[test]
-fn the_dbc_has_what_the_issue_lists() {
+fn the_dbc_has_the_bench_frames_and_the_step_protocol() {
     let codec = codec();
     assert_eq!(codec.nodes(), ["BENCH", "TCU"]);
     for m in codec.messages() {
         let d = m.def();
-        assert!(d.cycle_time_ms.is_some(), "{} has no cycle time", d.name);
-        assert_eq!(d.send_type, dct_signals::SendType::Cyclic, "{}", d.name);
+        if STEP_PROTOCOL.contains(&d.name.as_str()) {
+            assert!(d.cycle_time_ms.is_none(), "{} is event-sent", d.name);
+            assert_eq!(
+                d.send_type,
+                dct_signals::SendType::Other("Spontaneous".into()),
+                "{}",
+                d.name
+            );
+        } else {
+            assert!(d.cycle_time_ms.is_some(), "{} has no cycle time", d.name);
+            assert_eq!(d.send_type, dct_signals::SendType::Cyclic, "{}", d.name);
+        }
         assert!(d.e2e.is_some(), "{} is not E2E protected", d.name);
         assert!(d.transmitter.is_some(), "{} has no transmitter", d.name);
     }
+    // Lowest priority (highest identifiers): a step frame never overtakes one queued before it.
+    let max_id = |node: &str| codec.messages_sent_by(node).map(|m| m.def().id).max();
+    assert_eq!(
+        max_id("BENCH"),
+        codec.message("BENCH_TimeSync").ok().map(|m| m.def().id)
+    );
+    assert_eq!(
+        max_id("TCU"),
+        codec.message("TCU_StepDone").ok().map(|m| m.def().id)
+    );
     // Clutch commands fast, status slow.
     let cycle = |n: &str| codec.message(n).map(|m| m.def().cycle_time_ms);
     assert!(cycle("TCU_ClutchCmd").unwrap().unwrap() <= 5);

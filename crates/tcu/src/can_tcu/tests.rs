@@ -324,10 +324,15 @@ fn bad_configs_are_refused() {
 fn silent_from_drops_every_tcu_frame_from_then_on() {
     let codec = codec();
     let faults = silent_from(&codec, 0.2);
+    // Every cyclic message; the virtual-time step frame keeps the protocol going.
     assert_eq!(
         faults.faults.len(),
-        codec.messages_sent_by(NODE_TCU).count()
+        codec
+            .messages_sent_by(NODE_TCU)
+            .filter(|m| m.def().cycle_time_ms.is_some())
+            .count()
     );
+    assert!(faults.faults.iter().all(|f| f.message != "TCU_StepDone"));
     let cfg = CanTcuConfig {
         faults,
         ..CanTcuConfig::default()
