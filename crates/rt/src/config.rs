@@ -23,6 +23,13 @@ pub struct RtConfig {
     pub spin_margin_us: Option<f64>,
     /// SCHED_FIFO priority 1..=99 for the sim thread; 0 = do not ask. Default 80.
     pub sched_fifo_priority: u8,
+    /// The sim thread's scheduling class: `fifo` (default, at `sched_fifo_priority`) or
+    /// `deadline` (SCHED_DEADLINE, period = deadline = the wall period, runtime
+    /// `deadline_runtime_share` of it; ahead of every FIFO thread).
+    pub scheduler: Scheduler,
+    /// SCHED_DEADLINE runtime as a share of the period, (0, 1). Default 0.9: it must cover
+    /// the spin and the tick.
+    pub deadline_runtime_share: f64,
     /// Lock all memory (mlockall) so no tick takes a page fault. Default true.
     pub mlockall: bool,
     /// Pin the sim thread to one CPU. Default true.
@@ -46,6 +53,8 @@ impl Default for RtConfig {
             time_scale: 1.0,
             spin_margin_us: None,
             sched_fifo_priority: 80,
+            scheduler: Scheduler::Fifo,
+            deadline_runtime_share: 0.9,
             mlockall: true,
             pin_cpu: true,
             cpu: None,
@@ -111,6 +120,25 @@ impl RtConfig {
                 format!("{} is outside 0..=99", self.sched_fifo_priority),
             );
         }
+        let share = self.deadline_runtime_share;
+        if !(share.is_finite() && share > 0.0 && share < 1.0) {
+            return bad(
+                "deadline_runtime_share",
+                format!("{share} must be within (0, 1)"),
+            );
+        }
+        if self.scheduler == Scheduler::Deadline
+            && self.wall_spin_margin_ns() >= self.wall_period_ns() * share
+        {
+            return bad(
+                "spin_margin_us",
+                format!(
+                    "a SCHED_DEADLINE loop cannot spin {:.1} us of a {:.1} us runtime: lower the margin or raise deadline_runtime_share",
+                    self.wall_spin_margin_ns() / 1e3,
+                    self.wall_period_ns() * share / 1e3
+                ),
+            );
+        }
         if self.histogram_buckets_us == 0 || self.histogram_buckets_us > 1_000_000 {
             return bad(
                 "histogram_buckets_us",
@@ -119,6 +147,15 @@ impl RtConfig {
         }
         self.watchdog.validate()
     }
+}
+
+/// The sim thread's scheduling class.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheduler {
+    #[default]
+    Fifo,
+    Deadline,
 }
 
 /// What the watchdog does when a condition fires.

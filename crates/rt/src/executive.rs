@@ -5,6 +5,7 @@ use std::sync::Arc;
 use std::thread;
 use std::time::Duration;
 
+use crate::attribution::{self, Sampler, StallReport, ThrottleContext};
 use crate::clock::Clock;
 use crate::config::RtConfig;
 use crate::error::RtError;
@@ -36,6 +37,11 @@ fn current_tid() -> i64 {
     // SAFETY: gettid takes no arguments and cannot fail.
     i64::from(unsafe { libc::syscall(libc::SYS_gettid) } as i32)
 }
+
+/// How often the stall sampler reads /proc/stat and the sim thread's schedstat, and how far
+/// back its ring of samples reaches.
+const STALL_SAMPLE_PERIOD: Duration = Duration::from_millis(5);
+const STALL_HISTORY: Duration = Duration::from_secs(2);
 
 type SimResult<T> = Result<(T, LoopSummary, RtGrants, i64), RtError>;
 
@@ -100,6 +106,19 @@ where
         .map(|c| sched::cpus_besides(c, &allowed))
         .unwrap_or_default();
     let clock = &clock;
+    let who = attribution::identity();
+    let sampler = Sampler::new(
+        STALL_SAMPLE_PERIOD,
+        STALL_HISTORY,
+        ThrottleContext {
+            runtime_us: machine.sched_rt_runtime_us,
+            period_us: machine.sched_rt_period_us,
+            spin_share: crate::doctor::spin_share(cfg),
+        },
+        cfg.wall_period_ns().round() as u64,
+    );
+    let sample_stalls = !cfg.unpaced;
+    let others_for_sampler = others.clone();
     // The sim thread warns with it while the report takes the original.
     let machine_for_sim = machine.clone();
     let machine_ref = &machine_for_sim;
@@ -119,6 +138,35 @@ where
                 shared.mark_finished();
                 RtError::Spawn {
                     thread: "watchdog",
+                    source,
+                }
+            })?;
+
+        let st_shared = Arc::clone(&shared);
+        let st_who = Arc::clone(&who);
+        let stalls = thread::Builder::new()
+            .name("dct-stalls".into())
+            .spawn_scoped(s, move || {
+                if !sample_stalls {
+                    return StallReport::default();
+                }
+                if !others_for_sampler.is_empty() {
+                    let _ = sched::pin_current_thread(&others_for_sampler);
+                }
+                let root = crate::machine::SysRoot::system();
+                attribution::run_sampler(
+                    sampler,
+                    &st_shared,
+                    &st_who,
+                    clock,
+                    &root,
+                    STALL_SAMPLE_PERIOD,
+                )
+            })
+            .map_err(|source| {
+                shared.mark_finished();
+                RtError::Spawn {
+                    thread: "stall sampler",
                     source,
                 }
             })?;
@@ -154,6 +202,11 @@ where
                     tracing::warn!("{w}");
                 }
                 let tid = current_tid();
+                who.tid.store(tid, std::sync::atomic::Ordering::Release);
+                who.cpu_plus_one.store(
+                    grants.cpu.map_or(0, |c| c as i64 + 1),
+                    std::sync::atomic::Ordering::Release,
+                );
                 let mut task = task;
                 let mut lp = TickLoop::new(cfg, clock, Arc::clone(&sim_shared))?;
                 lp.run(&mut task);
@@ -173,6 +226,9 @@ where
         let sim_result = sim.join();
         shared.mark_finished();
         let actions = wd.join().map_err(|_| RtError::ThreadPanicked("watchdog"))?;
+        let stalls = stalls
+            .join()
+            .map_err(|_| RtError::ThreadPanicked("stall sampler"))?;
         let (task, summary, grants, tid) =
             sim_result.map_err(|_| RtError::ThreadPanicked("sim"))??;
         let report = TimingReport::build(
@@ -184,6 +240,7 @@ where
                 machine,
                 queue_overflows: task.queue_overflows(),
                 sim_thread_tid: tid,
+                stalls,
             },
         );
         Ok(RunOutcome { task, report })

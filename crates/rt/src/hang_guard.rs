@@ -142,6 +142,7 @@ mod tests {
             wake_latency_ns: 0,
             exec_ns: 0,
             max_lag_ns: 0,
+            max_lag_wake_ns: 0,
             behind: false,
         });
         assert!(

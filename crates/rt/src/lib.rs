@@ -9,8 +9,10 @@
 //! Entry point: [`run`] with your [`TickTask`]. Time enters only through [`Clock`], so
 //! tests use [`ManualClock`] and assert no real-time figures.
 
+pub mod attribution;
 pub mod clock;
 pub mod config;
+pub mod doctor;
 pub mod error;
 pub mod executive;
 pub mod hang_guard;
@@ -20,13 +22,14 @@ pub mod sched;
 pub mod shared;
 pub mod stats;
 pub mod tick_loop;
+pub mod tune;
 pub mod watchdog;
 
 pub use clock::{Clock, ManualClock, MonotonicClock};
-pub use config::{Policy, RtConfig, WatchdogConfig};
+pub use config::{Policy, RtConfig, Scheduler, WatchdogConfig};
 pub use error::RtError;
 pub use executive::{run, run_with_status, RunOutcome};
-pub use machine::MachineInfo;
+pub use machine::{MachineInfo, SysRoot};
 pub use report::{TimingReport, TIMING_JSON, TIMING_PNG, TIMING_TXT};
 pub use sched::RtGrants;
 pub use shared::{Condition, LiveStatus, LoopState, RtShared};

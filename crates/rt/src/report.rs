@@ -7,12 +7,15 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::attribution::StallReport;
 use crate::config::RtConfig;
+use crate::doctor::MachineCheck;
 use crate::error::RtError;
 use crate::machine::MachineInfo;
 use crate::sched::RtGrants;
 use crate::stats::{CatchUp, CyclicHistogram, HistBin, LatencyPoint, Summary};
 use crate::tick_loop::{LoopSummary, StopReason};
+use crate::tune::TuningRecord;
 use crate::watchdog::PolicyActions;
 
 pub const TIMING_JSON: &str = "timing.json";
@@ -62,6 +65,15 @@ pub struct TimingReport {
     pub warnings: Vec<String>,
     /// Thread id of the sim thread (cyclictest's PID column).
     pub sim_thread_tid: i64,
+    /// The longest stall and what the machine showed about it (steal, IRQs, run-queue wait).
+    #[serde(default)]
+    pub stalls: StallReport,
+    /// The cheap machine checks made at the start of the run (`dct-bench run`).
+    #[serde(default)]
+    pub machine_check: Option<MachineCheck>,
+    /// What `--tune` changed, from what to what, and whether it was restored.
+    #[serde(default)]
+    pub tuning: Option<TuningRecord>,
     pub wake_latency_histogram: Vec<HistBin>,
     pub exec_histogram: Vec<HistBin>,
     pub latency_over_run: Vec<LatencyPoint>,
@@ -76,13 +88,14 @@ pub struct ReportContext {
     pub machine: MachineInfo,
     pub queue_overflows: u64,
     pub sim_thread_tid: i64,
+    pub stalls: StallReport,
 }
 
 /// The report's `warnings`: set-up facts that cost deadlines.
 pub fn setup_warnings(cfg: &RtConfig, machine: &MachineInfo, grants: &RtGrants) -> Vec<String> {
     let mut w = Vec::new();
     if grants.sched_fifo.granted && !cfg.unpaced {
-        let share = (cfg.wall_spin_margin_ns() / cfg.wall_period_ns()).clamp(0.0, 1.0);
+        let share = crate::doctor::spin_share(cfg);
         w.extend(crate::machine::rt_throttling_warning(
             machine.sched_rt_runtime_us,
             machine.sched_rt_period_us,
@@ -129,6 +142,9 @@ impl TimingReport {
             machine: ctx.machine,
             grants: ctx.grants,
             sim_thread_tid: ctx.sim_thread_tid,
+            stalls: ctx.stalls,
+            machine_check: None,
+            tuning: None,
             wake_latency_histogram: r.wake_latency_bins(),
             exec_histogram: r.exec_bins(),
             latency_over_run: r.series(cfg.period_s()),
@@ -271,6 +287,7 @@ mod tests {
                 machine: MachineInfo::detect(),
                 queue_overflows: task.queue_overflows(),
                 sim_thread_tid: 4242,
+                stalls: StallReport::default(),
             },
         )
     }

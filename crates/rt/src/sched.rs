@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::RtConfig;
+use crate::config::{RtConfig, Scheduler};
 
 /// Whether one privilege was asked for and obtained.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -13,6 +13,12 @@ pub struct Grant {
     pub granted: bool,
     /// What was asked ("priority 80", "cpu 1") or why it failed.
     pub detail: String,
+}
+
+impl Default for Grant {
+    fn default() -> Self {
+        Grant::not_requested()
+    }
 }
 
 impl Grant {
@@ -29,6 +35,9 @@ impl Grant {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct RtGrants {
     pub sched_fifo: Grant,
+    /// SCHED_DEADLINE (`scheduler = "deadline"`): runtime / deadline / period in the detail.
+    #[serde(default)]
+    pub sched_deadline: Grant,
     pub mlockall: Grant,
     pub affinity: Grant,
     /// The CPU the sim thread was pinned to, if it was.
@@ -44,6 +53,7 @@ impl RtGrants {
     pub fn none() -> Self {
         RtGrants {
             sched_fifo: Grant::not_requested(),
+            sched_deadline: Grant::not_requested(),
             mlockall: Grant::not_requested(),
             affinity: Grant::not_requested(),
             cpu: None,
@@ -101,6 +111,70 @@ fn set_fifo(priority: u8) -> Result<(), std::io::Error> {
         return Err(std::io::Error::from_raw_os_error(rc));
     }
     Ok(())
+}
+
+/// SCHED_DEADLINE for the calling thread: `runtime_ns` of CPU in every `period_ns`, due
+/// `period_ns` after each activation (thread-priority's sched_setattr; pid 0 = this thread).
+fn set_deadline(runtime_ns: u64, period_ns: u64) -> Result<(), std::io::Error> {
+    use std::time::Duration;
+    use thread_priority::unix::{
+        set_thread_priority_and_policy, DeadlineFlags, RealtimeThreadSchedulePolicy,
+        ThreadSchedulePolicy,
+    };
+    use thread_priority::ThreadPriority;
+    let prio = ThreadPriority::Deadline {
+        runtime: Duration::from_nanos(runtime_ns),
+        deadline: Duration::from_nanos(period_ns),
+        period: Duration::from_nanos(period_ns),
+        flags: DeadlineFlags::RESET_ON_FORK,
+    };
+    let policy = ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Deadline);
+    // The crate returns the syscall's -1, not errno: read errno at once.
+    set_thread_priority_and_policy(0, prio, policy).map_err(|_| std::io::Error::last_os_error())
+}
+
+/// SCHED_DEADLINE with the run's period; when the kernel refuses it for a pinned thread
+/// (admission control on: a deadline task must be free to run on its whole root domain),
+/// unpins and tries again, saying so in the affinity grant.
+fn apply_deadline(cfg: &RtConfig, g: &mut RtGrants) {
+    let period_ns = cfg.wall_period_ns().round() as u64;
+    let runtime_ns = (cfg.wall_period_ns() * cfg.deadline_runtime_share).round() as u64;
+    let detail = format!(
+        "runtime {:.1} us, deadline = period {:.1} us",
+        runtime_ns as f64 / 1e3,
+        period_ns as f64 / 1e3
+    );
+    let mut result = set_deadline(runtime_ns, period_ns);
+    if matches!(&result, Err(e) if e.raw_os_error() == Some(libc::EPERM)) && g.cpu.is_some() {
+        let all = process_cpus();
+        if pin_current_thread(&all).is_ok() {
+            result = set_deadline(runtime_ns, period_ns);
+            if result.is_ok() {
+                g.affinity = refused(
+                    "CPU affinity",
+                    format!(
+                        "SCHED_DEADLINE runs on all of cpus {all:?} while DL admission control is on (kernel.sched_rt_runtime_us != -1)"
+                    ),
+                );
+                g.cpu = None;
+            } else if let Some(c) = g.cpu {
+                let _ = pin_current_thread(&[c]);
+            }
+        }
+    }
+    g.sched_deadline = match result {
+        Ok(()) => Grant {
+            requested: true,
+            granted: true,
+            detail,
+        },
+        Err(e) => refused(
+            "SCHED_DEADLINE",
+            format!(
+                "{detail}: {e} (needs root / CAP_SYS_NICE, a period >= kernel.sched_deadline_period_min_us, and free DL bandwidth)"
+            ),
+        ),
+    };
 }
 
 fn lock_memory() -> Result<(), std::io::Error> {
@@ -205,7 +279,9 @@ pub fn apply_to_current_thread(cfg: &RtConfig) -> RtGrants {
             Err(why) => refused("CPU affinity", why),
         };
     }
-    if cfg.sched_fifo_priority > 0 {
+    if cfg.scheduler == Scheduler::Deadline {
+        apply_deadline(cfg, &mut g);
+    } else if cfg.sched_fifo_priority > 0 {
         let p = cfg.sched_fifo_priority;
         g.sched_fifo = match set_fifo(p) {
             Ok(()) => Grant {

@@ -85,6 +85,8 @@ pub struct RtShared {
     last_wake_latency_ns: AtomicU64,
     last_exec_ns: AtomicU64,
     max_lag_ns: AtomicU64,
+    /// Wall ns at which the tick with the largest lag started (stall attribution).
+    max_lag_wake_ns: AtomicU64,
     behind: AtomicBool,
     start_ns: AtomicU64,
     safe_state_entered: AtomicBool,
@@ -107,6 +109,7 @@ impl Default for RtShared {
             last_wake_latency_ns: AtomicU64::new(0),
             last_exec_ns: AtomicU64::new(0),
             max_lag_ns: AtomicU64::new(0),
+            max_lag_wake_ns: AtomicU64::new(0),
             behind: AtomicBool::new(false),
             start_ns: AtomicU64::new(0),
             safe_state_entered: AtomicBool::new(false),
@@ -129,6 +132,7 @@ pub(crate) struct TickPublish {
     pub wake_latency_ns: u64,
     pub exec_ns: u64,
     pub max_lag_ns: u64,
+    pub max_lag_wake_ns: u64,
     pub behind: bool,
 }
 
@@ -208,6 +212,14 @@ impl RtShared {
         self.deadline_misses.load(Ordering::Relaxed)
     }
 
+    /// The loop's largest lag so far and the wall ns its tick started, both ns.
+    pub(crate) fn max_lag_and_wake_ns(&self) -> (u64, u64) {
+        // The wake time is stored first: a reader that sees the lag sees a wake time at
+        // least as recent.
+        let lag = self.max_lag_ns.load(Ordering::Acquire);
+        (lag, self.max_lag_wake_ns.load(Ordering::Acquire))
+    }
+
     pub(crate) fn start_ns(&self) -> u64 {
         self.start_ns.load(Ordering::Relaxed)
     }
@@ -257,7 +269,9 @@ impl RtShared {
         self.last_wake_latency_ns
             .store(p.wake_latency_ns, Ordering::Relaxed);
         self.last_exec_ns.store(p.exec_ns, Ordering::Relaxed);
-        self.max_lag_ns.store(p.max_lag_ns, Ordering::Relaxed);
+        self.max_lag_wake_ns
+            .store(p.max_lag_wake_ns, Ordering::Release);
+        self.max_lag_ns.store(p.max_lag_ns, Ordering::Release);
         self.behind.store(p.behind, Ordering::Relaxed);
         // Last, with Release: whoever sees this heartbeat sees the counters above.
         self.heartbeat.store(p.ticks_done, Ordering::Release);

@@ -108,6 +108,7 @@ pub struct TickLoop<C: Clock> {
     max_ticks: Option<u64>,
     start_ns: Option<u64>,
     last_end_ns: u64,
+    max_lag_wake_ns: u64,
     next_tick: u64,
     safe_state_tick: Option<u64>,
     stop: Option<StopReason>,
@@ -132,6 +133,7 @@ impl<C: Clock> TickLoop<C> {
             max_ticks: cfg.max_ticks,
             start_ns: None,
             last_end_ns: 0,
+            max_lag_wake_ns: 0,
             next_tick: 0,
             safe_state_tick: None,
             stop: None,
@@ -223,6 +225,9 @@ impl<C: Clock> TickLoop<C> {
             waited,
         };
         self.rec.record(&sample);
+        if sample.wake_latency_ns() > 0 && sample.wake_latency_ns() == self.rec.max_lag_ns() {
+            self.max_lag_wake_ns = wake;
+        }
         self.last_end_ns = end;
         self.next_tick = k + 1;
         self.shared.publish(&TickPublish {
@@ -234,6 +239,7 @@ impl<C: Clock> TickLoop<C> {
             wake_latency_ns: sample.wake_latency_ns(),
             exec_ns: sample.exec_ns(),
             max_lag_ns: self.rec.max_lag_ns(),
+            max_lag_wake_ns: self.max_lag_wake_ns,
             behind: !waited,
         });
         if outcome == TickOutcome::Finish {

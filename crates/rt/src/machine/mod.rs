@@ -1,4 +1,11 @@
-//! What machine a run was timed on: the figures mean nothing without it.
+//! What machine a run was timed on: the figures mean nothing without it. The pure
+//! parsers of /proc and /sys text are in [`parse`]; every file is read through a
+//! [`SysRoot`], so tests read hand-made trees.
+
+pub mod parse;
+pub mod root;
+
+pub use root::SysRoot;
 
 use serde::{Deserialize, Serialize};
 
@@ -24,12 +31,6 @@ pub struct MachineInfo {
     /// /proc/sys/kernel/sched_rt_period_us: the window of that budget.
     #[serde(default)]
     pub sched_rt_period_us: Option<i64>,
-}
-
-fn read_trim(path: &str) -> Option<String> {
-    std::fs::read_to_string(path)
-        .ok()
-        .map(|s| s.trim().to_string())
 }
 
 fn uname() -> (String, String) {
@@ -62,11 +63,9 @@ pub fn preemption_model(
     }
     if version.contains("PREEMPT_DYNAMIC") {
         // debugfs prints e.g. "none voluntary (full) lazy": the bracketed one is current.
-        let mode = debugfs_preempt.and_then(|s| {
-            let start = s.find('(')?;
-            let end = s[start..].find(')')? + start;
-            Some(s[start + 1..end].to_string())
-        });
+        let mode = debugfs_preempt
+            .filter(|s| s.contains('('))
+            .map(parse::current_choice);
         return match mode {
             Some(m) => format!("PREEMPT_DYNAMIC ({m})"),
             None => "PREEMPT_DYNAMIC".into(),
@@ -78,7 +77,7 @@ pub fn preemption_model(
     "voluntary/none".into()
 }
 
-fn cpu_model(cpuinfo: &str) -> String {
+pub fn cpu_model(cpuinfo: &str) -> String {
     cpuinfo
         .lines()
         .find_map(|l| {
@@ -88,34 +87,57 @@ fn cpu_model(cpuinfo: &str) -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
+/// `uname -r` and `uname -v` from procfs under `root`, else from the uname call.
+pub fn kernel_release_and_version(root: &SysRoot) -> (String, String) {
+    match (
+        root.read("proc/sys/kernel/osrelease"),
+        root.read("proc/sys/kernel/version"),
+    ) {
+        (Some(r), Some(v)) => (r, v),
+        _ => uname(),
+    }
+}
+
+/// The preemption model of the kernel under `root`.
+pub fn detect_preemption(root: &SysRoot, kernel_version: &str) -> String {
+    preemption_model(
+        root.read("sys/kernel/realtime").as_deref(),
+        root.read("sys/kernel/debug/sched/preempt").as_deref(),
+        kernel_version,
+    )
+}
+
 impl MachineInfo {
     pub fn detect() -> Self {
-        let (kernel, kernel_version) = uname();
-        let preemption = preemption_model(
-            read_trim("/sys/kernel/realtime").as_deref(),
-            read_trim("/sys/kernel/debug/sched/preempt").as_deref(),
-            &kernel_version,
-        );
+        Self::detect_in(&SysRoot::system())
+    }
+
+    /// The facts as the files under `root` give them (the CPU counts are this process's).
+    pub fn detect_in(root: &SysRoot) -> Self {
+        let (kernel, kernel_version) = kernel_release_and_version(root);
+        let preemption = detect_preemption(root, &kernel_version);
         // SAFETY: sysconf takes a constant name and returns a number.
         let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
         MachineInfo {
             kernel,
             kernel_version,
             preemption,
-            cpu_model: cpu_model(&std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default()),
+            cpu_model: cpu_model(&root.read_raw("proc/cpuinfo").unwrap_or_default()),
             cpus_online: usize::try_from(online).unwrap_or(0),
             cpus_allowed: crate::sched::process_cpus(),
-            clocksource: read_trim(
-                "/sys/devices/system/clocksource/clocksource0/current_clocksource",
-            )
-            .unwrap_or_else(|| "unknown".into()),
-            sched_rt_runtime_us: read_trim("/proc/sys/kernel/sched_rt_runtime_us")
-                .and_then(|s| s.parse().ok()),
-            sched_rt_period_us: read_trim("/proc/sys/kernel/sched_rt_period_us")
-                .and_then(|s| s.parse().ok()),
+            clocksource: root
+                .read("sys/devices/system/clocksource/clocksource0/current_clocksource")
+                .unwrap_or_else(|| "unknown".into()),
+            sched_rt_runtime_us: root.read_i64(RT_RUNTIME),
+            sched_rt_period_us: root.read_i64(RT_PERIOD),
         }
     }
 }
+
+/// The RT throttling budget: RT tasks may run this many us of each period (-1 = always).
+pub const RT_RUNTIME: &str = "proc/sys/kernel/sched_rt_runtime_us";
+/// The window of that budget, us.
+pub const RT_PERIOD: &str = "proc/sys/kernel/sched_rt_period_us";
 
 /// Why a SCHED_FIFO loop that spins `spin_share` of each period (0..1) will be stopped by
 /// the kernel's RT throttling, if it will: with `sched_rt_runtime_us` below the RT period

@@ -1,0 +1,266 @@
+//! The machine check (`dct-bench doctor`): cheap checks of the kernel, the candidate CPU
+//! and the process's permissions ([`checks`] over [`facts`]), a measured probe on the
+//! executive itself ([`probe`]), and a verdict per rate: the bench *holds* a rate when its
+//! longest stall stays under the TCU's shortest frame timeout (else the TCU sees a silent
+//! bench and every TCU-facing result after it is the bench's artefact) and its ticks fit
+//! their period.
+
+pub mod checks;
+pub mod facts;
+pub mod probe;
+#[cfg(test)]
+mod tests;
+
+use serde::{Deserialize, Serialize};
+
+pub use checks::{Check, LoopPlan, Status};
+pub use facts::Facts;
+pub use probe::{Probe, SpinFloor, StallCounts};
+
+use crate::config::RtConfig;
+use crate::machine::SysRoot;
+
+/// The share of each period `cfg`'s loop spins (0 = sleeps, 1 = pure spin).
+pub fn spin_share(cfg: &RtConfig) -> f64 {
+    (cfg.wall_spin_margin_ns() / cfg.wall_period_ns()).clamp(0.0, 1.0)
+}
+
+/// The plan the checks judge for `cfg`.
+pub fn plan_for(cfg: &RtConfig) -> LoopPlan {
+    LoopPlan {
+        rate_hz: cfg.rate_hz,
+        priority: cfg.sched_fifo_priority,
+        spin_share: spin_share(cfg),
+    }
+}
+
+/// The CPU the sim thread would take with `cfg`.
+pub fn candidate_cpu(cfg: &RtConfig) -> usize {
+    let allowed = crate::sched::process_cpus();
+    crate::sched::choose_cpu(cfg, &allowed).unwrap_or(0)
+}
+
+/// The cheap checks alone (no measurement): what `dct-bench run` does at start.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MachineCheck {
+    pub cpu: usize,
+    pub rate_hz: u32,
+    pub checks: Vec<Check>,
+}
+
+impl MachineCheck {
+    pub fn run(root: &SysRoot, cfg: &RtConfig) -> Self {
+        let cpu = candidate_cpu(cfg);
+        let facts = Facts::gather(root, cpu);
+        MachineCheck {
+            cpu,
+            rate_hz: cfg.rate_hz,
+            checks: checks::all(&facts, &plan_for(cfg)),
+        }
+    }
+
+    /// The checks that are not ok (warn or fail), worst first.
+    pub fn problems(&self) -> Vec<&Check> {
+        let mut v: Vec<&Check> = self
+            .checks
+            .iter()
+            .filter(|c| c.status >= Status::Warn)
+            .collect();
+        v.sort_by(|a, b| b.status.cmp(&a.status));
+        v
+    }
+
+    /// One line for the start of a run, None when every check is ok.
+    pub fn warning_line(&self) -> Option<String> {
+        let p = self.problems();
+        if p.is_empty() {
+            return None;
+        }
+        let ids: Vec<&str> = p.iter().map(|c| c.id.as_str()).collect();
+        Some(format!(
+            "warning: this machine is not fit for {} real time ({}); details in timing.json `machine_check`, fixes from `dct-bench doctor`",
+            rate_label(self.rate_hz),
+            ids.join(", ")
+        ))
+    }
+}
+
+/// "10 kHz", "1 kHz", "500 Hz".
+pub fn rate_label(rate_hz: u32) -> String {
+    if rate_hz >= 1000 && rate_hz % 1000 == 0 {
+        format!("{} kHz", rate_hz / 1000)
+    } else if rate_hz >= 1000 {
+        format!("{:.1} kHz", f64::from(rate_hz) / 1e3)
+    } else {
+        format!("{rate_hz} Hz")
+    }
+}
+
+/// Whether one rate holds, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RateVerdict {
+    pub rate_hz: u32,
+    pub holds: bool,
+    pub reason: String,
+}
+
+/// The verdict of one probe against the TCU's shortest timeout (us, simulated = wall at
+/// time scale 1).
+pub fn judge(p: &Probe, tcu_timeout_us: Option<f64>) -> RateVerdict {
+    let period_us = 1e6 / f64::from(p.rate_hz.max(1));
+    let stall_ms = p.max_lag_us / 1e3;
+    let (holds, reason) = if !p.realtime {
+        (
+            false,
+            "no real-time scheduling granted (SCHED_FIFO / SCHED_DEADLINE refused)".to_string(),
+        )
+    } else if let Some(t) = tcu_timeout_us.filter(|&t| p.max_lag_us >= t) {
+        (
+            false,
+            format!(
+                "longest stall {stall_ms:.1} ms > the TCU's {:.0} ms timeout",
+                t / 1e3
+            ),
+        )
+    } else if p.exec_p99_us >= period_us {
+        (
+            false,
+            format!(
+                "tick execution p99 {:.0} us > the {period_us:.0} us period",
+                p.exec_p99_us
+            ),
+        )
+    } else {
+        let against = tcu_timeout_us
+            .map(|t| format!(" < the TCU's {:.0} ms timeout", t / 1e3))
+            .unwrap_or_default();
+        (
+            true,
+            format!(
+                "longest stall {stall_ms:.2} ms{against}, misses {:.1e}",
+                p.miss_rate
+            ),
+        )
+    };
+    RateVerdict {
+        rate_hz: p.rate_hz,
+        holds,
+        reason,
+    }
+}
+
+/// The verdict line: "holds 10 kHz: no; longest stall 7.8 ms > the TCU's 6 ms timeout;
+/// holds 1 kHz: yes".
+pub fn verdict_line(v: &[RateVerdict]) -> String {
+    v.iter()
+        .map(|r| {
+            if r.holds {
+                format!("holds {}: yes", rate_label(r.rate_hz))
+            } else {
+                format!("holds {}: no; {}", rate_label(r.rate_hz), r.reason)
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+/// Everything `dct-bench doctor --json` prints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DoctorReport {
+    pub rate_hz: u32,
+    pub cpu: usize,
+    /// The TCU's shortest frame timeout, us (DBC cycle time x its timeout_cycles).
+    pub tcu_timeout_us: Option<f64>,
+    /// /proc/loadavg at the start: a busy machine measures worse.
+    pub load_average: String,
+    pub checks: Vec<Check>,
+    pub facts: Facts,
+    pub spin_floor: Option<SpinFloor>,
+    pub probes: Vec<Probe>,
+    pub verdicts: Vec<RateVerdict>,
+    pub verdict_line: String,
+    /// The requested rate holds (the exit code: 0 yes, 1 no).
+    pub holds: bool,
+}
+
+fn cell(s: &str, w: usize) -> String {
+    if s.chars().count() <= w {
+        format!("{s:<w$}")
+    } else {
+        s.to_string()
+    }
+}
+
+impl DoctorReport {
+    /// The console table: one row per check (the figure, what the bench needs, the fix),
+    /// the measured rows, then the verdict line.
+    pub fn to_text(&self) -> String {
+        let mut s = format!(
+            "dct-bench doctor: cpu {} at {} (load average {})\n",
+            self.cpu,
+            rate_label(self.rate_hz),
+            self.load_average
+        );
+        for c in &self.checks {
+            s.push_str(&format!(
+                "{} {} {}\n{:18}needs: {}\n",
+                cell(c.status.label(), 5),
+                cell(&c.id, 12),
+                c.figure,
+                "",
+                c.needs
+            ));
+            if !c.fix.is_empty() {
+                s.push_str(&format!("{:18}fix:   {}\n", "", c.fix));
+            }
+        }
+        if let Some(f) = &self.spin_floor {
+            s.push_str(&format!(
+                "{} {} {:.1} s spinning on the clock: {} gaps >= {:.0} us ({} >= 1 ms, {} >= 10 ms), {:.2e} of the periods lost, longest {:.2} ms\n",
+                cell("meas", 5),
+                cell("spin_floor", 12),
+                f.duration_s,
+                f.gaps_ge_interval,
+                f.interval_us,
+                f.gaps_ge_1ms,
+                f.gaps_ge_10ms,
+                f.miss_rate,
+                f.max_gap_us / 1e3
+            ));
+        }
+        for p in &self.probes {
+            s.push_str(&format!(
+                "{} {} {:.1} s on the executive ({:?}, spin margin {:.0} us, cpu {}): misses {} ({:.2e}), wake p99 {:.1} / p99.9 {:.1} / max {:.0} us, exec p99 {:.1} us, stalls {} (>= 1 ms {}, >= the TCU timeout {}), longest {:.2} ms\n",
+                cell("meas", 5),
+                cell(&format!("probe {}", rate_label(p.rate_hz)), 12),
+                p.duration_s,
+                p.scheduler,
+                p.spin_margin_us,
+                p.cpu.map_or("-".into(), |c| c.to_string()),
+                p.deadline_misses,
+                p.miss_rate,
+                p.wake_p99_us,
+                p.wake_p999_us,
+                p.wake_max_us,
+                p.exec_p99_us,
+                p.stalls.ge_period,
+                p.stalls.ge_1ms,
+                p.stalls.ge_tcu_timeout,
+                p.max_lag_us / 1e3
+            ));
+            if let Some(l) = &p.longest_stall {
+                s.push_str(&format!(
+                    "{:18}longest stall {:.2} ms at {:.2} s: {} ({})\n",
+                    "",
+                    l.lag_us / 1e3,
+                    l.at_s,
+                    l.cause,
+                    l.detail
+                ));
+            }
+        }
+        s.push_str(&self.verdict_line);
+        s.push('\n');
+        s
+    }
+}
