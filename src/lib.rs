@@ -1,6 +1,8 @@
 //! dct-bench: orchestration of the layers (lockstep runs, real-time runs, replay) and the run
 //! directory. The binaries in `src/main.rs` and `src/bin/` are thin shells over this library.
 
+/// `dct-bench doctor`: the machine check around `dct_rt::doctor`.
+pub mod doctor;
 /// Bench side of the bus: plant outputs to BENCH frames, TCU frames to plant inputs.
 pub mod frames;
 /// The input journal and per-tick digests (replay).

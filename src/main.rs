@@ -68,7 +68,16 @@ enum Command {
         /// so with DCT_IN_VM=1). The verdict says so.
         #[arg(long)]
         relax_timing: bool,
+        /// As root: RT throttling off, the performance governor and movable IRQs off the
+        /// sim CPU for the run, restored at its end (Ctrl-C and SIGTERM too; after a crash:
+        /// `dct-bench doctor --restore`). Recorded in timing.json `tuning`.
+        #[arg(long)]
+        tune: bool,
     },
+    /// Check this machine for real-time runs: one row per check (the figure, what the bench
+    /// needs, the fix), a 5 s probe on the executive, and a verdict line. Exits 0 when the
+    /// rate holds, 1 when not.
+    Doctor(dct_bench::doctor::DoctorArgs),
     /// Re-simulate a real-time run from its journal as fast as possible and check every
     /// tick bit for bit; exits 1 naming the first differing tick, 2 when it cannot replay.
     Replay {
@@ -76,24 +85,6 @@ enum Command {
         run_dir: PathBuf,
     },
 }
-
-/// The default of `dct-bench run`: the run-up scenario and the files it names, embedded so
-/// that a binary runs it from anywhere.
-const DEFAULT_SCENARIO: [(&str, &str); 3] = [
-    (
-        "scenarios/runup_a.toml",
-        include_str!("../bench-configs/scenarios/runup_a.toml"),
-    ),
-    (
-        "dct_paper.toml",
-        include_str!("../bench-configs/dct_paper.toml"),
-    ),
-    (
-        "tcu_reference.toml",
-        include_str!("../bench-configs/tcu_reference.toml"),
-    ),
-];
-const DEFAULT_SCENARIO_NAME: &str = "runup_a";
 
 fn progress_bar(quiet: bool) -> ProgressBar {
     if quiet {
@@ -226,7 +217,7 @@ fn run(args: RunArgs) -> anyhow::Result<bool> {
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "run".into()),
-        None => DEFAULT_SCENARIO_NAME.into(),
+        None => rundir::DEFAULT_SCENARIO_NAME.into(),
     };
     let out = args
         .out
@@ -236,16 +227,9 @@ fn run(args: RunArgs) -> anyhow::Result<bool> {
         None => {
             // The embedded files go into the run directory: what ran is kept with the run.
             let dir = out.join("default-scenario");
-            for (rel, text) in DEFAULT_SCENARIO {
-                let path = dir.join(rel);
-                if let Some(parent) = path.parent() {
-                    std::fs::create_dir_all(parent)
-                        .with_context(|| format!("cannot create {}", parent.display()))?;
-                }
-                std::fs::write(&path, text)
-                    .with_context(|| format!("cannot write {}", path.display()))?;
-            }
-            dir.join(DEFAULT_SCENARIO[0].0)
+            rundir::write_default_scenario(&dir).with_context(|| {
+                format!("cannot write the default scenario to {}", dir.display())
+            })?
         }
     };
     let scenario = Scenario::load(&scenario_path)?;
@@ -433,6 +417,7 @@ fn main() -> anyhow::Result<()> {
             no_plots,
             quiet,
             relax_timing,
+            tune,
         } => {
             if series_every == 0 {
                 bail!("--series-every must be at least 1");
@@ -451,11 +436,13 @@ fn main() -> anyhow::Result<()> {
                     unprivileged: no_rt,
                     plots: !no_plots,
                     hung_exit_code: Some(realtime::HUNG_EXIT_CODE),
+                    tune: tune.then(dct_rt::SysRoot::system),
                     ..realtime::RealtimeOptions::default()
                 },
             })?;
             exit_on_failed_verdict(ok)
         }
         Command::Replay { run_dir } => std::process::exit(replay_cmd(&run_dir)),
+        Command::Doctor(a) => std::process::exit(dct_bench::doctor::main(&a)?),
     }
 }

@@ -511,6 +511,9 @@ pub struct RealtimeOptions {
     /// written; with Some(code) the process then exits with it (the CLI: [`HUNG_EXIT_CODE`]),
     /// with None (tests, embedders) the run stays hung.
     pub hung_exit_code: Option<i32>,
+    /// `--tune`: the root whose settings are tuned for the run (`SysRoot::system()`; a
+    /// fake tree in tests). None: nothing is changed.
+    pub tune: Option<dct_rt::SysRoot>,
 }
 
 /// `dct-bench run`'s exit code when a tick never returned after an abort.
@@ -530,6 +533,7 @@ impl Default for RealtimeOptions {
             unprivileged: false,
             plots: true,
             hung_exit_code: None,
+            tune: None,
         }
     }
 }
@@ -627,6 +631,8 @@ fn report_hung(path: &Path, h: &dct_rt::hang_guard::Hung, exit_code: Option<i32>
         }
     );
     if let Some(code) = exit_code {
+        // The exit skips destructors: undo `--tune` here.
+        dct_rt::tune::restore_active();
         std::process::exit(code);
     }
 }
@@ -665,6 +671,23 @@ where
     // Before any thread starts: the TCU, link and writer threads inherit this mask and
     // stay off the sim thread's core (restored when the run returns).
     let off_sim_cpu = dct_rt::sched::keep_off_sim_cpu(rt);
+    // `--tune`: machine settings for this run, put back when `tuning` is restored or dropped:
+    // on every return below, and after Ctrl-C / SIGTERM (they end the loop, not the process).
+    let mut tuning = match &opts.tune {
+        Some(root) => Some(
+            dct_rt::tune::Tuning::apply(root, dct_rt::doctor::candidate_cpu(rt))
+                .map_err(anyhow::Error::msg)?,
+        ),
+        None => None,
+    };
+    let machine_check = (!opts.unprivileged).then(|| {
+        let root = opts.tune.clone().unwrap_or_else(dct_rt::SysRoot::system);
+        let check = dct_rt::doctor::MachineCheck::run(&root, rt);
+        if let Some(line) = check.warning_line() {
+            eprintln!("{line}");
+        }
+        check
+    });
     let dir = opts.out.clone();
     std::fs::create_dir_all(&dir)
         .with_context(|| format!("cannot create run directory {}", dir.display()))?;
@@ -815,8 +838,17 @@ where
         }
     };
     let mut timing = outcome.report;
+    let mut tuned = tuning.as_mut().map(|t| t.restore());
     timing.grants.other_threads_cpus = off_sim_cpu.as_ref().map(|g| g.cpus.clone());
     drop(off_sim_cpu);
+    if let (Some(rec), Some(to)) = (tuned.as_mut(), &timing.grants.other_threads_cpus) {
+        rec.changes.push(dct_rt::tune::threads_change(
+            &dct_rt::sched::process_cpus(),
+            to,
+        ));
+    }
+    timing.tuning = tuned;
+    timing.machine_check = machine_check;
     let (core, records_dropped, tx_refused) = outcome.task.finish();
     let mut out = writer
         .join()

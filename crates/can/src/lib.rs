@@ -33,6 +33,8 @@ pub use link::{LinkConfig, LinkHandle, LinkReport, SimPort};
 pub use period::{PeriodReport, PeriodStats};
 pub use schedule::TxSchedule;
 pub use socketcan_bus::SocketCanBus;
-pub use supervision::{PeerHealth, RxSupervisor, SupervisionConfig, SupervisionSummary};
+pub use supervision::{
+    shortest_timeout_us, PeerHealth, RxSupervisor, SupervisionConfig, SupervisionSummary,
+};
 pub use transmitter::{Transmitter, TxCounts};
 pub use virtual_bus::{VirtualBus, VirtualNode};

@@ -31,6 +31,23 @@ impl Default for SupervisionConfig {
     }
 }
 
+/// A message's receive timeout, µs: `timeout_cycles` (at least one) of its cycle time.
+pub fn message_timeout_us(cycle_time_ms: u32, config: &SupervisionConfig) -> u64 {
+    (f64::from(cycle_time_ms) * 1000.0 * config.timeout_cycles.max(1.0)) as u64
+}
+
+/// The shortest receive timeout among the cyclic messages `peer` transmits, as a supervisor
+/// with `config` sees them, µs: the longest the bench (or the TCU) may fall silent before its
+/// peer declares it lost. None when `peer` sends no cyclic message.
+pub fn shortest_timeout_us(codec: &Codec, peer: &str, config: &SupervisionConfig) -> Option<u64> {
+    codec
+        .messages()
+        .filter(|m| m.def().transmitter.as_deref() == Some(peer))
+        .filter_map(|m| m.def().cycle_time_ms)
+        .map(|ms| message_timeout_us(ms, config))
+        .min()
+}
+
 /// Counts for one supervised message.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct MessageCounts {
@@ -156,9 +173,7 @@ impl RxSupervisor {
             .map(|m| {
                 let d = m.def();
                 let supervised = d.transmitter.as_deref() == Some(peer);
-                let timeout_us = d
-                    .cycle_time_ms
-                    .map(|ms| (f64::from(ms) * 1000.0 * config.timeout_cycles.max(1.0)) as u64);
+                let timeout_us = d.cycle_time_ms.map(|ms| message_timeout_us(ms, &config));
                 Entry {
                     supervised,
                     timeout_us,
@@ -327,5 +342,32 @@ impl RxSupervisor {
             silent_now: self.health.is_silent(),
             corrupt_now: self.health.is_corrupt(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shortest_timeout_is_the_fastest_message_times_the_cycles() {
+        let codec = Codec::embedded().expect("the embedded DBC");
+        let cfg = SupervisionConfig::default();
+        // BENCH_ClutchFb every 2 ms, 3 cycles: what the TCU waits before the bench is lost.
+        assert_eq!(shortest_timeout_us(&codec, "BENCH", &cfg), Some(6_000));
+        // TCU_ClutchCmd every 2 ms too.
+        assert_eq!(shortest_timeout_us(&codec, "TCU", &cfg), Some(6_000));
+        let slack = SupervisionConfig {
+            timeout_cycles: 10.0,
+            ..cfg.clone()
+        };
+        assert_eq!(shortest_timeout_us(&codec, "BENCH", &slack), Some(20_000));
+        assert_eq!(shortest_timeout_us(&codec, "NOBODY", &cfg), None);
+        // Less than one cycle is never a timeout.
+        let tight = SupervisionConfig {
+            timeout_cycles: 0.2,
+            ..cfg
+        };
+        assert_eq!(message_timeout_us(2, &tight), 2_000);
     }
 }

@@ -104,7 +104,12 @@ pub fn attribute(
     // for a stall shorter than a tick.
     let covers = |ms: f64| ms >= (0.5 * lag_ms).min(tick_ms);
     let throttle_stop = thr.stop_us();
-    let (cause, detail) = if sim_wait_ms >= 0.5 * lag_ms {
+    let (cause, detail) = if covers(steal_ms) {
+        (
+            "hypervisor",
+            format!("steal time {steal_ms:.0} ms on the sim CPU: the host ran something else on this vCPU"),
+        )
+    } else if sim_wait_ms >= 0.5 * lag_ms {
         match throttle_stop {
             Some(stop) if lag_us >= 0.5 * stop => (
                 "rt_throttling",
@@ -117,15 +122,10 @@ pub fn attribute(
             _ => (
                 "other_task",
                 format!(
-                    "the sim thread waited {sim_wait_ms:.1} ms runnable: another task had its CPU (a higher-priority RT thread, or a kernel thread)"
+                    "the sim thread waited {sim_wait_ms:.1} ms runnable: another task had its CPU (a higher-priority RT thread, a kernel thread), or the host took the vCPU while the thread was ready (steal under 10 ms does not show in /proc/stat)"
                 ),
             ),
         }
-    } else if covers(steal_ms) {
-        (
-            "hypervisor",
-            format!("steal time {steal_ms:.0} ms on the sim CPU: the host ran something else on this vCPU"),
-        )
     } else if covers(irq_ms) {
         (
             "interrupts",

@@ -132,6 +132,20 @@ pub fn restore_from_state(root: &SysRoot) -> Result<Option<TuningRecord>, String
     Ok(Some(r))
 }
 
+/// The record of [`crate::sched::keep_off_sim_cpu`] (done for every pinned run, undone when
+/// the run's threads are gone) for `timing.json` `tuning`.
+pub fn threads_change(from: &[usize], to: &[usize]) -> Change {
+    Change {
+        what: "the run's other threads off the sim CPU".into(),
+        path: "sched_setaffinity of the run's threads".into(),
+        from: format_cpu_list(from),
+        to: format_cpu_list(to),
+        applied: true,
+        restored: Some(true),
+        error: None,
+    }
+}
+
 /// Undoes every tuning of this process (for exits that skip destructors).
 pub fn restore_active() {
     let roots: Vec<SysRoot> = ACTIVE.lock().map(|v| v.clone()).unwrap_or_default();

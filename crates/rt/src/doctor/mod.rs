@@ -48,14 +48,48 @@ pub struct MachineCheck {
     pub checks: Vec<Check>,
 }
 
+/// A row when an earlier tuned run died (SIGKILL, crash) with the machine still tuned.
+pub fn stale_tuning(root: &SysRoot) -> Option<Check> {
+    let (figure, fix) = match crate::tune::read_state(root) {
+        Ok(None) => return None,
+        Ok(Some(r)) if r.pid == std::process::id() => return None,
+        Ok(Some(r)) if root.path(&format!("proc/{}", r.pid)).exists() => (
+            format!("a tuned run (pid {}) is running now", r.pid),
+            "wait for it: it restores its settings when it ends".to_string(),
+        ),
+        Ok(Some(r)) => (
+            format!(
+                "a tuned run (pid {}) ended without restoring {} setting(s) ({})",
+                r.pid,
+                r.changes.len(),
+                r.state_file
+            ),
+            "`dct-bench doctor --restore` (as root) puts the originals back".to_string(),
+        ),
+        Err(e) => (
+            format!("unreadable state file: {e}"),
+            "remove it".to_string(),
+        ),
+    };
+    Some(Check {
+        id: "tuning_state".into(),
+        status: Status::Fail,
+        figure,
+        needs: "no setting left tuned by an earlier run".into(),
+        fix,
+    })
+}
+
 impl MachineCheck {
     pub fn run(root: &SysRoot, cfg: &RtConfig) -> Self {
         let cpu = candidate_cpu(cfg);
         let facts = Facts::gather(root, cpu);
+        let mut checks = checks::all(&facts, &plan_for(cfg));
+        checks.extend(stale_tuning(root));
         MachineCheck {
             cpu,
             rate_hz: cfg.rate_hz,
-            checks: checks::all(&facts, &plan_for(cfg)),
+            checks,
         }
     }
 
@@ -155,7 +189,7 @@ pub fn verdict_line(v: &[RateVerdict]) -> String {
     v.iter()
         .map(|r| {
             if r.holds {
-                format!("holds {}: yes", rate_label(r.rate_hz))
+                format!("holds {}: yes ({})", rate_label(r.rate_hz), r.reason)
             } else {
                 format!("holds {}: no; {}", rate_label(r.rate_hz), r.reason)
             }
@@ -178,6 +212,8 @@ pub struct DoctorReport {
     pub spin_floor: Option<SpinFloor>,
     pub probes: Vec<Probe>,
     pub verdicts: Vec<RateVerdict>,
+    /// What `--apply` changed for the probes and whether it was put back.
+    pub tuning: Option<crate::tune::TuningRecord>,
     pub verdict_line: String,
     /// The requested rate holds (the exit code: 0 yes, 1 no).
     pub holds: bool,
@@ -257,6 +293,27 @@ impl DoctorReport {
                     l.cause,
                     l.detail
                 ));
+            }
+        }
+        if let Some(t) = &self.tuning {
+            for c in &t.changes {
+                s.push_str(&format!(
+                    "{} {} {}: {} -> {} ({})\n",
+                    cell("tune", 5),
+                    cell("applied", 12),
+                    c.what,
+                    c.from,
+                    c.to,
+                    match (c.applied, c.restored) {
+                        (false, _) => c.error.clone().unwrap_or_else(|| "not changed".into()),
+                        (true, Some(true)) => "restored".into(),
+                        (true, _) =>
+                            format!("NOT restored: {}", c.error.clone().unwrap_or_default()),
+                    }
+                ));
+            }
+            for n in &t.not_available {
+                s.push_str(&format!("{} {} {n}\n", cell("tune", 5), cell("n/a", 12)));
             }
         }
         s.push_str(&self.verdict_line);

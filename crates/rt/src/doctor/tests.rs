@@ -246,7 +246,7 @@ fn the_verdict_names_the_stall_against_the_tcu_timeout() {
     ];
     assert_eq!(
         verdict_line(&v),
-        "holds 10 kHz: no; longest stall 7.8 ms > the TCU's 6 ms timeout; holds 1 kHz: yes"
+        "holds 10 kHz: no; longest stall 7.8 ms > the TCU's 6 ms timeout; holds 1 kHz: yes (longest stall 0.90 ms < the TCU's 6 ms timeout, misses 2.0e-4)"
     );
     assert!(
         v[1].reason.contains("< the TCU's 6 ms timeout"),
