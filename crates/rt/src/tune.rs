@@ -184,6 +184,17 @@ impl Tuning {
             a.push(root.clone());
         }
         t.set("RT throttling off", RT_RUNTIME, |_| Some("-1".into()));
+        // Since Linux 6.12 the fair server (a deadline server for CFS tasks, 50 ms of each
+        // second by default) also stops a spinning RT loop when normal tasks wait on its CPU.
+        let fair = format!("sys/kernel/debug/sched/fair_server/cpu{cpu}/runtime");
+        if root.read(&fair).is_some() {
+            t.set("fair server off on the sim CPU", &fair, |_| Some("0".into()));
+        } else {
+            t.record.not_available.push(format!(
+                "fair server off: {} not readable (debugfs not mounted or not permitted)",
+                root.path(&fair).display()
+            ));
+        }
         let gov = format!("sys/devices/system/cpu/cpu{cpu}/cpufreq/scaling_governor");
         let avail = root
             .read(&format!(

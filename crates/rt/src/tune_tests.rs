@@ -30,6 +30,7 @@ fn fake_machine() -> tempfile::TempDir {
     put(r, "proc/irq/36/smp_affinity_list", "1\n");
     put(r, "proc/irq/40/smp_affinity_list", "0\n");
     put(r, "proc/irq/default_smp_affinity", "3\n");
+    put(r, "sys/kernel/debug/sched/fair_server/cpu1/runtime", "50000000\n");
     d
 }
 
@@ -48,6 +49,10 @@ fn assert_original(r: &Path) {
     );
     assert_eq!(read(r, "proc/irq/31/smp_affinity_list"), "0-1");
     assert_eq!(read(r, "proc/irq/36/smp_affinity_list"), "1");
+    assert_eq!(
+        read(r, "sys/kernel/debug/sched/fair_server/cpu1/runtime"),
+        "50000000"
+    );
     assert!(!r.join(STATE_FILE).exists(), "the state file is removed");
 }
 
@@ -82,7 +87,7 @@ fn apply_changes_what_it_records_and_restore_puts_it_back() {
     );
     // The originals are on disk while the tuning is in force.
     let saved = read_state(&SysRoot::at(r)).unwrap().expect("state file");
-    assert_eq!(saved.changes.len(), 3);
+    assert_eq!(saved.changes.len(), 4);
     let done = t.restore();
     assert!(done.all_restored(), "{done:?}");
     assert_original(r);
@@ -138,7 +143,7 @@ fn after_a_crash_the_state_file_restores_and_the_next_run_recovers_first() {
     // A crash, then a new tuned run: it restores the old originals before recording its own.
     std::mem::forget(Tuning::apply(&root, 1).unwrap());
     let mut t = Tuning::apply(&root, 1).unwrap();
-    assert_eq!(t.record().recovered_from_earlier_run.len(), 3);
+    assert_eq!(t.record().recovered_from_earlier_run.len(), 4);
     assert_eq!(t.record().changes[0].from, "950000", "the true original");
     t.restore();
     assert_original(r);
@@ -183,4 +188,5 @@ fn what_the_machine_lacks_is_reported_not_available() {
         "{rec:?}"
     );
     assert!(rec.not_available.iter().any(|n| n.contains("no /proc/irq")));
+    assert!(rec.not_available.iter().any(|n| n.contains("fair server off")));
 }
