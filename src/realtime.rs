@@ -108,6 +108,7 @@ fn fifo_for_this_thread(priority: u8) {
     if priority > 0 {
         let cfg = RtConfig {
             sched_fifo_priority: priority,
+            scheduler: Some(dct_rt::Scheduler::Fifo),
             mlockall: false,
             pin_cpu: false,
             ..RtConfig::default()

@@ -23,10 +23,13 @@ pub struct RtConfig {
     pub spin_margin_us: Option<f64>,
     /// SCHED_FIFO priority 1..=99 for the sim thread; 0 = do not ask. Default 80.
     pub sched_fifo_priority: u8,
-    /// The sim thread's scheduling class: `fifo` (default, at `sched_fifo_priority`) or
-    /// `deadline` (SCHED_DEADLINE, period = deadline = the wall period, runtime
-    /// `deadline_runtime_share` of it; ahead of every FIFO thread).
-    pub scheduler: Scheduler,
+    /// The sim thread's scheduling class: `fifo` (at `sched_fifo_priority`) or `deadline`
+    /// (SCHED_DEADLINE, period = deadline = the wall period, runtime
+    /// `deadline_runtime_share` of it; ahead of every FIFO thread). Unset (default): what
+    /// measured best (docs/timing.md): `deadline` when RT throttling is off
+    /// (`sched_rt_runtime_us = -1`, as `run --tune` sets it: the deadline thread can then be
+    /// pinned) and the spin fits its runtime, else `fifo`.
+    pub scheduler: Option<Scheduler>,
     /// SCHED_DEADLINE runtime as a share of the period, (0, 1). Default 0.9: it must cover
     /// the spin and the tick.
     pub deadline_runtime_share: f64,
@@ -53,7 +56,7 @@ impl Default for RtConfig {
             time_scale: 1.0,
             spin_margin_us: None,
             sched_fifo_priority: 80,
-            scheduler: Scheduler::Fifo,
+            scheduler: None,
             deadline_runtime_share: 0.9,
             mlockall: true,
             pin_cpu: true,
@@ -87,6 +90,21 @@ impl RtConfig {
         match self.spin_margin_us {
             None => self.wall_period_ns() / 2.0,
             Some(us) => us * 1e3 * self.time_scale,
+        }
+    }
+
+    /// The class the sim thread gets when `sched_rt_runtime_us` is `rt_runtime_us`.
+    pub fn resolved_scheduler(&self, rt_runtime_us: Option<i64>) -> Scheduler {
+        match self.scheduler {
+            Some(s) => s,
+            None if rt_runtime_us == Some(-1)
+                && self.wall_spin_margin_ns()
+                    < self.wall_period_ns() * self.deadline_runtime_share
+                && self.sched_fifo_priority > 0 =>
+            {
+                Scheduler::Deadline
+            }
+            None => Scheduler::Fifo,
         }
     }
 
@@ -127,7 +145,7 @@ impl RtConfig {
                 format!("{share} must be within (0, 1)"),
             );
         }
-        if self.scheduler == Scheduler::Deadline
+        if self.scheduler == Some(Scheduler::Deadline)
             && self.wall_spin_margin_ns() >= self.wall_period_ns() * share
         {
             return bad(
@@ -291,6 +309,49 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(c.period_ns(), 100_000);
         assert_eq!(c.wall_spin_margin_ns(), c.wall_period_ns() / 2.0);
+    }
+
+    #[test]
+    fn an_unset_scheduler_is_deadline_only_with_throttling_off_and_room_for_the_spin() {
+        let c = RtConfig::default();
+        assert_eq!(c.resolved_scheduler(Some(950_000)), Scheduler::Fifo);
+        assert_eq!(c.resolved_scheduler(None), Scheduler::Fifo);
+        assert_eq!(c.resolved_scheduler(Some(-1)), Scheduler::Deadline);
+        let spin = RtConfig {
+            spin_margin_us: Some(100.0),
+            ..RtConfig::default()
+        };
+        assert_eq!(
+            spin.resolved_scheduler(Some(-1)),
+            Scheduler::Fifo,
+            "pure spin"
+        );
+        let no_rt = RtConfig {
+            sched_fifo_priority: 0,
+            ..RtConfig::default()
+        };
+        assert_eq!(no_rt.resolved_scheduler(Some(-1)), Scheduler::Fifo);
+        let fifo = RtConfig {
+            scheduler: Some(Scheduler::Fifo),
+            ..RtConfig::default()
+        };
+        assert_eq!(
+            fifo.resolved_scheduler(Some(-1)),
+            Scheduler::Fifo,
+            "as configured"
+        );
+        let dl: RtConfig = toml::from_str("scheduler = \"deadline\"").unwrap();
+        assert_eq!(dl.resolved_scheduler(Some(950_000)), Scheduler::Deadline);
+        let bad = RtConfig {
+            scheduler: Some(Scheduler::Deadline),
+            spin_margin_us: Some(95.0),
+            ..RtConfig::default()
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("SCHED_DEADLINE"));
     }
 
     #[test]

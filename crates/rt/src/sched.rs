@@ -279,7 +279,8 @@ pub fn apply_to_current_thread(cfg: &RtConfig) -> RtGrants {
             Err(why) => refused("CPU affinity", why),
         };
     }
-    if cfg.scheduler == Scheduler::Deadline {
+    let rt_runtime = crate::machine::SysRoot::system().read_i64(crate::machine::RT_RUNTIME);
+    if cfg.resolved_scheduler(rt_runtime) == Scheduler::Deadline {
         apply_deadline(cfg, &mut g);
     } else if cfg.sched_fifo_priority > 0 {
         let p = cfg.sched_fifo_priority;
@@ -347,6 +348,7 @@ mod tests {
                 pin_cpu: true,
                 cpu: None,
                 sched_fifo_priority: 0,
+                scheduler: Some(Scheduler::Fifo),
                 mlockall: false,
                 ..RtConfig::default()
             };
@@ -395,6 +397,7 @@ mod tests {
         // On a thread of its own: SCHED_FIFO and affinity must not leak into the harness.
         let cfg = RtConfig {
             sched_fifo_priority: 1,
+            scheduler: Some(Scheduler::Fifo),
             mlockall: false,
             ..RtConfig::default()
         };

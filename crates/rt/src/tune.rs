@@ -188,7 +188,9 @@ impl Tuning {
         // second by default) also stops a spinning RT loop when normal tasks wait on its CPU.
         let fair = format!("sys/kernel/debug/sched/fair_server/cpu{cpu}/runtime");
         if root.read(&fair).is_some() {
-            t.set("fair server off on the sim CPU", &fair, |_| Some("0".into()));
+            t.set("fair server off on the sim CPU", &fair, |_| {
+                Some("0".into())
+            });
         } else {
             t.record.not_available.push(format!(
                 "fair server off: {} not readable (debugfs not mounted or not permitted)",

@@ -30,7 +30,11 @@ fn fake_machine() -> tempfile::TempDir {
     put(r, "proc/irq/36/smp_affinity_list", "1\n");
     put(r, "proc/irq/40/smp_affinity_list", "0\n");
     put(r, "proc/irq/default_smp_affinity", "3\n");
-    put(r, "sys/kernel/debug/sched/fair_server/cpu1/runtime", "50000000\n");
+    put(
+        r,
+        "sys/kernel/debug/sched/fair_server/cpu1/runtime",
+        "50000000\n",
+    );
     d
 }
 
@@ -188,5 +192,8 @@ fn what_the_machine_lacks_is_reported_not_available() {
         "{rec:?}"
     );
     assert!(rec.not_available.iter().any(|n| n.contains("no /proc/irq")));
-    assert!(rec.not_available.iter().any(|n| n.contains("fair server off")));
+    assert!(rec
+        .not_available
+        .iter()
+        .any(|n| n.contains("fair server off")));
 }

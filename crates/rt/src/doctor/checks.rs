@@ -289,7 +289,7 @@ pub fn irqs(f: &Facts) -> Check {
         );
     }
     let mut top: Vec<_> = f.irqs.iter().collect();
-    top.sort_by(|a, b| b.0.count.cmp(&a.0.count));
+    top.sort_by_key(|t| std::cmp::Reverse(t.0.count));
     let names: Vec<String> = top
         .iter()
         .take(4)
@@ -309,9 +309,8 @@ pub fn irqs(f: &Facts) -> Check {
             if f.irqs.len() > 4 { ", ..." } else { "" }
         ),
         needs,
-        format!(
-            "`dct-bench run --tune` moves the movable ones (restored after); or irqaffinity=<other cpus> at boot"
-        ),
+        "`dct-bench run --tune` moves the movable ones (restored after); or irqaffinity=<other cpus> at boot"
+            .to_string(),
     )
 }
 

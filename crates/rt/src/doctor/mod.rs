@@ -100,7 +100,7 @@ impl MachineCheck {
             .iter()
             .filter(|c| c.status >= Status::Warn)
             .collect();
-        v.sort_by(|a, b| b.status.cmp(&a.status));
+        v.sort_by_key(|c| std::cmp::Reverse(c.status));
         v
     }
 
@@ -121,7 +121,7 @@ impl MachineCheck {
 
 /// "10 kHz", "1 kHz", "500 Hz".
 pub fn rate_label(rate_hz: u32) -> String {
-    if rate_hz >= 1000 && rate_hz % 1000 == 0 {
+    if rate_hz >= 1000 && rate_hz.is_multiple_of(1000) {
         format!("{} kHz", rate_hz / 1000)
     } else if rate_hz >= 1000 {
         format!("{:.1} kHz", f64::from(rate_hz) / 1e3)

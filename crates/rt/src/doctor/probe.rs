@@ -73,7 +73,7 @@ pub fn spin_floor(cfg: &RtConfig, duration_s: f64) -> Result<SpinFloor, RtError>
     let mut cfg = cfg.clone();
     // The floor is a FIFO thread even when the loop would be SCHED_DEADLINE: a spinning
     // deadline thread is throttled by its own runtime.
-    cfg.scheduler = Scheduler::Fifo;
+    cfg.scheduler = Some(Scheduler::Fifo);
     let interval_us = cfg.wall_period_ns() / 1e3;
     std::thread::Builder::new()
         .name("dct-spin-floor".into())
@@ -211,7 +211,11 @@ pub fn probe<T: TickTask + Send>(
     Ok(Probe {
         rate_hz: cfg.rate_hz,
         duration_s: r.wall_duration_s,
-        scheduler: cfg.scheduler,
+        scheduler: if g.sched_deadline.granted {
+            Scheduler::Deadline
+        } else {
+            Scheduler::Fifo
+        },
         spin_margin_us: r.spin_margin_us,
         ticks: r.ticks,
         deadline_misses: r.deadline_misses,
