@@ -305,8 +305,9 @@ fn run(args: RunArgs) -> anyhow::Result<bool> {
         t.exec_us.max
     );
     println!(
-        "  SCHED_FIFO {}  mlockall {}  affinity {}  queue overflows {}",
+        "  SCHED_FIFO {}  SCHED_DEADLINE {}  mlockall {}  affinity {}  queue overflows {}",
         t.grants.sched_fifo.granted,
+        t.grants.sched_deadline.granted,
         t.grants.mlockall.granted,
         t.grants.affinity.granted,
         t.queue_overflows
