@@ -292,6 +292,7 @@ mod tests {
                 machine: dct_rt::MachineInfo::detect(),
                 queue_overflows: 0,
                 sim_thread_tid: 1,
+                stalls: Default::default(),
             },
         )
     }
