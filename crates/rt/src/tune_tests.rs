@@ -80,9 +80,14 @@ fn apply_changes_what_it_records_and_restore_puts_it_back() {
         whats,
         [
             "RT throttling off",
+            "fair server off on the sim CPU",
             "performance governor",
             "IRQ 31 virtio0-stats off cpu 1"
         ]
+    );
+    assert_eq!(
+        read(r, "sys/kernel/debug/sched/fair_server/cpu1/runtime"),
+        "0"
     );
     let c = &rec.changes[0];
     assert_eq!(
