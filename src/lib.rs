@@ -1,6 +1,8 @@
 //! dct-bench: orchestration of the layers (lockstep runs, real-time runs, replay) and the run
 //! directory. The binaries in `src/main.rs` and `src/bin/` are thin shells over this library.
 
+/// A speed-trace driver's tracking and the pedal and brake it applied.
+pub mod driver_trace;
 /// Bench side of the bus: plant outputs to BENCH frames, TCU frames to plant inputs.
 pub mod frames;
 /// The input journal and per-tick digests (replay).

@@ -1,11 +1,12 @@
 //! Lockstep runs: plant and reference TCU on virtual time, tick by tick, as fast as the machine
 //! allows. The TCU sees the plant's sensor values of the previous tick, as it would over a bus.
 
+use crate::driver_trace::DriverTrace;
 use crate::summary::{PhaseRecord, RunSummary, ShiftRecord};
 use dct_model::driveline::{BODY_COUNT, CL1, CL2, MESH_COUNT, MESH_NAMES};
 use dct_model::rattle::{MeshStats, RattleThresholds};
 use dct_model::{DriveLine, DriveLineInputs, DriveLineOutputs, Rig, SynchroCommand};
-use dct_scenario::{DriverProfile, DriverSample, PlantSpec, Scenario};
+use dct_scenario::{Driver, DriverSample, PlantSpec, Scenario};
 use dct_tcu::controller::shaft_of;
 use dct_tcu::{ShiftPhase, SyncFeedback, Tcu, TcuInputs, TcuOutputs};
 use std::collections::BTreeMap;
@@ -323,6 +324,24 @@ impl PhaseTracker {
 pub struct LockstepRun {
     pub summary: RunSummary,
     pub recording: Recording,
+    /// A speed-trace driver's pedal and brake (rows only when recording).
+    pub driver_trace: DriverTrace,
+}
+
+/// The first body speed that is not finite, as an error: a plant that diverged must end the
+/// run, never give figures (or verdicts) computed from NaN.
+pub fn check_finite(time_s: f64, speeds_rad_s: &[f64]) -> Result<(), String> {
+    match speeds_rad_s.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(format!(
+            "the plant diverged at t = {time_s:.6} s: body {} speed is {}",
+            dct_model::driveline::BODY_NAMES
+                .get(i)
+                .copied()
+                .unwrap_or("?"),
+            speeds_rad_s[i]
+        )),
+    }
 }
 
 /// Progress callback: fraction done in 0..1.
@@ -363,15 +382,24 @@ pub fn run_driveline(
         std::array::from_fn(|i| plant.mesh(i).equivalent_mass_kg),
     );
     let mut whole = [MeshStats::default(); MESH_COUNT];
-    let driver: &DriverProfile = &scenario.driver;
+    let mut driver = Driver::new(&scenario.driver);
+    let tolerance = scenario
+        .driver
+        .speed_trace
+        .as_ref()
+        .map_or(0.0, |s| s.tolerance_km_h);
+    let mut driver_trace = DriverTrace::new(dt, tolerance, record);
     let start_energy = plant.outputs().energy;
     let report_every = (ticks / 200).max(1);
     for k in 0..ticks {
         let t = k as f64 * dt;
-        let d = driver.sample(t);
+        let seen_m_s = plant.outputs().vehicle_speed_m_s;
+        let d = driver.sample(t, seen_m_s);
+        driver_trace.push(k, t, &d, seen_m_s * 3.6);
         let ti = tcu_inputs(plant.outputs(), &d);
         let cmd = *controller.step(&ti);
         let o = plant.step(&plant_inputs(&cmd, &d), dt);
+        check_finite(o.time_s, &o.speed_rad_s)?;
         for (i, s) in whole.iter_mut().enumerate() {
             s.add(&o.mesh[i]);
         }
@@ -400,16 +428,18 @@ pub fn run_driveline(
         phases,
         shifts,
         final_gear: controller
-            .step(&tcu_inputs(final_out, &driver.sample(end)))
+            .step(&tcu_inputs(final_out, &scenario.driver.sample(end)))
             .current_gear,
         final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
         energy: crate::summary::EnergySummary::between(&start_energy, &e),
         stats_window_s: None,
+        driver: driver_trace.tracking(),
     };
     progress(1.0);
     Ok(LockstepRun {
         summary,
         recording: rec,
+        driver_trace,
     })
 }
 
@@ -440,6 +470,7 @@ pub fn run_rig(
     let report_every = (ticks / 200).max(1);
     for k in 0..ticks {
         let o = rig.step(dt);
+        check_finite(o.time_s, &[o.pinion_speed_rad_s, o.wheel_speed_rad_s])?;
         if o.time_s > params.stats_from_s && o.time_s <= params.stats_to_s + 1e-12 {
             stats.add(&o.mesh);
         }
@@ -467,6 +498,7 @@ pub fn run_rig(
         final_vehicle_speed_km_h: 0.0,
         energy: crate::summary::EnergySummary::default(),
         stats_window_s: Some([params.stats_from_s, params.stats_to_s]),
+        driver: None,
     };
     progress(1.0);
     Ok((summary, rec))

@@ -12,7 +12,7 @@ use crate::journal::{digest_outputs, Journal, JOURNAL_FILE};
 use dct_can::{FaultConfig, PeerHealth, SupervisionConfig};
 use dct_model::{DriveLine, DriveLineInputs, DriveLineOutputs};
 use dct_rt::RtConfig;
-use dct_scenario::{DriverProfile, DriverSample, PlantSpec, Scenario, TcuKind};
+use dct_scenario::{Driver, DriverProfile, DriverSample, PlantSpec, Scenario, TcuKind};
 use dct_signals::{Codec, Frame};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -102,7 +102,9 @@ pub struct CoreTick {
 pub struct PlantCore<B: BenchSide> {
     plant: DriveLine,
     bench: B,
-    driver: DriverProfile,
+    /// Closed loop with a speed trace: it sees the vehicle speed before each step, in the
+    /// real-time run and in its replay alike.
+    driver: Driver,
     dt_s: f64,
     period_ns: u64,
     safe_state: bool,
@@ -130,7 +132,7 @@ impl<B: BenchSide> PlantCore<B> {
         Ok(PlantCore {
             plant: DriveLine::new(params, initial),
             bench,
-            driver: scenario.driver.clone(),
+            driver: Driver::new(&scenario.driver),
             dt_s: scenario.tick_s(),
             period_ns: (1e9 / rate).round() as u64,
             safe_state: false,
@@ -174,7 +176,8 @@ impl<B: BenchSide> PlantCore<B> {
     /// Steps the plant over `tick`: commands in force, driver at the tick's time.
     pub fn step(&mut self, tick: u64) -> CoreTick {
         let now = self.now_us(tick);
-        let driver = self.driver.sample(tick as f64 * self.dt_s);
+        let seen_m_s = self.plant.outputs().vehicle_speed_m_s;
+        let driver = self.driver.sample(tick as f64 * self.dt_s, seen_m_s);
         let commands = self.bench.commands(now);
         let inputs = commands.plant_inputs(&driver);
         self.plant.step(&inputs, self.dt_s);

@@ -152,4 +152,7 @@ pub struct RunSummary {
     /// For the rig: the window the mesh statistics cover.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub stats_window_s: Option<[f64; 2]>,
+    /// A speed-trace driver's tracking of its trace.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub driver: Option<crate::driver_trace::DriverTracking>,
 }

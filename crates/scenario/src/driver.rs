@@ -1,5 +1,6 @@
 //! Driver profiles: pedal, brake, lever and paddle requests over time.
 
+use crate::speed_trace::{piecewise, SpeedFollower, SpeedTrace};
 use dct_tcu::DriverLever;
 use serde::{Deserialize, Serialize};
 
@@ -21,6 +22,10 @@ pub struct DriverProfile {
     pub paddle_down_s: Vec<f64>,
     #[serde(default = "default_hold")]
     pub paddle_hold_s: f64,
+    /// `[driver.speed_trace]`: a drive cycle followed by a PI driver, instead of `pedal` and
+    /// `brake` (run it through [`Driver`], which closes the loop on the vehicle speed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub speed_trace: Option<SpeedTrace>,
 }
 
 fn default_hold() -> f64 {
@@ -36,6 +41,7 @@ impl Default for DriverProfile {
             paddle_up_s: vec![],
             paddle_down_s: vec![],
             paddle_hold_s: default_hold(),
+            speed_trace: None,
         }
     }
 }
@@ -48,26 +54,8 @@ pub struct DriverSample {
     pub lever: DriverLever,
     pub paddle_up: bool,
     pub paddle_down: bool,
-}
-
-fn piecewise(points: &[[f64; 2]], t: f64) -> f64 {
-    match points {
-        [] => 0.0,
-        [first, ..] if t <= first[0] => first[1],
-        _ => {
-            for w in points.windows(2) {
-                let ([t0, v0], [t1, v1]) = (w[0], w[1]);
-                if t <= t1 {
-                    return if t1 > t0 {
-                        v0 + (v1 - v0) * (t - t0) / (t1 - t0)
-                    } else {
-                        v1
-                    };
-                }
-            }
-            points[points.len() - 1][1]
-        }
-    }
+    /// With a speed trace: the trace's speed at this instant (km/h).
+    pub target_km_h: Option<f64>,
 }
 
 impl DriverProfile {
@@ -105,9 +93,21 @@ impl DriverProfile {
         if self.paddle_hold_s.is_nan() || self.paddle_hold_s <= 0.0 {
             return Err(("driver.paddle_hold_s".into(), "must be positive".into()));
         }
+        if let Some(trace) = &self.speed_trace {
+            if !(self.pedal.is_empty() && self.brake.is_empty()) {
+                return Err((
+                    "driver.speed_trace".into(),
+                    "a speed trace works the pedal and the brake itself: drop `pedal` and `brake`"
+                        .into(),
+                ));
+            }
+            trace.validate("driver.speed_trace")?;
+        }
         Ok(())
     }
 
+    /// The controls at `t` as the profile writes them (open loop). A speed trace closes the
+    /// loop on the vehicle speed: use [`Driver`], which has its state.
     pub fn sample(&self, t: f64) -> DriverSample {
         let lever = self
             .lever
@@ -127,7 +127,41 @@ impl DriverProfile {
             lever,
             paddle_up: pressed(&self.paddle_up_s),
             paddle_down: pressed(&self.paddle_down_s),
+            target_km_h: None,
         }
+    }
+}
+
+/// The driver over one run: the profile, and the speed follower's state when it has a trace.
+#[derive(Debug, Clone)]
+pub struct Driver {
+    profile: DriverProfile,
+    follower: SpeedFollower,
+}
+
+impl Driver {
+    pub fn new(profile: &DriverProfile) -> Driver {
+        Driver {
+            profile: profile.clone(),
+            follower: SpeedFollower::default(),
+        }
+    }
+
+    /// The controls at `t_s`, the car at `vehicle_speed_m_s` (what the driver sees before
+    /// this tick's step). Call once per tick, in time order: a speed trace integrates.
+    pub fn sample(&mut self, t_s: f64, vehicle_speed_m_s: f64) -> DriverSample {
+        let mut d = self.profile.sample(t_s);
+        if let Some(trace) = &self.profile.speed_trace {
+            let o = self.follower.step(trace, t_s, vehicle_speed_m_s * 3.6);
+            d.pedal = o.pedal;
+            d.brake = o.brake;
+            d.target_km_h = Some(o.target_km_h);
+        }
+        d
+    }
+
+    pub fn profile(&self) -> &DriverProfile {
+        &self.profile
     }
 }
 

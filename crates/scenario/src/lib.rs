@@ -5,12 +5,15 @@ pub mod criteria;
 pub mod driver;
 pub mod faults;
 pub mod load;
+pub mod overrides;
 pub mod scenario;
+pub mod speed_trace;
 
 pub use criteria::{
     judge_all, CriterionKind, CriterionSpec, PhaseFacts, RunFacts, ShiftFacts, Verdict,
 };
-pub use driver::{DriverProfile, DriverSample};
+pub use driver::{Driver, DriverProfile, DriverSample};
 pub use faults::ScenarioFaults;
-pub use load::{load_toml, ConfigError};
+pub use load::{load_toml, ConfigError, FileSources, Sources};
 pub use scenario::{PlantSpec, Scenario, TcuKind};
+pub use speed_trace::SpeedTrace;

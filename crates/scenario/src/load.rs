@@ -56,13 +56,37 @@ pub fn parse_toml<T: DeserializeOwned>(text: &str, file: &Path) -> Result<T, Con
     })
 }
 
+/// Where the text of a config file comes from: the file system, or (campaigns) the file with
+/// a case's overrides applied, so that every validation of a plain load applies to each case.
+pub trait Sources {
+    /// The text of the file at `path`.
+    fn read(&self, path: &Path) -> Result<String, ConfigError>;
+}
+
+/// The files as they are on disk.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FileSources;
+
+impl Sources for FileSources {
+    fn read(&self, path: &Path) -> Result<String, ConfigError> {
+        std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
 /// Reads and parses a TOML file.
 pub fn load_toml<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-        file: path.to_path_buf(),
-        source,
-    })?;
-    parse_toml(&text, path)
+    load_toml_from(&FileSources, path)
+}
+
+/// Reads a TOML file's text from `sources` and parses it.
+pub fn load_toml_from<T: DeserializeOwned>(
+    sources: &dyn Sources,
+    path: &Path,
+) -> Result<T, ConfigError> {
+    parse_toml(&sources.read(path)?, path)
 }
 
 #[cfg(test)]

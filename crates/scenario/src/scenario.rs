@@ -2,7 +2,7 @@
 //! how rattle is classified. Files it names are resolved relative to the scenario file.
 
 use crate::driver::DriverProfile;
-use crate::load::{load_toml, parse_toml, ConfigError};
+use crate::load::{load_toml_from, parse_toml, ConfigError, FileSources, Sources};
 use dct_model::rattle::RattleThresholds;
 use dct_model::{DriveLineParams, InitialState, RigParams};
 use dct_tcu::{ShiftStrategy, TcuConfig};
@@ -108,17 +108,27 @@ impl Scenario {
 
     /// Loads a scenario file and everything it names.
     pub fn load(path: &Path) -> Result<Scenario, ConfigError> {
-        let file: ScenarioFile = load_toml(path)?;
-        Scenario::resolve(file, path)
+        Scenario::load_from(&FileSources, path)
+    }
+
+    /// Loads a scenario and the files it names, their texts from `sources` (a campaign case:
+    /// the files with the case's overrides applied).
+    pub fn load_from(sources: &dyn Sources, path: &Path) -> Result<Scenario, ConfigError> {
+        let file: ScenarioFile = load_toml_from(sources, path)?;
+        Scenario::resolve(file, path, sources)
     }
 
     /// Parses a scenario from text (embedded defaults); relative paths resolve against `base`.
     pub fn from_text(text: &str, source: &Path) -> Result<Scenario, ConfigError> {
         let file: ScenarioFile = parse_toml(text, source)?;
-        Scenario::resolve(file, source)
+        Scenario::resolve(file, source, &FileSources)
     }
 
-    fn resolve(f: ScenarioFile, path: &Path) -> Result<Scenario, ConfigError> {
+    fn resolve(
+        f: ScenarioFile,
+        path: &Path,
+        sources: &dyn Sources,
+    ) -> Result<Scenario, ConfigError> {
         let bad = |key: &str, msg: String| ConfigError::invalid(path, key, msg);
         let dir = path.parent().unwrap_or(Path::new("."));
         if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
@@ -168,7 +178,7 @@ impl Scenario {
             )),
             (None, Some(rig)) => {
                 let file = dir.join(rig);
-                let params: RigParams = load_toml(&file)?;
+                let params: RigParams = load_toml_from(sources, &file)?;
                 params
                     .validate()
                     .map_err(|e| ConfigError::invalid(&file, e.key, e.message))?;
@@ -178,7 +188,7 @@ impl Scenario {
             }
             (Some(plant), None) => {
                 let file = dir.join(plant);
-                let params: DriveLineParams = load_toml(&file)?;
+                let params: DriveLineParams = load_toml_from(sources, &file)?;
                 params
                     .validate()
                     .map_err(|e| ConfigError::invalid(&file, e.key, e.message))?;
@@ -198,7 +208,7 @@ impl Scenario {
                     )
                 })?;
                 let tcu_path = dir.join(tcu_file);
-                let mut tcu: TcuConfig = load_toml(&tcu_path)?;
+                let mut tcu: TcuConfig = load_toml_from(sources, &tcu_path)?;
                 let section = f.tcu.clone().ok_or_else(|| {
                     bad(
                         "tcu",
