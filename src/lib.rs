@@ -1,13 +1,17 @@
 //! dct-bench: orchestration of the layers (lockstep runs, real-time runs, replay) and the run
 //! directory. The binaries in `src/main.rs` and `src/bin/` are thin shells over this library.
 
+/// Bench side of the bus: plant outputs to BENCH frames, TCU frames to plant inputs.
+/// Campaigns: many lockstep cases from one file, in parallel, resumable, sharded, merged.
+pub mod campaign;
 /// A speed-trace driver's tracking and the pedal and brake it applied.
 pub mod driver_trace;
-/// Bench side of the bus: plant outputs to BENCH frames, TCU frames to plant inputs.
 pub mod frames;
 /// The input journal and per-tick digests (replay).
 pub mod journal;
 pub mod lockstep;
+/// Whether a recording lockstep run fits in memory, checked before it starts.
+pub mod memory;
 pub mod plots;
 /// Real-time runs: the sim-thread task on the executive, the built-in TCU on the virtual bus.
 pub mod realtime;

@@ -75,6 +75,14 @@ enum Command {
         /// The run directory (config.json, journal.txt).
         run_dir: PathBuf,
     },
+    /// Run a campaign (docs/campaigns.md): every case of a grid or sample of scenario, plant
+    /// and TCU parameters in lockstep, on every core; results.csv, results.jsonl, report.md.
+    /// Exits 0 when every case passed, 1 when one failed or gave no result, 2 when the
+    /// campaign is invalid (then nothing runs).
+    Sweep(dct_bench::campaign::SweepArgs),
+    /// Merge the output directories of a sharded campaign (`sweep --shard K/N`) into OUT:
+    /// every case exactly once, every shard the same campaign. Exit codes as `sweep`.
+    Merge(dct_bench::campaign::MergeArgs),
 }
 
 /// The default of `dct-bench run`: the run-up scenario and the files it names, embedded so
@@ -129,6 +137,18 @@ fn judge(out: &Path, scenario: &Scenario, facts: &dct_scenario::RunFacts) -> any
 /// Ok(false): a criterion failed.
 fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> anyhow::Result<bool> {
     let scenario = Scenario::load(scenario_path)?;
+    dct_bench::memory::check_recording(
+        &format!(
+            "{} (duration_s = {} s at {} Hz)",
+            scenario_path.display(),
+            scenario.duration_s,
+            scenario.rate_hz
+        ),
+        scenario.ticks(),
+        1,
+        dct_bench::memory::available_bytes(),
+    )
+    .map_err(anyhow::Error::msg)?;
     if !ScenarioFaults::load(scenario_path)?.is_empty() {
         println!("note: [faults] are not injected in lockstep (no bus); use `dct-bench run`");
     }
@@ -144,6 +164,7 @@ fn sim(scenario_path: &Path, out: &Path, series_every: usize, quiet: bool) -> an
             pb.finish_and_clear();
             rundir::write_summary(out, &run.summary)?;
             rundir::write_series_csv(&out.join("series.csv"), &run.recording, series_every)?;
+            run.driver_trace.write_csv(&out.join("driver.csv"))?;
             dct_bench::plots::driveline_plots(out, &scenario, &run).context("writing plots")?;
             print_summary(&run.summary, out);
             judge(out, &scenario, &verdicts::facts_from_summary(&run.summary))
@@ -457,5 +478,7 @@ fn main() -> anyhow::Result<()> {
             exit_on_failed_verdict(ok)
         }
         Command::Replay { run_dir } => std::process::exit(replay_cmd(&run_dir)),
+        Command::Sweep(a) => std::process::exit(dct_bench::campaign::sweep_cmd(&a)),
+        Command::Merge(a) => std::process::exit(dct_bench::campaign::merge_cmd(&a)),
     }
 }

@@ -9,12 +9,14 @@
 //! (10 s at 10 kHz) are reduced per pixel column to their first, minimum, maximum and last
 //! sample, so every impact peak stays visible and drawing stays cheap.
 
+mod campaign;
 mod common;
 mod rattle_map;
 mod relative_motion;
 mod scalogram;
 mod speeds;
 
+pub use campaign::{heatmap_png, metric_png, paired_png, XAxis, CAMPAIGN_PLOT_SIZE_PX};
 pub use common::{PlotError, TimeWindow};
 pub use rattle_map::{
     rattle_map_png, rattle_map_size_px, rattle_timeline_png, MeshState, RATTLING_RGB,

@@ -278,6 +278,26 @@ impl<'a> OverriddenSources<'a> {
         Ok(())
     }
 
+    /// As [`Self::set`], the value given as a parsed TOML value.
+    pub fn set_toml(
+        &mut self,
+        file: &Path,
+        path: &KeyPath,
+        value: &toml::Value,
+    ) -> Result<(), ConfigError> {
+        let v: Value = value
+            .to_string()
+            .parse()
+            .map_err(|e: toml_edit::TomlError| {
+                ConfigError::invalid(
+                    file,
+                    path.to_string(),
+                    format!("value {value}: {}", e.message()),
+                )
+            })?;
+        self.set(file, path, &v)
+    }
+
     /// The files that were changed.
     pub fn changed(&self) -> impl Iterator<Item = &Path> {
         self.texts.keys().map(|p| p.as_path())

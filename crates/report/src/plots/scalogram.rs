@@ -219,7 +219,7 @@ fn colour_of(m: f64, peak: f64) -> RGBColor {
 }
 
 /// Viridis at `v` in [0, 1] (clamped; NaN reads as 0).
-fn viridis(v: f64) -> RGBColor {
+pub(crate) fn viridis(v: f64) -> RGBColor {
     let v = if v.is_finite() {
         v.clamp(0.0, 1.0)
     } else {

@@ -1,0 +1,354 @@
+//! Campaigns: many lockstep cases from one file (`dct-bench sweep`), on every core, resumable
+//! and sharded across machines, merged back (`dct-bench merge`). See docs/campaigns.md.
+//!
+//! Exit codes of both commands: 0 every case passed; 1 a case failed a criterion or gave no
+//! result (recorded with its reason); 2 the campaign, its directories or the shards are not
+//! usable (nothing, or not everything, ran).
+
+pub mod axes;
+pub mod design;
+pub mod metrics;
+pub mod report;
+pub mod resolve;
+pub mod results;
+pub mod run;
+pub mod shard;
+pub mod spec;
+pub mod store;
+
+use anyhow::{bail, Context};
+use resolve::CampaignRecord;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use store::{CaseResult, CaseStatus};
+
+/// `dct-bench sweep`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct SweepArgs {
+    /// Campaign file (bench-configs/campaigns/*.toml).
+    pub campaign: PathBuf,
+    /// Cases run at once (default: every core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Output directory (default runs/campaign-<name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Keep each case's run directory (series.csv, plots) under OUT/runs/<case>/.
+    #[arg(long)]
+    pub keep_runs: bool,
+    /// Continue in an OUT that holds part of this campaign: run only the missing cases.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run only shard K of N (K 0-based; `auto/N`: K from JOB_COMPLETION_INDEX,
+    /// SLURM_ARRAY_TASK_ID or DCT_SHARD_INDEX).
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Resolve and validate every case, print how many, run nothing.
+    #[arg(long)]
+    pub check: bool,
+    /// No progress bar, no per-case lines.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `dct-bench merge`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct MergeArgs {
+    /// Output directory (created).
+    pub out: PathBuf,
+    /// The shards' output directories.
+    #[arg(required = true)]
+    pub shard_dirs: Vec<PathBuf>,
+}
+
+/// Runs `dct-bench sweep`; returns the exit code.
+pub fn sweep_cmd(args: &SweepArgs) -> i32 {
+    match sweep(args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("sweep: {e:#}");
+            2
+        }
+    }
+}
+
+/// Runs `dct-bench merge`; returns the exit code.
+pub fn merge_cmd(args: &MergeArgs) -> i32 {
+    match merge(args) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("merge: {e:#}");
+            2
+        }
+    }
+}
+
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|_| "unknown".into())
+}
+
+/// Prepares OUT for this campaign: refuses another campaign's directory, and results of an
+/// earlier run unless resuming. Returns the cases already done.
+fn prepare_out(
+    out: &Path,
+    record: &CampaignRecord,
+    resume: bool,
+) -> anyhow::Result<BTreeMap<String, CaseResult>> {
+    if let Some(old) = store::read_record(out)? {
+        if old.hash != record.hash {
+            bail!(
+                "{} holds another campaign (`{}`, hash {}), not this one (hash {}): use another --out",
+                out.display(),
+                old.name,
+                &old.hash[..12],
+                &record.hash[..12]
+            );
+        }
+    }
+    let done = store::read_cases(out, &record.hash)?;
+    if !done.is_empty() && !resume {
+        bail!(
+            "{} already holds {} results of this campaign: --resume to run only the missing cases, or another --out",
+            out.display(),
+            done.len()
+        );
+    }
+    std::fs::create_dir_all(store::cases_dir(out))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    store::remove_leftovers(out);
+    let json = serde_json::to_vec_pretty(record)?;
+    store::write_atomic(&out.join("campaign.json"), &json)?;
+    Ok(done)
+}
+
+fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
+    let file = spec::CampaignFile::load(&args.campaign)?;
+    let campaign = match resolve::resolve(&args.campaign, file) {
+        Ok(c) => c,
+        Err(errors) => {
+            for e in errors.iter().take(20) {
+                eprintln!("{e}");
+            }
+            bail!("{} case(s) are invalid; nothing ran", errors.len());
+        }
+    };
+    let shard = match &args.shard {
+        Some(s) => Some(shard::parse(s, &shard::env).map_err(anyhow::Error::msg)?),
+        None => None,
+    };
+    let mine: Vec<&resolve::ResolvedCase> = campaign
+        .cases
+        .iter()
+        .filter(|c| shard.is_none_or(|s| s.contains(c.index)))
+        .collect();
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    if args.check {
+        println!(
+            "{}: {} cases resolved and valid{} (hash {})",
+            args.campaign.display(),
+            campaign.cases.len(),
+            shard
+                .map(|s| format!(", {} in shard {s}", mine.len()))
+                .unwrap_or_default(),
+            campaign.record.hash
+        );
+        return Ok(0);
+    }
+    if args.keep_runs {
+        let longest = mine.iter().map(|c| c.ticks()).max().unwrap_or(0);
+        let concurrent = jobs.min(mine.len()).max(1) as u64;
+        crate::memory::check_recording(
+            "--keep-runs",
+            longest,
+            concurrent,
+            crate::memory::available_bytes(),
+        )
+        .map_err(anyhow::Error::msg)?;
+    }
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("campaign-{}", campaign.record.name))
+    });
+    let done = prepare_out(&out, &campaign.record, args.resume)?;
+    let pending: Vec<&resolve::ResolvedCase> = mine
+        .iter()
+        .copied()
+        .filter(|c| !done.contains_key(&c.id))
+        .collect();
+    let load_before = load_average();
+    let started = std::time::Instant::now();
+    if !args.quiet {
+        eprintln!(
+            "campaign `{}`: {} cases{}, {} to run ({} done before) on {jobs} workers -> {}",
+            campaign.record.name,
+            campaign.cases.len(),
+            shard
+                .map(|s| format!(", shard {s}: {}", mine.len()))
+                .unwrap_or_default(),
+            pending.len(),
+            mine.len() - pending.len(),
+            out.display()
+        );
+    }
+    let opts = run::RunOptions {
+        out: out.clone(),
+        jobs,
+        keep_runs: args.keep_runs,
+        quiet: args.quiet,
+    };
+    run::run_all(&pending, &campaign.record.hash, &opts)?;
+    let wall = started.elapsed().as_secs_f64();
+    let all = store::read_cases(&out, &campaign.record.hash)?;
+    let results: Vec<&CaseResult> = mine.iter().filter_map(|c| all.get(&c.id)).collect();
+    let timing = report::Timing {
+        lines: vec![
+            format!("{} cases computed in {wall:.1} s wall on {jobs} workers ({:.2} cases/s), {} taken from an earlier run", pending.len(), pending.len() as f64 / wall.max(1e-9), mine.len() - pending.len()),
+            format!("sum of case wall times {:.1} s", results.iter().map(|r| r.wall_s).sum::<f64>()),
+            format!("load average before {load_before}, after {}", load_average()),
+        ],
+    };
+    let run_info = serde_json::json!({
+        "shard": shard.map(|s| s.to_string()),
+        "jobs": jobs,
+        "cases_run": pending.len(),
+        "cases_resumed": mine.len() - pending.len(),
+        "wall_s": wall,
+        "load_average_before": load_before,
+        "load_average_after": load_average(),
+    });
+    store::write_atomic(
+        &out.join("run.json"),
+        &serde_json::to_vec_pretty(&run_info)?,
+    )?;
+    finish(
+        &out,
+        &campaign.record,
+        results,
+        shard
+            .map(|s| format!("{s}: {} of {} cases", mine.len(), campaign.cases.len()))
+            .as_deref(),
+        &timing,
+    )
+}
+
+/// Writes results and report of `results`, prints the tally; the exit code.
+fn finish(
+    out: &Path,
+    record: &CampaignRecord,
+    results: Vec<&CaseResult>,
+    shard: Option<&str>,
+    timing: &report::Timing,
+) -> anyhow::Result<i32> {
+    results::write(out, record, &results)?;
+    let d = design::Design::new(record, results);
+    report::write(out, &d, shard, timing)?;
+    let count = |s: CaseStatus| d.cases.iter().filter(|c| c.status == s).count();
+    let (p, f, e) = (
+        count(CaseStatus::Pass),
+        count(CaseStatus::Fail),
+        count(CaseStatus::Error),
+    );
+    println!(
+        "{} cases: {p} pass, {f} fail, {e} error; {} and {}",
+        d.cases.len(),
+        out.join("results.csv").display(),
+        out.join("report.md").display()
+    );
+    Ok(if f + e > 0 { 1 } else { 0 })
+}
+
+fn merge(args: &MergeArgs) -> anyhow::Result<i32> {
+    let mut record: Option<CampaignRecord> = None;
+    let mut by_id: BTreeMap<String, (CaseResult, PathBuf)> = BTreeMap::new();
+    let mut duplicates = Vec::new();
+    for dir in &args.shard_dirs {
+        let r = store::read_record(dir)?.with_context(|| {
+            format!(
+                "{}: no campaign.json: not a campaign directory",
+                dir.display()
+            )
+        })?;
+        if let Some(first) = &record {
+            if first.hash != r.hash {
+                bail!(
+                    "{} ran another campaign (hash {}) than {} (hash {}): every shard must run the same resolved campaign",
+                    dir.display(),
+                    &r.hash[..12],
+                    args.shard_dirs[0].display(),
+                    &first.hash[..12]
+                );
+            }
+        }
+        for (id, case) in store::read_cases(dir, &r.hash)? {
+            if let Some((_, other)) = by_id.get(&id) {
+                duplicates.push(format!(
+                    "{id} (in {} and {})",
+                    other.display(),
+                    dir.display()
+                ));
+                continue;
+            }
+            by_id.insert(id, (case, dir.clone()));
+        }
+        record.get_or_insert(r);
+    }
+    let record = record.context("no shard directory given")?;
+    if !duplicates.is_empty() {
+        bail!(
+            "{} case(s) are in more than one shard: {}",
+            duplicates.len(),
+            duplicates.join(", ")
+        );
+    }
+    let missing: Vec<&str> = record
+        .cases
+        .iter()
+        .map(|c| c.id.as_str())
+        .filter(|id| !by_id.contains_key(*id))
+        .collect();
+    if !missing.is_empty() {
+        let shown: Vec<&str> = missing.iter().take(20).copied().collect();
+        bail!(
+            "{} of {} cases are in no shard (e.g. {}): run the missing shards, or resume them",
+            missing.len(),
+            record.cases.len(),
+            shown.join(", ")
+        );
+    }
+    std::fs::create_dir_all(store::cases_dir(&args.out))
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    if let Some(old) = store::read_record(&args.out)? {
+        if old.hash != record.hash {
+            bail!(
+                "{} holds another campaign: use another OUT",
+                args.out.display()
+            );
+        }
+    }
+    store::write_atomic(
+        &args.out.join("campaign.json"),
+        &serde_json::to_vec_pretty(&record)?,
+    )?;
+    for (case, _) in by_id.values() {
+        store::write_case(&args.out, case)?;
+    }
+    let results: Vec<&CaseResult> = record
+        .cases
+        .iter()
+        .filter_map(|c| by_id.get(&c.id).map(|(r, _)| r))
+        .collect();
+    let timing = report::Timing {
+        lines: vec![
+            format!("merged from {} shard directories", args.shard_dirs.len()),
+            format!(
+                "sum of case wall times {:.1} s",
+                results.iter().map(|r| r.wall_s).sum::<f64>()
+            ),
+        ],
+    };
+    finish(&args.out, &record, results, None, &timing)
+}
