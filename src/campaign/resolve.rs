@@ -276,7 +276,8 @@ fn blame(targets: &[(&String, Target, &toml::Value)], e: &dct_scenario::ConfigEr
     let dct_scenario::ConfigError::Invalid { key, .. } = e else {
         return "(none: the base files)".into();
     };
-    let key = key.trim_start_matches("tcu.");
+    // The TCU calibration's checks name their keys with a `tcu.` prefix.
+    let keys = [key.as_str(), key.trim_start_matches("tcu.")];
     targets
         .iter()
         .find(|(_, t, _)| {
@@ -285,7 +286,8 @@ fn blame(targets: &[(&String, Target, &toml::Value)], e: &dct_scenario::ConfigEr
             | Target::Rig(kp)
             | Target::Calibration(kp)) = t;
             let own = kp.to_string();
-            !key.is_empty() && (own.starts_with(key) || key.starts_with(&own))
+            keys.iter()
+                .any(|k| !k.is_empty() && (own.starts_with(k) || k.starts_with(&own)))
         })
         .map(|(p, _, _)| (*p).clone())
         .unwrap_or_else(|| "(none: the base files)".into())

@@ -29,7 +29,8 @@ pub fn cell(v: &serde_json::Value) -> String {
 /// A metric as a cell: empty when not applicable.
 pub fn number(v: Option<f64>) -> String {
     // -0 reads as a sign where there is none (a tie-up of 0 N m).
-    v.map(|x| format!("{}", if x == 0.0 { 0.0 } else { x })).unwrap_or_default()
+    v.map(|x| format!("{}", if x == 0.0 { 0.0 } else { x }))
+        .unwrap_or_default()
 }
 
 /// The metrics of a case (`None` for each when it gave no summary).

@@ -1,0 +1,126 @@
+//! Campaign performance figures (docs/campaigns.md, *Performance*), printed, never asserted:
+//! - parallel efficiency: cases/s of the paper's crossing x pre-selection campaign with 2
+//!   workers against 1 worker, in one run (goal: >= 1.8x, efficiency >= 0.9);
+//! - one run-up (a) case, 10 s, no series, one core (goal: <= 0.5 s);
+//! - peak memory of the process running 2 workers with no series (goal: <= 100 MB a worker);
+//! - the 200-case campaign's wall time, estimated from the 2-worker rate, or measured with
+//!   `--full` (goal: <= 2 min).
+//! The machine is shared: the load average before and after, and the CPU share the workers
+//! got (CPU time / (wall x workers)), say how contended each figure was.
+//!
+//! cargo run --release --example bench_campaign [-- --cases N] [--full]
+
+use dct_bench::campaign::{resolve, run, spec};
+use std::path::Path;
+use std::time::Instant;
+
+fn load() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
+}
+
+/// CPU time of this process so far (user + system), s.
+fn cpu_s() -> f64 {
+    // /proc/self/stat fields 14 and 15: utime, stime in clock ticks (100 Hz on Linux).
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            let after = s.rsplit_once(')')?.1.to_string();
+            let f: Vec<&str> = after.split_whitespace().collect();
+            Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
+        })
+        .unwrap_or(f64::NAN)
+}
+
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// Runs `cases` on `jobs` workers; (cases/s, CPU share of the workers).
+fn rate(cases: &[&resolve::ResolvedCase], hash: &str, jobs: usize) -> (f64, f64) {
+    let out =
+        std::env::temp_dir().join(format!("dct-bench-campaign-{}-{jobs}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(out.join("cases")).expect("temp dir");
+    let opts = run::RunOptions {
+        out: out.clone(),
+        jobs,
+        keep_runs: false,
+        quiet: true,
+    };
+    let (c0, t0) = (cpu_s(), Instant::now());
+    run::run_all(cases, hash, &opts).expect("cases run");
+    let wall = t0.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&out);
+    (
+        cases.len() as f64 / wall,
+        (cpu_s() - c0) / (wall * jobs as f64),
+    )
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let n: usize = args
+        .iter()
+        .position(|a| a == "--cases")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    let full = args.iter().any(|a| a == "--full");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("bench-configs/campaigns/paper_crossing_preselect.toml");
+    let file = spec::CampaignFile::load(&path).expect("campaign loads");
+    let c = resolve::resolve(&path, file).unwrap_or_else(|e| panic!("{e:?}"));
+    let hash = c.record.hash.clone();
+    let cases: Vec<&resolve::ResolvedCase> = c.cases.iter().take(n).collect();
+    println!("load average before: {}", load());
+
+    // One run-up (a) of 10 s with no series, on one core: the median of 3.
+    let runup = dct_scenario::Scenario::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/runup_a.toml"),
+    )
+    .expect("runup_a");
+    let mut walls: Vec<f64> = (0..3)
+        .map(|_| {
+            let t = Instant::now();
+            dct_bench::lockstep::run_driveline(&runup, false, &mut |_| {}).expect("runs");
+            t.elapsed().as_secs_f64()
+        })
+        .collect();
+    walls.sort_by(f64::total_cmp);
+    println!("run-up (a) 10 s, no series, 1 core: median {:.3} s (runs {:.3} {:.3} {:.3}; goal <= 0.5 s)", walls[1], walls[0], walls[1], walls[2]);
+
+    let (r1, share1) = rate(&cases, &hash, 1);
+    let (r2, share2) = rate(&cases, &hash, 2);
+    println!("{n} cases of {} (4 s run-ups, no series):", c.record.name);
+    println!("  1 worker : {r1:.3} cases/s (CPU share {share1:.2})");
+    println!("  2 workers: {r2:.3} cases/s (CPU share {share2:.2})");
+    println!(
+        "  speed-up {:.2}x, parallel efficiency {:.2} (goal >= 1.8x, >= 0.9)",
+        r2 / r1,
+        r2 / r1 / 2.0
+    );
+    println!("  peak RSS of the process with 2 workers: {:.1} MB, {:.1} MB per worker at most (goal <= 100 MB)", peak_rss_mb(), peak_rss_mb() / 2.0);
+    if full {
+        let all: Vec<&resolve::ResolvedCase> = c.cases.iter().collect();
+        let t = Instant::now();
+        let (_, share) = rate(&all, &hash, 2);
+        println!(
+            "  all {} cases on 2 workers: {:.1} s wall, CPU share {share:.2} (goal <= 120 s)",
+            all.len(),
+            t.elapsed().as_secs_f64()
+        );
+    } else {
+        println!("  all {} cases on 2 workers, estimated from that rate: {:.1} s (goal <= 120 s; --full measures it)", c.cases.len(), c.cases.len() as f64 / r2);
+    }
+    println!("load average after: {}", load());
+}
