@@ -204,26 +204,13 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
     let wall = started.elapsed().as_secs_f64();
     let all = store::read_cases(&out, &campaign.record.hash)?;
     let results: Vec<&CaseResult> = mine.iter().filter_map(|c| all.get(&c.id)).collect();
-    let timing = report::Timing {
-        lines: vec![
-            format!("{} cases computed in {wall:.1} s wall on {jobs} workers ({:.2} cases/s), {} taken from an earlier run", pending.len(), pending.len() as f64 / wall.max(1e-9), mine.len() - pending.len()),
-            format!("sum of case wall times {:.1} s", results.iter().map(|r| r.wall_s).sum::<f64>()),
-            format!("load average before {load_before}, after {}", load_average()),
-        ],
+    let counts = Counts {
+        run: pending.len(),
+        resumed: mine.len() - pending.len(),
+        jobs,
+        wall_s: wall,
     };
-    let run_info = serde_json::json!({
-        "shard": shard.map(|s| s.to_string()),
-        "jobs": jobs,
-        "cases_run": pending.len(),
-        "cases_resumed": mine.len() - pending.len(),
-        "wall_s": wall,
-        "load_average_before": load_before,
-        "load_average_after": load_average(),
-    });
-    store::write_atomic(
-        &out.join("run.json"),
-        &serde_json::to_vec_pretty(&run_info)?,
-    )?;
+    let timing = write_run_info(&out, shard, &counts, &load_before, &results)?;
     finish(
         &out,
         &campaign.record,
@@ -233,6 +220,52 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
             .as_deref(),
         &timing,
     )
+}
+
+/// How many cases this run computed and took over, on how many workers, in what time.
+struct Counts {
+    run: usize,
+    resumed: usize,
+    jobs: usize,
+    wall_s: f64,
+}
+
+/// `run.json`, and the report's timing lines.
+fn write_run_info(
+    out: &Path,
+    shard: Option<shard::Shard>,
+    c: &Counts,
+    load_before: &str,
+    results: &[&CaseResult],
+) -> anyhow::Result<report::Timing> {
+    let load_after = load_average();
+    let run_info = serde_json::json!({
+        "shard": shard.map(|s| s.to_string()),
+        "jobs": c.jobs,
+        "cases_run": c.run,
+        "cases_resumed": c.resumed,
+        "wall_s": c.wall_s,
+        "load_average_before": load_before,
+        "load_average_after": load_after,
+    });
+    store::write_atomic(
+        &out.join("run.json"),
+        &serde_json::to_vec_pretty(&run_info)?,
+    )?;
+    Ok(report::Timing {
+        lines: vec![
+            format!(
+                "{} cases computed in {:.1} s wall on {} workers ({:.2} cases/s), {} taken from an earlier run",
+                c.run,
+                c.wall_s,
+                c.jobs,
+                c.run as f64 / c.wall_s.max(1e-9),
+                c.resumed
+            ),
+            format!("sum of case wall times {:.1} s", results.iter().map(|r| r.wall_s).sum::<f64>()),
+            format!("load average before {load_before}, after {load_after}"),
+        ],
+    })
 }
 
 /// Writes results and report of `results`, prints the tally; the exit code.

@@ -193,8 +193,86 @@ fn progress_bar(total_ticks: u64, quiet: bool) -> ProgressBar {
     pb
 }
 
+/// What the workers share.
+struct Pool<'a> {
+    order: Vec<&'a ResolvedCase>,
+    hash: &'a str,
+    opts: &'a RunOptions,
+    pb: ProgressBar,
+    tty: bool,
+    next: AtomicUsize,
+    done: AtomicUsize,
+    failed: AtomicUsize,
+    stop: AtomicBool,
+    results: Mutex<Vec<CaseResult>>,
+    write_error: Mutex<Option<anyhow::Error>>,
+}
+
+impl Pool<'_> {
+    /// One worker: takes the next case until none is left (or a result could not be written).
+    fn work(&self) {
+        loop {
+            let i = self.next.fetch_add(1, Ordering::SeqCst);
+            if i >= self.order.len() || self.stop.load(Ordering::SeqCst) {
+                return;
+            }
+            let case = self.order[i];
+            let ticks = case.ticks();
+            let mut reported = 0u64;
+            let mut progress = |f: f64| {
+                let now = (f.clamp(0.0, 1.0) * ticks as f64) as u64;
+                self.pb.inc(now.saturating_sub(reported));
+                reported = reported.max(now);
+            };
+            let keep = self
+                .opts
+                .keep_runs
+                .then(|| self.opts.out.join("runs").join(&case.id));
+            let r = run_case(case, self.hash, keep.as_deref(), &mut progress);
+            self.pb.inc(ticks.saturating_sub(reported));
+            if let Err(e) = write_case(&self.opts.out, &r) {
+                self.stop.store(true, Ordering::SeqCst);
+                *self.write_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
+                return;
+            }
+            self.report(case, &r);
+            self.results
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .push(r);
+        }
+    }
+
+    fn report(&self, case: &ResolvedCase, r: &CaseResult) {
+        let n = self.done.fetch_add(1, Ordering::SeqCst) + 1;
+        if r.status != CaseStatus::Pass {
+            self.failed.fetch_add(1, Ordering::SeqCst);
+        }
+        let total = self.order.len();
+        let nf = self.failed.load(Ordering::SeqCst);
+        self.pb
+            .set_message(format!("{n}/{total} cases, {nf} failed"));
+        // Without a terminal (CI, pod logs) a line per case is the progress.
+        if r.status == CaseStatus::Error || (!self.tty && !self.opts.quiet) {
+            let reason = if r.reason.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", r.reason)
+            };
+            self.pb.println(format!(
+                "[{n}/{total}] case {} {} {:.2} s{reason}",
+                case.describe(),
+                r.status.as_str(),
+                r.wall_s
+            ));
+        }
+    }
+}
+
 /// Runs `cases` on `opts.jobs` workers; every result is on disk when this returns. An error
 /// only when a result cannot be written (the campaign stops: results would be lost).
+/// A work queue in cost order on scoped threads is all this needs (rayon's splitting would
+/// not keep the longest-first order).
 pub fn run_all(
     cases: &[&ResolvedCase],
     hash: &str,
@@ -204,70 +282,37 @@ pub fn run_all(
     // Longest first: the last case to start is a short one, so no core idles at the end.
     order.sort_by_key(|c| std::cmp::Reverse(c.ticks()));
     let total: u64 = order.iter().map(|c| c.ticks()).sum();
-    let pb = progress_bar(total, opts.quiet);
-    let tty = std::io::IsTerminal::is_terminal(&std::io::stderr());
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let failed = AtomicUsize::new(0);
-    let stop = AtomicBool::new(false);
-    let results = Mutex::new(Vec::with_capacity(order.len()));
-    let write_error: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    let pool = Pool {
+        pb: progress_bar(total, opts.quiet),
+        tty: std::io::IsTerminal::is_terminal(&std::io::stderr()),
+        next: AtomicUsize::new(0),
+        done: AtomicUsize::new(0),
+        failed: AtomicUsize::new(0),
+        stop: AtomicBool::new(false),
+        results: Mutex::new(Vec::with_capacity(order.len())),
+        write_error: Mutex::new(None),
+        order,
+        hash,
+        opts,
+    };
     let previous_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(|info| {
         LAST_PANIC.with(|p| *p.borrow_mut() = Some(info.to_string().replace('\n', " ")));
     }));
-    pb.set_message(format!("0/{} cases", order.len()));
+    pool.pb.set_message(format!("0/{} cases", pool.order.len()));
     std::thread::scope(|scope| {
         for _ in 0..opts.jobs.max(1) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                if i >= order.len() || stop.load(Ordering::SeqCst) {
-                    break;
-                }
-                let case = order[i];
-                let ticks = case.ticks();
-                let mut reported = 0u64;
-                let mut progress = |f: f64| {
-                    let now = (f.clamp(0.0, 1.0) * ticks as f64) as u64;
-                    pb.inc(now.saturating_sub(reported));
-                    reported = reported.max(now);
-                };
-                let keep = opts.keep_runs.then(|| opts.out.join("runs").join(&case.id));
-                let r = run_case(case, hash, keep.as_deref(), &mut progress);
-                pb.inc(ticks.saturating_sub(reported));
-                if let Err(e) = write_case(&opts.out, &r) {
-                    stop.store(true, Ordering::SeqCst);
-                    *write_error.lock().unwrap_or_else(|p| p.into_inner()) = Some(e);
-                    break;
-                }
-                let n = done.fetch_add(1, Ordering::SeqCst) + 1;
-                if r.status != CaseStatus::Pass {
-                    failed.fetch_add(1, Ordering::SeqCst);
-                }
-                let nf = failed.load(Ordering::SeqCst);
-                pb.set_message(format!("{n}/{} cases, {nf} failed", order.len()));
-                if r.status == CaseStatus::Error || !tty && !opts.quiet {
-                    pb.println(format!(
-                        "[{n}/{}] case {} {} {:.2} s{}",
-                        order.len(),
-                        case.describe(),
-                        r.status.as_str(),
-                        r.wall_s,
-                        if r.reason.is_empty() {
-                            String::new()
-                        } else {
-                            format!(": {}", r.reason)
-                        }
-                    ));
-                }
-                results.lock().unwrap_or_else(|p| p.into_inner()).push(r);
-            });
+            scope.spawn(|| pool.work());
         }
     });
     std::panic::set_hook(previous_hook);
-    pb.finish_and_clear();
-    if let Some(e) = write_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+    pool.pb.finish_and_clear();
+    if let Some(e) = pool
+        .write_error
+        .into_inner()
+        .unwrap_or_else(|p| p.into_inner())
+    {
         return Err(e);
     }
-    Ok(results.into_inner().unwrap_or_else(|p| p.into_inner()))
+    Ok(pool.results.into_inner().unwrap_or_else(|p| p.into_inner()))
 }

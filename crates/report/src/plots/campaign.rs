@@ -87,7 +87,9 @@ pub fn metric_png(
             let mut segments: Vec<Vec<(f64, f64)>> = vec![vec![]];
             for &(px, py) in points {
                 if px.is_finite() && py.is_finite() {
-                    segments.last_mut().map(|s| s.push((px, py)));
+                    if let Some(s) = segments.last_mut() {
+                        s.push((px, py));
+                    }
                 } else {
                     segments.push(vec![]);
                 }
