@@ -3,7 +3,7 @@
 //! test checks that every column is documented there).
 
 use crate::summary::RunSummary;
-use dct_scenario::Verdict;
+use dct_scenario::{Outcome, Verdict};
 
 /// What a metric is computed from.
 pub struct CaseFacts<'a> {
@@ -18,6 +18,10 @@ pub struct Metric {
     pub unit: &'static str,
     pub doc: &'static str,
     pub value: fn(&CaseFacts) -> Option<f64>,
+}
+
+fn count(f: &CaseFacts, outcome: Outcome) -> f64 {
+    f.verdicts.iter().filter(|v| v.outcome == outcome).count() as f64
 }
 
 fn max_of(values: impl Iterator<Item = f64>) -> Option<f64> {
@@ -38,8 +42,13 @@ fn impacts(f: &CaseFacts, mesh: &str) -> Option<f64> {
     f.summary.meshes.get(mesh).map(|m| m.impacts as f64)
 }
 
+/// The shifts that ended before the run did (a shift cut by the end of the run has no time).
+fn completed<'a>(f: &'a CaseFacts) -> impl Iterator<Item = &'a crate::summary::ShiftRecord> {
+    f.summary.shifts.iter().filter(|s| s.completed)
+}
+
 fn shift_max(f: &CaseFacts, value: fn(&crate::summary::ShiftRecord) -> f64) -> Option<f64> {
-    max_of(f.summary.shifts.iter().map(value))
+    max_of(completed(f).map(value))
 }
 
 fn max_gear(f: &CaseFacts) -> Option<f64> {
@@ -134,8 +143,8 @@ pub const METRICS: &[Metric] = &[
     Metric {
         name: "shifts",
         unit: "count",
-        doc: "shifts in the run",
-        value: |f| Some(f.summary.shifts.len() as f64),
+        doc: "shifts completed in the run (the per-shift metrics below are over these)",
+        value: |f| Some(completed(f).count() as f64),
     },
     Metric {
         name: "shift_time_s_max",
@@ -148,8 +157,8 @@ pub const METRICS: &[Metric] = &[
         unit: "s",
         doc: "mean shift time",
         value: |f| {
-            let n = f.summary.shifts.len();
-            (n > 0).then(|| f.summary.shifts.iter().map(|s| s.duration_s).sum::<f64>() / n as f64)
+            let n = completed(f).count();
+            (n > 0).then(|| completed(f).map(|s| s.duration_s).sum::<f64>() / n as f64)
         },
     },
     Metric {
@@ -173,7 +182,7 @@ pub const METRICS: &[Metric] = &[
     Metric {
         name: "clutch_slip_energy_j_total",
         unit: "J",
-        doc: "clutch heat summed over the shifts",
+        doc: "clutch heat summed over every shift, a cut one included",
         value: |f| {
             Some(
                 f.summary
@@ -211,14 +220,20 @@ pub const METRICS: &[Metric] = &[
     Metric {
         name: "verdicts_failed",
         unit: "count",
-        doc: "criteria of the scenario that failed",
-        value: |f| Some(f.verdicts.iter().filter(|v| !v.passed).count() as f64),
+        doc: "criteria that fail the scenario (FAIL, or NOT JUDGED when required)",
+        value: |f| Some(f.verdicts.iter().filter(|v| v.fails_scenario()).count() as f64),
+    },
+    Metric {
+        name: "verdicts_not_judged",
+        unit: "count",
+        doc: "criteria the run gave nothing to judge (e.g. no shift)",
+        value: |f| Some(count(f, Outcome::NotJudged)),
     },
     Metric {
         name: "verdicts_skipped",
         unit: "count",
-        doc: "criteria not judged in lockstep (bus and real-time criteria)",
-        value: |f| Some(f.verdicts.iter().filter(|v| v.skipped.is_some()).count() as f64),
+        doc: "criteria that do not apply in lockstep (bus and real-time criteria, scenarios with [faults])",
+        value: |f| Some(count(f, Outcome::Skipped)),
     },
 ];
 

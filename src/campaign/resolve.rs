@@ -107,6 +107,8 @@ pub struct ResolvedCase {
     pub scenario: Scenario,
     /// SHA-256 of the resolved scenario (every parameter of plant, TCU and driver).
     pub config_sha256: String,
+    /// The scenario has [faults], which lockstep cannot inject: its criteria are skipped.
+    pub faults_not_injected: bool,
 }
 
 impl ResolvedCase {
@@ -324,8 +326,13 @@ pub fn resolve(source: &Path, file: CampaignFile) -> Result<ResolvedCampaign, Ve
             .collect();
         let overrides: Vec<(String, toml::Value)> =
             set.iter().cloned().chain(values.iter().cloned()).collect();
-        match load_case(&dir.join(&base), &overrides) {
-            Ok(mut scenario) => {
+        let faults = dct_scenario::ScenarioFaults::load(&dir.join(&base)).map(|f| !f.is_empty());
+        match load_case(&dir.join(&base), &overrides).and_then(|s| {
+            faults
+                .map(|f| (s, f))
+                .map_err(|e| ("(none: the base files)".to_string(), e.to_string()))
+        }) {
+            Ok((mut scenario, faults_not_injected)) => {
                 scenario.source = base.clone();
                 let config_sha256 = sha256_hex(&serde_json::to_vec(&scenario).unwrap_or_default());
                 cases.push(ResolvedCase {
@@ -335,6 +342,7 @@ pub fn resolve(source: &Path, file: CampaignFile) -> Result<ResolvedCampaign, Ve
                     values,
                     scenario,
                     config_sha256,
+                    faults_not_injected,
                 });
             }
             Err((axis, message)) => {

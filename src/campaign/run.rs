@@ -7,7 +7,7 @@ use super::resolve::ResolvedCase;
 use super::store::{write_case, CaseResult, CaseStatus};
 use crate::summary::RunSummary;
 use crate::{lockstep, plots, rundir, verdicts};
-use dct_scenario::{judge_all, PlantSpec, Verdict};
+use dct_scenario::{judge_all, Outcome, PlantSpec, RunFacts, ScenarioOutcome, Verdict};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::cell::RefCell;
 use std::path::{Path, PathBuf};
@@ -107,13 +107,16 @@ fn simulate(
 fn status_of(verdicts: &[Verdict]) -> (CaseStatus, String) {
     let failed: Vec<String> = verdicts
         .iter()
-        .filter(|v| !v.passed)
-        .map(|v| format!("{}: {}", v.name, v.detail))
+        .filter(|v| v.fails_scenario() || v.outcome == Outcome::Invalid)
+        .map(|v| format!("{}: {} {}", v.name, v.outcome.label(), v.detail))
         .collect();
-    if failed.is_empty() {
-        (CaseStatus::Pass, String::new())
-    } else {
-        (CaseStatus::Fail, failed.join("; "))
+    match ScenarioOutcome::of(verdicts) {
+        ScenarioOutcome::Pass => (CaseStatus::Pass, String::new()),
+        ScenarioOutcome::Fail => (CaseStatus::Fail, failed.join("; ")),
+        ScenarioOutcome::BenchFault => (
+            CaseStatus::Error,
+            format!("bench fault: {}", failed.join("; ")),
+        ),
     }
 }
 
@@ -145,16 +148,13 @@ pub fn run_case(
                 vec![],
             ),
             None => {
-                let v = judge_all(
-                    &case.scenario.criteria,
-                    &verdicts::facts_from_summary(&summary),
-                );
+                let facts = RunFacts {
+                    faults_not_injected: case.faults_not_injected,
+                    ..verdicts::facts_from_summary(&summary)
+                };
+                let v = judge_all(&case.scenario.criteria, &facts);
                 if let Some(dir) = keep {
-                    let _ = verdicts::write_verdicts(
-                        dir,
-                        &case.scenario,
-                        &verdicts::facts_from_summary(&summary),
-                    );
+                    let _ = verdicts::write_verdicts(dir, &case.scenario, &facts);
                 }
                 let (status, reason) = status_of(&v);
                 (status, reason, Some(summary), v)

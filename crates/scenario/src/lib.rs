@@ -3,17 +3,19 @@
 
 pub mod criteria;
 pub mod driver;
+pub mod facts;
 pub mod faults;
 pub mod load;
 pub mod overrides;
 pub mod scenario;
 pub mod speed_trace;
+pub mod verdict;
 
-pub use criteria::{
-    judge_all, CriterionKind, CriterionSpec, PhaseFacts, RunFacts, ShiftFacts, Verdict,
-};
+pub use criteria::{judge_all, CriterionKind, CriterionSpec};
 pub use driver::{Driver, DriverProfile, DriverSample};
+pub use facts::{BenchFault, PhaseFacts, RunFacts, ShiftFacts};
 pub use faults::ScenarioFaults;
 pub use load::{load_toml, ConfigError, FileSources, Sources};
 pub use scenario::{PlantSpec, Scenario, TcuKind};
 pub use speed_trace::SpeedTrace;
+pub use verdict::{Judges, Outcome, ScenarioOutcome, Verdict};
