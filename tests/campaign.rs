@@ -119,11 +119,11 @@ fn a_bad_value_names_file_case_and_axis_and_nothing_runs() {
 fn an_override_that_varies_nothing_is_refused() {
     let d = tempfile::tempdir().unwrap();
     let c = d.path().join("c.toml");
-    // The rig ignores [initial]: the value would load, and vary nothing.
+    // The rig has no TCU: a [tcu] table loads (its keys are valid) and varies nothing.
     std::fs::write(
         &c,
         format!(
-            "name = \"c\"\nscenarios = [{:?}]\n[[axes]]\npath = \"initial.engine_speed_rpm\"\nvalues = [3000.0, 4000.0]\n",
+            "name = \"c\"\nscenarios = [{:?}]\n[[axes]]\npath = \"tcu.kind\"\nvalues = [\"builtin\"]\n",
             scenario("rig_fig3.toml")
         ),
     )
