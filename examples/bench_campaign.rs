@@ -101,7 +101,7 @@ fn main() {
 
     let (r1, share1) = rate(&cases, &hash, 1);
     let (r2, share2) = rate(&cases, &hash, 2);
-    println!("{n} cases of {} (4 s run-ups, no series):", c.record.name);
+    println!("{n} cases of {} (10 s run-ups, no series):", c.record.name);
     println!("  1 worker : {r1:.3} cases/s (CPU share {share1:.2})");
     println!("  2 workers: {r2:.3} cases/s (CPU share {share2:.2})");
     println!(
