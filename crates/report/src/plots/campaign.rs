@@ -8,9 +8,24 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::common::{
-    draw_err, finite_range, significant, tick_label, widen, PlotError, FONT, SERIES_COLOURS,
+    draw_err, finite_range, significant, tick_label, widen, PlotError, TimeChart, FONT,
+    SERIES_COLOURS,
 };
 use super::scalogram::viridis;
+
+/// The series legend, in a framed box at `position`.
+fn legend<DB: DrawingBackend>(
+    chart: &mut TimeChart<'_, DB>,
+    position: SeriesLabelPosition,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+}
 
 /// Size of every campaign plot, (width, height) in pixels.
 pub const CAMPAIGN_PLOT_SIZE_PX: (u32, u32) = (1100, 700);
@@ -115,14 +130,7 @@ pub fn metric_png(
             .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
     }
     if series.len() > 1 || series.first().is_some_and(|s| !s.0.is_empty()) {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(&e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(&e)?;
     }
     root.present().map_err(&e)
 }
@@ -274,14 +282,7 @@ pub fn paired_png(
         .map_err(&e)?
         .label("case pair")
         .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font((FONT, 15))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&e)?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(&e)?;
     root.present().map_err(&e)
 }
 
