@@ -14,8 +14,8 @@ use super::common::{
 use super::scalogram::viridis;
 
 /// The series legend, in a framed box at `position`.
-fn legend<DB: DrawingBackend>(
-    chart: &mut TimeChart<'_, DB>,
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut TimeChart<'a, DB>,
     position: SeriesLabelPosition,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     chart
