@@ -4,10 +4,16 @@
 /// `dct-bench doctor`: the machine check around `dct_rt::doctor`.
 pub mod doctor;
 /// Bench side of the bus: plant outputs to BENCH frames, TCU frames to plant inputs.
+/// Campaigns: many lockstep cases from one file, in parallel, resumable, sharded, merged.
+pub mod campaign;
+/// A speed-trace driver's tracking and the pedal and brake it applied.
+pub mod driver_trace;
 pub mod frames;
 /// The input journal and per-tick digests (replay).
 pub mod journal;
 pub mod lockstep;
+/// Whether a recording lockstep run fits in memory, checked before it starts.
+pub mod memory;
 pub mod plots;
 /// Real-time runs: the sim-thread task on the executive, the built-in TCU on the virtual bus.
 pub mod realtime;

@@ -86,6 +86,14 @@ enum Command {
         /// The run directory (config.json, journal.txt).
         run_dir: PathBuf,
     },
+    /// Run a campaign (docs/campaigns.md): every case of a grid or sample of scenario, plant
+    /// and TCU parameters in lockstep, on every core; results.csv, results.jsonl, report.md.
+    /// Exits 0 when every case passed, 1 when one failed or gave no result, 2 when the
+    /// campaign is invalid (then nothing runs).
+    Sweep(dct_bench::campaign::SweepArgs),
+    /// Merge the output directories of a sharded campaign (`sweep --shard K/N`) into OUT:
+    /// every case exactly once, every shard the same campaign. Exit codes as `sweep`.
+    Merge(dct_bench::campaign::MergeArgs),
 }
 
 fn progress_bar(quiet: bool) -> ProgressBar {
@@ -127,6 +135,18 @@ fn sim(
     quiet: bool,
 ) -> anyhow::Result<ScenarioOutcome> {
     let scenario = Scenario::load(scenario_path)?;
+    dct_bench::memory::check_recording(
+        &format!(
+            "{} (duration_s = {} s at {} Hz)",
+            scenario_path.display(),
+            scenario.duration_s,
+            scenario.rate_hz
+        ),
+        scenario.ticks(),
+        1,
+        dct_bench::memory::available_bytes(),
+    )
+    .map_err(anyhow::Error::msg)?;
     let faults_not_injected = !ScenarioFaults::load(scenario_path)?.is_empty();
     if faults_not_injected {
         println!("note: [faults] are not injected in lockstep (no bus); use `dct-bench run`");
@@ -147,6 +167,7 @@ fn sim(
             pb.finish_and_clear();
             rundir::write_summary(out, &run.summary)?;
             rundir::write_series_csv(&out.join("series.csv"), &run.recording, series_every)?;
+            run.driver_trace.write_csv(&out.join("driver.csv"))?;
             dct_bench::plots::driveline_plots(out, &scenario, &run).context("writing plots")?;
             print_summary(&run.summary, out);
             judge(out, &scenario, &facts(&run.summary))
@@ -475,5 +496,7 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Replay { run_dir } => std::process::exit(replay_cmd(&run_dir)),
         Command::Doctor(a) => std::process::exit(dct_bench::doctor::main(&a)?),
+        Command::Sweep(a) => std::process::exit(dct_bench::campaign::sweep_cmd(&a)),
+        Command::Merge(a) => std::process::exit(dct_bench::campaign::merge_cmd(&a)),
     }
 }
