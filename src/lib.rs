@@ -1,17 +1,33 @@
 //! dct-bench: orchestration of the layers (lockstep runs, real-time runs, replay) and the run
 //! directory. The binaries in `src/main.rs` and `src/bin/` are thin shells over this library.
 
+/// The bench side of the bus as the sim thread sees it, and how runs build it.
+pub mod bench_side;
 /// Bench side of the bus: plant outputs to BENCH frames, TCU frames to plant inputs.
 pub mod frames;
 /// The input journal and per-tick digests (replay).
 pub mod journal;
+/// Lockstep runs: plant and reference TCU alternating on one thread in simulated time.
 pub mod lockstep;
+/// Phases (the rattle map's rows) and shifts of a run, tick by tick.
+pub mod phase_tracker;
+/// The plant and the bench side stepped by tick index: shared by real time and replay.
+pub mod plant_core;
+/// The run's PNG plots.
 pub mod plots;
 /// Real-time runs: the sim-thread task on the executive, the built-in TCU on the virtual bus.
 pub mod realtime;
-/// Replay: re-simulating a real-time run from its journal, and the plant core both share.
+/// What a run records per tick for `series.csv` and the plots.
+pub mod recording;
+/// Replay: re-simulating a real-time run from its journal.
 pub mod replay;
+/// `config.json` of a real-time run (what replay re-creates the plant from).
+pub mod run_config;
+/// The run directory: summary, series, resolved config.
 pub mod rundir;
+/// `summary.json`: rattle, shifts, energy.
 pub mod summary;
+/// What one tick of a real-time run produced (journal digest, series, phases).
+pub mod tick_record;
 /// Acceptance criteria judged on a run: verdicts.json and junit.xml.
 pub mod verdicts;

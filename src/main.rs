@@ -219,8 +219,9 @@ struct RunArgs {
     relax_timing: bool,
 }
 
-/// Ok(false): a criterion failed.
-fn run(args: RunArgs) -> anyhow::Result<bool> {
+/// The run directory (given, or runs/<scenario>-<UTC time>) and the scenario file (given,
+/// or the embedded default written into the run directory).
+fn run_dir_and_scenario(args: &RunArgs) -> anyhow::Result<(PathBuf, PathBuf)> {
     let name = match &args.scenario {
         Some(p) => p
             .file_stem()
@@ -230,6 +231,7 @@ fn run(args: RunArgs) -> anyhow::Result<bool> {
     };
     let out = args
         .out
+        .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-{}", utc_stamp())));
     let scenario_path = match &args.scenario {
         Some(p) => p.clone(),
@@ -248,6 +250,12 @@ fn run(args: RunArgs) -> anyhow::Result<bool> {
             dir.join(DEFAULT_SCENARIO[0].0)
         }
     };
+    Ok((out, scenario_path))
+}
+
+/// Ok(false): a criterion failed.
+fn run(args: RunArgs) -> anyhow::Result<bool> {
+    let (out, scenario_path) = run_dir_and_scenario(&args)?;
     let scenario = Scenario::load(&scenario_path)?;
     let faults = ScenarioFaults::load(&scenario_path)?;
     let PlantSpec::DriveLine {
@@ -287,20 +295,28 @@ fn run(args: RunArgs) -> anyhow::Result<bool> {
     // The bench's frame faults (they change only what the TCU receives: the plant's
     // trajectory still replays from the journal of TCU frames).
     let bench_faults = faults.bench_config();
-    let make_bench = move |_: &Scenario| {
-        let codec = dct_signals::Codec::embedded().map_err(|e| format!("the embedded DBC: {e}"))?;
-        dct_bench::frames::BenchFrames::new(
-            std::sync::Arc::new(codec),
-            bench_faults.clone(),
-            dct_can::SupervisionConfig::default(),
-        )
-        .map_err(|e| e.to_string())
-    };
+    let make_bench =
+        move |_: &Scenario| dct_bench::bench_side::bench_frames_with(bench_faults.clone());
     let shared = RtShared::new();
     shared
         .install_signal_handlers()
         .context("cannot install the Ctrl-C / SIGTERM handlers")?;
     let r = realtime::run(&scenario, &rt, &opts, tcu, make_bench, shared)?;
+    print_realtime_summary(&r);
+    println!("run directory: {}", r.dir.display());
+    if !faults.is_empty() {
+        // config.json mirrors the scenario without its faults: keep them with the run.
+        rundir::write_json(&r.dir.join("faults.json"), &faults)?;
+    }
+    let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(args.relax_timing));
+    if let Some(why) = &facts.timing_relaxed {
+        println!("  timing verdicts relaxed: {why}");
+    }
+    judge(&r.dir, &scenario, &facts)
+}
+
+/// The console summary of a real-time run: timing, grants, the end state.
+fn print_realtime_summary(r: &realtime::RealtimeRun) {
     let t = &r.timing;
     let s = &r.summary;
     println!(
@@ -340,16 +356,6 @@ fn run(args: RunArgs) -> anyhow::Result<bool> {
     if let Some(e) = &s.journal.error {
         eprintln!("warning: journal: {e}");
     }
-    println!("run directory: {}", r.dir.display());
-    if !faults.is_empty() {
-        // config.json mirrors the scenario without its faults: keep them with the run.
-        rundir::write_json(&r.dir.join("faults.json"), &faults)?;
-    }
-    let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(args.relax_timing));
-    if let Some(why) = &facts.timing_relaxed {
-        println!("  timing verdicts relaxed: {why}");
-    }
-    judge(&r.dir, &scenario, &facts)
 }
 
 /// Exit code 0: every tick matched; 1: a tick differs; 2: the run cannot be replayed.

@@ -1,7 +1,8 @@
 //! `summary.json`: what a run shows about rattle, shifts and energy.
 
-use dct_model::driveline::EnergyLedger;
-use dct_model::rattle::{MeshCondition, MeshSummary, RattleThresholds};
+use dct_model::driveline::{EnergyLedger, MESH_COUNT, MESH_NAMES};
+use dct_model::rattle::{MeshCondition, MeshStats, MeshSummary, RattleThresholds};
+use dct_model::DriveLineOutputs;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -152,4 +153,26 @@ pub struct RunSummary {
     /// For the rig: the window the mesh statistics cover.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub stats_window_s: Option<[f64; 2]>,
+}
+
+/// Each mesh's statistics over the whole run: `summary.json`'s `meshes`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WholeRunMeshes([MeshStats; MESH_COUNT]);
+
+impl WholeRunMeshes {
+    /// Adds one tick of the plant's outputs.
+    pub fn add(&mut self, o: &DriveLineOutputs) {
+        for (s, m) in self.0.iter_mut().zip(&o.mesh) {
+            s.add(m);
+        }
+    }
+
+    /// The summaries by mesh name, over `duration_s` of run.
+    pub fn summary(&self, duration_s: f64) -> BTreeMap<String, MeshSummary> {
+        self.0
+            .iter()
+            .zip(MESH_NAMES)
+            .map(|(s, name)| (name.to_string(), s.summary(duration_s)))
+            .collect()
+    }
 }

@@ -1,0 +1,240 @@
+//! Phases and shifts of a run, tick by tick: the rattle map's rows (mesh statistics per TCU
+//! phase, with the rattle index) and the shift records. Lockstep, real-time and replay runs
+//! feed it the same way: one call per tick with the TCU's outputs and the plant's.
+
+use crate::summary::{PhaseRecord, ShiftRecord};
+use dct_model::driveline::{CL1, CL2, MESH_COUNT, MESH_NAMES};
+use dct_model::rattle::{MeshStats, RattleThresholds};
+use dct_model::DriveLineOutputs;
+use dct_tcu::controller::shaft_of;
+use dct_tcu::{ShiftPhase, TcuOutputs};
+
+/// Cuts a run into phases of constant (TCU phase, gear, target gear, target's dog engaged) and
+/// keeps per-phase mesh statistics; also tracks shifts. The TCU's pre-selection is cut in two on
+/// the plant's synchroniser feedback: "synchronising N" while the fork travels and the cone
+/// slips (N's dog not engaged), "preselect N" once N is engaged and the TCU waits for the
+/// crossing (the paper's Fig. 5 "2nd gear pre-selected"). The cut uses the feedback of the
+/// previous tick, the one the lockstep TCU decided on, so a crossing that starts as soon as
+/// the dog engages leaves no one-tick "preselect" behind.
+pub struct PhaseTracker {
+    current: Option<(PhaseKey, f64)>,
+    /// Gear engaged on each shaft at the previous tick (None before the first).
+    engaged_before: Option<[u8; 2]>,
+    stats: [MeshStats; MESH_COUNT],
+    phases: Vec<PhaseRecord>,
+    shifts: Vec<ShiftRecord>,
+    open_shift: Option<OpenShift>,
+    thresholds: RattleThresholds,
+    /// Trend of each input shaft's speed: oscillation is the deviation from it.
+    trend: [f64; 2],
+    /// Output torque through the same 20 ms filter: the torque interruption's reference.
+    output_trend_nm: f64,
+    trend_tau_s: f64,
+    window_ticks: u64,
+    equivalent_mass_kg: [f64; MESH_COUNT],
+}
+
+/// A shift under way: what its record will say.
+#[derive(Debug, Clone, Copy)]
+struct OpenShift {
+    from: u8,
+    to: u8,
+    t_start_s: f64,
+    osc_sum: f64,
+    osc_n: u64,
+    output_before_nm: f64,
+    output_min_nm: f64,
+    slip_energy_j: f64,
+    tie_up_nm: f64,
+}
+
+/// (TCU phase, gear, target gear, synchronising): what a phase is made of.
+type PhaseKey = (ShiftPhase, u8, u8, bool);
+
+/// Kind of the pre-selection part before the target gear's dog engages.
+pub const SYNCHRONISING: &str = "synchronising";
+
+fn phase_kind(phase: ShiftPhase, synchronising: bool) -> &'static str {
+    if phase == ShiftPhase::Preselect && synchronising {
+        SYNCHRONISING
+    } else {
+        phase.name()
+    }
+}
+
+fn phase_name(phase: ShiftPhase, gear: u8, target: u8, synchronising: bool) -> String {
+    match phase {
+        ShiftPhase::Preselect if synchronising => format!("{SYNCHRONISING} {target}"),
+        ShiftPhase::Preselect => format!("preselect {target}"),
+        ShiftPhase::Crossing | ShiftPhase::Inertia => format!("{} {gear}-{target}", phase.name()),
+        _ => format!("{} {gear}", phase.name()),
+    }
+}
+
+/// Torque with which the two clutches fight each other: one drives the shaft while the other
+/// brakes it (N m, 0 when they do not).
+fn tie_up_nm(t1: f64, t2: f64) -> f64 {
+    if t1 < 0.0 && t2 > 0.0 {
+        (-t1).min(t2)
+    } else if t2 < 0.0 && t1 > 0.0 {
+        (-t2).min(t1)
+    } else {
+        0.0
+    }
+}
+
+impl PhaseTracker {
+    /// `equivalent_mass_kg`: each pair's equivalent mass, for the rattle index (impact
+    /// power) of each phase: without it every phase's `rattle_index_w` would be 0.
+    pub fn new(
+        thresholds: RattleThresholds,
+        speeds: [f64; 2],
+        dt_s: f64,
+        equivalent_mass_kg: [f64; MESH_COUNT],
+    ) -> PhaseTracker {
+        let window_ticks = ((thresholds.rattle_window_s / dt_s).round() as u64).max(1);
+        PhaseTracker {
+            window_ticks,
+            current: None,
+            engaged_before: None,
+            stats: [MeshStats::with_window(window_ticks); MESH_COUNT],
+            phases: Vec::new(),
+            shifts: Vec::new(),
+            open_shift: None,
+            thresholds,
+            trend: speeds,
+            output_trend_nm: 0.0,
+            trend_tau_s: 0.02,
+            equivalent_mass_kg,
+        }
+    }
+
+    /// Closes the last phase at `t_end_s` and gives the phases and shifts.
+    pub fn finish(mut self, t_end_s: f64) -> (Vec<PhaseRecord>, Vec<ShiftRecord>) {
+        self.close_phase(t_end_s);
+        (self.phases, self.shifts)
+    }
+
+    pub fn close_phase(&mut self, t1: f64) {
+        if let Some(((phase, gear, target, synchronising), t0)) = self.current.take() {
+            let mut rec = PhaseRecord::new(
+                phase_name(phase, gear, target, synchronising),
+                phase_kind(phase, synchronising),
+                gear,
+                target,
+                t0,
+                t1,
+            );
+            for (i, s) in self.stats.iter().enumerate() {
+                let summary = s.summary(t1 - t0);
+                rec.add_mesh(
+                    MESH_NAMES[i],
+                    &summary,
+                    &self.thresholds,
+                    self.equivalent_mass_kg[i],
+                );
+            }
+            self.phases.push(rec);
+        }
+        self.stats = [MeshStats::with_window(self.window_ticks); MESH_COUNT];
+    }
+
+    /// One tick at simulated time `t` (s) of length `dt` (s): the TCU's outputs and the
+    /// plant's.
+    pub fn tick(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
+        self.cut_phase(t, tcu, o);
+        for (i, s) in self.stats.iter_mut().enumerate() {
+            s.add(&o.mesh[i]);
+        }
+        self.track_shift(t, dt, tcu, o);
+    }
+
+    /// Closes the phase and opens the next when the phase key changed at `t`.
+    fn cut_phase(&mut self, t: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
+        let target = tcu.target_gear;
+        let engaged_now = o.synchro.map(|s| s.engaged_gear);
+        let engaged = self.engaged_before.unwrap_or(engaged_now);
+        self.engaged_before = Some(engaged_now);
+        let synchronising = tcu.phase == ShiftPhase::Preselect
+            && (1..=6).contains(&target)
+            && engaged[shaft_of(target)] != target;
+        let key = (tcu.phase, tcu.current_gear, target, synchronising);
+        let changed = match self.current {
+            Some((k, _)) => k != key,
+            None => true,
+        };
+        if changed {
+            self.close_phase(t);
+            self.current = Some((key, t));
+        }
+    }
+
+    /// The 20 ms trends and the shift under way: opened, closed or added to.
+    fn track_shift(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
+        // Shaft-speed oscillation: deviation of both input shafts from their 20 ms trend.
+        let a = (dt / self.trend_tau_s).min(1.0);
+        let speeds = [o.speed_rad_s[CL1], o.speed_rad_s[CL2]];
+        let mut dev2 = 0.0;
+        for (trend, speed) in self.trend.iter_mut().zip(speeds) {
+            *trend += a * (speed - *trend);
+            let d = speed - *trend;
+            dev2 += d * d;
+        }
+        self.output_trend_nm += a * (o.output_torque_nm - self.output_trend_nm);
+        let shifting = matches!(
+            tcu.phase,
+            ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia
+        );
+        match (shifting, self.open_shift) {
+            (true, None) => {
+                self.open_shift = Some(OpenShift {
+                    from: tcu.current_gear,
+                    to: tcu.target_gear,
+                    t_start_s: t,
+                    osc_sum: 0.0,
+                    osc_n: 0,
+                    output_before_nm: self.output_trend_nm,
+                    output_min_nm: self.output_trend_nm,
+                    slip_energy_j: 0.0,
+                    tie_up_nm: 0.0,
+                });
+            }
+            (false, Some(sh)) => {
+                let rms = if sh.osc_n > 0 {
+                    (sh.osc_sum / sh.osc_n as f64).sqrt()
+                } else {
+                    0.0
+                };
+                let interruption = if sh.output_before_nm > 1.0 {
+                    (1.0 - sh.output_min_nm / sh.output_before_nm).max(0.0)
+                } else {
+                    0.0
+                };
+                self.shifts.push(ShiftRecord {
+                    from: sh.from,
+                    to: sh.to,
+                    t_start_s: sh.t_start_s,
+                    t_end_s: t,
+                    duration_s: t - sh.t_start_s,
+                    speed_oscillation_rms_rad_s: rms,
+                    output_torque_before_nm: sh.output_before_nm,
+                    output_torque_min_nm: sh.output_min_nm,
+                    torque_interruption: interruption,
+                    clutch_slip_energy_j: sh.slip_energy_j,
+                    tie_up_nm: sh.tie_up_nm,
+                });
+                self.open_shift = None;
+            }
+            _ => {}
+        }
+        if let Some(sh) = self.open_shift.as_mut() {
+            sh.osc_sum += dev2 / 2.0;
+            sh.osc_n += 1;
+            sh.output_min_nm = sh.output_min_nm.min(self.output_trend_nm);
+            sh.slip_energy_j += o.clutch[0].slip_energy_j + o.clutch[1].slip_energy_j;
+            sh.tie_up_nm = sh
+                .tie_up_nm
+                .max(tie_up_nm(o.clutch[0].torque_nm, o.clutch[1].torque_nm));
+        }
+    }
+}

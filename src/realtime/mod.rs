@@ -1,0 +1,367 @@
+//! Real-time runs (`dct-bench run`): the plant on the executive's sim thread, the TCU on a
+//! bus (the built-in reference TCU on the in-process virtual bus, or a real one on
+//! SocketCAN), a writer thread for the journal, the series and the summary statistics.
+//!
+//! - [`setup`]: the run directory and `config.json`, the bus and the TCU's thread;
+//! - [`sim_task`]: what the sim thread does each tick;
+//! - [`writer`]: the writer thread (journal, phases, series);
+//! - [`report`]: `summary.json`'s sections, the status line, the hang report;
+//! - [`tcu_node`]: where the TCU is, and the built-in one.
+
+pub mod report;
+pub mod setup;
+pub mod sim_task;
+pub mod tcu_node;
+pub mod writer;
+
+pub use crate::tick_record::TickRecord;
+pub use report::{BusSection, JournalSection, RealtimeSummary, WatchdogSection};
+pub use sim_task::{
+    LiveBench, Record, SilentAfterCatchUp, SimTask, CATCH_UP_LAG_US, SILENT_GRACE_AFTER_CATCH_UP_US,
+};
+pub use tcu_node::{builtin_tcu, builtin_tcu_silent_from, TcuNode, TcuPlacement};
+
+use crate::bench_side::BenchSide;
+use crate::plant_core::PlantCore;
+use crate::recording::Recording;
+use anyhow::Context;
+use dct_rt::{LiveStatus, MonotonicClock, Policy, RtConfig, RtShared, TimingReport};
+use dct_scenario::Scenario;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// The candump -L log of both directions, in the run directory.
+pub const CANDUMP_FILE: &str = "candump.log";
+/// Records the sim thread may be ahead of the writer: 5 s at 10 kHz (~58 MB, allocated
+/// and locked at start), so a writer delayed by a loaded machine catches up instead of
+/// the journal losing ticks (a dropped record ends what replay can check).
+pub const RECORD_QUEUE: usize = 50_000;
+
+/// The executive's settings for a bench run when the scenario has no `[rt]` table: the
+/// executive's defaults, but a warning on deadline misses and the safe state when the TCU
+/// goes silent.
+pub fn bench_rt_defaults() -> RtConfig {
+    let mut c = RtConfig::default();
+    c.watchdog.deadline_miss.policy = Policy::Warn;
+    c.watchdog.silent_tcu.policy = Policy::SafeState;
+    c
+}
+
+/// No real-time privileges and a sleeping wait: for tests and shared machines, where the
+/// figures do not matter and spinning would take a core from everyone else.
+pub fn unprivileged(rt: &mut RtConfig) {
+    rt.sched_fifo_priority = 0;
+    rt.mlockall = false;
+    rt.pin_cpu = false;
+    rt.spin_margin_us = Some(0.0);
+}
+
+/// SCHED_FIFO priority of the bus threads and the built-in TCU: below the sim thread, above
+/// everything else. On a loaded machine a CFS thread can wait longer than a TCU message's
+/// timeout (6 ms), and the TCU would look silent without being at fault.
+pub fn bus_priority(rt: &RtConfig) -> u8 {
+    rt.sched_fifo_priority.saturating_sub(10)
+}
+
+/// Gives the calling thread SCHED_FIFO `priority` (nothing for 0); threads it spawns
+/// inherit it. A refusal is a warning (from dct-rt), not an error.
+fn fifo_for_this_thread(priority: u8) {
+    if priority > 0 {
+        let cfg = RtConfig {
+            sched_fifo_priority: priority,
+            mlockall: false,
+            pin_cpu: false,
+            ..RtConfig::default()
+        };
+        dct_rt::sched::apply_to_current_thread(&cfg);
+    }
+}
+
+/// How a real-time run is made.
+pub struct RealtimeOptions {
+    pub out: PathBuf,
+    /// Simulated seconds; `None`: the scenario's duration.
+    pub duration_s: Option<f64>,
+    /// Wall period = period × this, for bench and TCU.
+    pub time_scale: Option<f64>,
+    /// Every N-th tick goes to series.csv.
+    pub series_every: usize,
+    /// Cycle of the built-in TCU, ms (recorded in config.json).
+    pub tcu_cycle_ms: f64,
+    /// The live status line on stderr.
+    pub live_status: bool,
+    /// See [`unprivileged`].
+    pub unprivileged: bool,
+    /// Speeds, relative-motion and rattle-map plots.
+    pub plots: bool,
+    /// When a tick hangs past an abort (see [`dct_rt::hang_guard`]): `hung.json` is always
+    /// written; with Some(code) the process then exits with it (the CLI: [`HUNG_EXIT_CODE`]),
+    /// with None (tests, embedders) the run stays hung.
+    pub hung_exit_code: Option<i32>,
+}
+
+/// `dct-bench run`'s exit code when a tick never returned after an abort.
+pub const HUNG_EXIT_CODE: i32 = 3;
+/// Wall time a tick may go on past an abort before the run is declared hung (× time scale).
+pub const HUNG_GRACE: Duration = Duration::from_secs(2);
+
+impl Default for RealtimeOptions {
+    fn default() -> Self {
+        RealtimeOptions {
+            out: PathBuf::from("runs/run"),
+            duration_s: None,
+            time_scale: None,
+            series_every: 10,
+            tcu_cycle_ms: 1.0,
+            live_status: true,
+            unprivileged: false,
+            plots: true,
+            hung_exit_code: None,
+        }
+    }
+}
+
+/// The resolved executive settings of a run.
+pub fn rt_config_for(scenario: &Scenario, base: RtConfig, opts: &RealtimeOptions) -> RtConfig {
+    let mut rt = base;
+    rt.rate_hz = scenario.rate_hz as u32;
+    if let Some(x) = opts.time_scale {
+        rt.time_scale = x;
+    }
+    if opts.unprivileged {
+        unprivileged(&mut rt);
+    }
+    rt.unpaced = false;
+    rt
+}
+
+/// Runs `scenario` in real time with the bench side `make_bench` builds, the TCU at `tcu`,
+/// `rt` as the executive's settings, and writes the run directory `opts.out`. Stops at the
+/// end of the scenario, on `shared.request_stop()` (Ctrl-C) or a watchdog abort, and writes
+/// every report in all three cases.
+pub fn run<B, F>(
+    scenario: &Scenario,
+    rt: &RtConfig,
+    opts: &RealtimeOptions,
+    tcu: TcuPlacement,
+    make_bench: F,
+    shared: Arc<RtShared>,
+) -> anyhow::Result<RealtimeRun>
+where
+    B: BenchSide,
+    F: Fn(&Scenario) -> Result<B, String>,
+{
+    rt.validate().map_err(anyhow::Error::msg)?;
+    // Before any thread starts: the TCU, link and writer threads inherit this mask and
+    // stay off the sim thread's core (restored when the run returns).
+    let off_sim_cpu = dct_rt::sched::keep_off_sim_cpu(rt);
+    let prepared = setup::prepare_run_dir(scenario, rt, opts, &tcu)?;
+    let dir = prepared.dir.clone();
+    let scenario = &prepared.recorded.scenario;
+    let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;
+    let core = PlantCore::new(scenario, bench).map_err(anyhow::Error::msg)?;
+    let initial = *core.outputs();
+
+    let (port, bus) = setup::start_bus(tcu, rt, &dir)?;
+    let (rec_tx, rec_rx) = crossbeam_channel::bounded(RECORD_QUEUE);
+    let writer = writer::start_writer(
+        &dir,
+        scenario,
+        &initial,
+        prepared.setup.series_every,
+        rec_rx,
+        bus_priority(rt).saturating_sub(1),
+        core.mesh_equivalent_masses_kg(),
+    )?;
+    let live = Arc::new(LiveBench::default());
+    let task = SimTask::new(
+        core,
+        port,
+        rec_tx,
+        prepared.setup.ticks,
+        shared.clone(),
+        live.clone(),
+    )
+    .with_peer_stop(bus.tcu_stop.clone())
+    .with_time_scale(rt.time_scale);
+    spawn_hang_guard(&shared, rt, &dir, opts.hung_exit_code)?;
+    let outcome = run_loop(
+        task,
+        rt,
+        &shared,
+        opts.live_status,
+        scenario.tick_s(),
+        &live,
+    );
+    // Whatever happened, stop the TCU and the link so their threads end.
+    bus.tcu_stop.store(true, Ordering::Release);
+    let outcome = match outcome {
+        Ok(o) => o,
+        Err(e) => {
+            bus.abandon();
+            return Err(anyhow::Error::msg(e).context("the real-time loop could not run"));
+        }
+    };
+    let mut timing = outcome.report;
+    timing.grants.other_threads_cpus = off_sim_cpu.as_ref().map(|g| g.cpus.clone());
+    drop(off_sim_cpu);
+    let (summary, recording) = gather(scenario, &timing, outcome.task, writer, bus, &initial)?;
+    write_reports(&dir, scenario, &summary, &timing, &recording, opts.plots)?;
+    Ok(RealtimeRun {
+        dir,
+        timing,
+        summary,
+    })
+}
+
+/// After the loop: the writer's, the bus's and the bench side's reports gathered into the
+/// run's summary; and the recording.
+fn gather<B: BenchSide>(
+    scenario: &Scenario,
+    timing: &TimingReport,
+    task: SimTask<B>,
+    writer: std::thread::JoinHandle<writer::WriterOutput>,
+    bus: setup::RunBus,
+    initial: &dct_model::DriveLineOutputs,
+) -> anyhow::Result<(RealtimeSummary, Recording)> {
+    let (core, records_dropped, tx_refused) = task.finish();
+    let mut out = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
+    let journal_error = out.finish_journal(records_dropped);
+    let (tcu_report, link_report) = bus.finish();
+    let bus_section = BusSection {
+        link: link_report,
+        bench: core.bench().bus_report(),
+        tcu: tcu_report,
+        tx_refused,
+    };
+    let journal = JournalSection {
+        file: crate::journal::JOURNAL_FILE.into(),
+        ticks: out.ticks,
+        frames: out.frames,
+        records_dropped,
+        error: journal_error,
+    };
+    let summary = report::realtime_summary(
+        scenario,
+        timing,
+        &mut out,
+        initial,
+        bus_section,
+        core.bench().health().is_silent(),
+        journal,
+    );
+    Ok((summary, out.recording))
+}
+
+/// Starts the hang guard: a tick that does not return [`HUNG_GRACE`] (× time scale) after
+/// a watchdog abort is reported in `hung.json` (and exits when `exit_code` says so).
+fn spawn_hang_guard(
+    shared: &Arc<RtShared>,
+    rt: &RtConfig,
+    dir: &Path,
+    exit_code: Option<i32>,
+) -> anyhow::Result<()> {
+    let hung_file = dir.join("hung.json");
+    dct_rt::hang_guard::spawn(
+        shared.clone(),
+        MonotonicClock::new(),
+        HUNG_GRACE.mul_f64(rt.time_scale.max(1.0)),
+        Duration::from_millis(100),
+        move |h| report::report_hung(&hung_file, &h, exit_code),
+    )
+    .context("cannot start the hang guard thread")?;
+    Ok(())
+}
+
+/// The executive's loop with the live status line on stderr (when `show`).
+fn run_loop<B: BenchSide>(
+    task: SimTask<B>,
+    rt: &RtConfig,
+    shared: &Arc<RtShared>,
+    show: bool,
+    dt_s: f64,
+    live: &LiveBench,
+) -> Result<dct_rt::RunOutcome<SimTask<B>>, dct_rt::RtError> {
+    let tty = std::io::stderr().is_terminal();
+    let mut last_print = std::time::Instant::now();
+    dct_rt::run_with_status(
+        task,
+        MonotonicClock::new(),
+        rt,
+        shared.clone(),
+        Duration::from_millis(250),
+        |s: &LiveStatus| {
+            if !show {
+                return;
+            }
+            let finished = shared.loop_state() == dct_rt::LoopState::Finished;
+            if tty {
+                eprint!("\r{:<96}", report::status_line(s, dt_s, live));
+                if finished {
+                    eprintln!();
+                }
+            } else if finished || last_print.elapsed() >= Duration::from_secs(5) {
+                last_print = std::time::Instant::now();
+                eprintln!("{}", report::status_line(s, dt_s, live));
+            }
+        },
+    )
+}
+
+/// summary.json, the timing reports, series.csv and (when asked) the plots.
+fn write_reports(
+    dir: &Path,
+    scenario: &Scenario,
+    summary: &RealtimeSummary,
+    timing: &TimingReport,
+    recording: &Recording,
+    with_plots: bool,
+) -> anyhow::Result<()> {
+    crate::rundir::write_json(&dir.join("summary.json"), summary).context("summary.json")?;
+    timing
+        .write_to_run_dir(dir)
+        .map_err(anyhow::Error::msg)
+        .context("timing.json / timing.txt")?;
+    if let Err(e) = dct_report::timing_plot::timing_png(&dir.join(dct_rt::TIMING_PNG), timing) {
+        tracing::warn!("timing.png not written: {e}");
+    }
+    crate::rundir::write_series_csv(&dir.join("series.csv"), recording, 1).context("series.csv")?;
+    if with_plots {
+        // The cheap plots, from the (decimated) series: speeds, relative motion, rattle
+        // map. The scalograms need the full-rate series and are left to `sim`.
+        if let Err(e) = crate::plots::time_plots(dir, scenario, &summary.run, recording) {
+            tracing::warn!("plots not written: {e:#}");
+        }
+    }
+    Ok(())
+}
+
+/// What a run hands back (everything is also in the run directory).
+pub struct RealtimeRun {
+    pub dir: PathBuf,
+    pub timing: TimingReport,
+    pub summary: RealtimeSummary,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_record_queue_holds_seconds_of_records_in_bounded_memory() {
+        let bytes = RECORD_QUEUE * std::mem::size_of::<Record>();
+        eprintln!(
+            "record {} B, queue {} records = {:.1} MB",
+            std::mem::size_of::<Record>(),
+            RECORD_QUEUE,
+            bytes as f64 / 1e6
+        );
+        const { assert!(RECORD_QUEUE >= 20_000, "at least 2 s at 10 kHz") };
+        assert!(bytes <= 128 << 20, "{bytes} B preallocated (and locked)");
+    }
+}

@@ -1,0 +1,145 @@
+//! The run summary of a real-time run (`summary.json`: `sim`'s fields plus the bus,
+//! watchdog and journal sections), the live status line and the hang report.
+
+use super::sim_task::LiveBench;
+use super::writer::WriterOutput;
+use crate::summary::{EnergySummary, RunSummary};
+use dct_can::LinkReport;
+use dct_model::DriveLineOutputs;
+use dct_rt::{LiveStatus, PolicyActions, StopReason, TimingReport};
+use dct_scenario::Scenario;
+use serde::Serialize;
+use std::path::Path;
+use std::sync::atomic::Ordering;
+
+/// The `bus` section of summary.json.
+#[derive(Serialize)]
+pub struct BusSection {
+    pub link: LinkReport,
+    /// The bench side's receive supervision and transmit counts.
+    pub bench: serde_json::Value,
+    /// The built-in TCU's own report, when it ran here.
+    pub tcu: Option<serde_json::Value>,
+    /// Frames the sim thread could not queue for sending.
+    pub tx_refused: u64,
+}
+
+/// The `watchdog` section of summary.json.
+#[derive(Serialize)]
+pub struct WatchdogSection {
+    pub stop_reason: StopReason,
+    pub deadline_misses: u64,
+    pub max_consecutive_misses: u64,
+    pub safe_state_tick: Option<u64>,
+    pub tcu_silent_at_end: bool,
+    pub policy_actions: PolicyActions,
+}
+
+/// The `journal` section of summary.json.
+#[derive(Serialize)]
+pub struct JournalSection {
+    pub file: String,
+    pub ticks: u64,
+    pub frames: u64,
+    /// Records lost on the full queue to the writer: the journal cannot be replayed.
+    pub records_dropped: u64,
+    pub error: Option<String>,
+}
+
+/// summary.json of a real-time run: `sim`'s fields plus bus, watchdog and journal.
+#[derive(Serialize)]
+pub struct RealtimeSummary {
+    #[serde(flatten)]
+    pub run: RunSummary,
+    pub time_scale: f64,
+    pub bus: BusSection,
+    pub watchdog: WatchdogSection,
+    pub journal: JournalSection,
+    /// Times the TCU's status frames went from no fault flag to some.
+    pub tcu_fault_reports: u64,
+}
+
+pub(super) fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String {
+    format!(
+        "sim {:8.3} s  gear {}  misses {:>6} (max run {})  lag max {:8.1} us{}",
+        s.ticks as f64 * dt_s,
+        live.gear.load(Ordering::Relaxed),
+        s.deadline_misses,
+        s.max_miss_run,
+        s.max_lag_us,
+        if live.safe_state.load(Ordering::Relaxed) || s.safe_state {
+            "  SAFE STATE"
+        } else {
+            ""
+        },
+    )
+}
+
+/// A tick never returned after an abort: say so on stderr and in `hung.json` (the other
+/// reports need the loop's end and cannot be written), then exit when asked to.
+pub(super) fn report_hung(path: &Path, h: &dct_rt::hang_guard::Hung, exit_code: Option<i32>) {
+    let doc = serde_json::json!({
+        "error": "a tick did not return after the watchdog's abort: the run is hung",
+        "aborted_by": h.aborted_by.name(),
+        "waited_after_abort_ms": h.waited_ns as f64 / 1e6,
+        "last_status": h.status,
+    });
+    let written = serde_json::to_string_pretty(&doc)
+        .map_err(std::io::Error::other)
+        .and_then(|t| std::fs::write(path, t));
+    eprintln!(
+        "\nerror: tick {} did not return {:.1} s after the watchdog aborted the run ({}); {}",
+        h.status.ticks,
+        h.waited_ns as f64 / 1e9,
+        h.aborted_by.name(),
+        match written {
+            Ok(()) => format!("wrote {}", path.display()),
+            Err(e) => format!("could not write {}: {e}", path.display()),
+        }
+    );
+    if let Some(code) = exit_code {
+        std::process::exit(code);
+    }
+}
+
+/// summary.json of a real-time run from what the loop, the writer and the bus reported.
+pub(super) fn realtime_summary(
+    scenario: &Scenario,
+    timing: &TimingReport,
+    out: &mut WriterOutput,
+    initial: &DriveLineOutputs,
+    bus: BusSection,
+    tcu_silent_at_end: bool,
+    journal: JournalSection,
+) -> RealtimeSummary {
+    let end_s = out.ticks as f64 * scenario.tick_s();
+    let final_out = out.last_outputs.unwrap_or(*initial);
+    let run = RunSummary {
+        scenario: scenario.name.clone(),
+        duration_s: end_s,
+        wall_s: timing.wall_duration_s,
+        rate_hz: scenario.rate_hz,
+        meshes: std::mem::take(&mut out.meshes),
+        phases: std::mem::take(&mut out.phases),
+        shifts: std::mem::take(&mut out.shifts),
+        final_gear: out.last_tcu.current_gear,
+        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
+        energy: EnergySummary::between(&initial.energy, &final_out.energy),
+        stats_window_s: None,
+    };
+    RealtimeSummary {
+        run,
+        time_scale: timing.time_scale,
+        bus,
+        watchdog: WatchdogSection {
+            stop_reason: timing.stop_reason,
+            deadline_misses: timing.deadline_misses,
+            max_consecutive_misses: timing.max_consecutive_misses,
+            safe_state_tick: out.safe_state_tick,
+            tcu_silent_at_end,
+            policy_actions: timing.policy_actions.clone(),
+        },
+        journal,
+        tcu_fault_reports: out.tcu_fault_reports,
+    }
+}

@@ -1,0 +1,160 @@
+//! Setting a real-time run up: the run directory with `config.json` (the scenario as replay
+//! will read it back), the bus (the built-in TCU's thread on the virtual bus, or a CAN
+//! interface) and the bench's link threads with the candump log.
+
+use super::tcu_node::TcuPlacement;
+use super::{bus_priority, fifo_for_this_thread, RealtimeOptions, CANDUMP_FILE};
+use crate::run_config::{RecordedConfig, RunSetup, CONFIG_FILE};
+use anyhow::Context;
+use dct_can::{link, Bus, BusClock, LinkConfig, LinkHandle, LinkReport, SimPort, SystemClock};
+use dct_rt::RtConfig;
+use dct_scenario::Scenario;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+
+/// The run directory, made, with its `config.json` written.
+pub struct PreparedRun {
+    pub dir: PathBuf,
+    pub setup: RunSetup,
+    /// The config as replay will read it back: the run uses these same bits.
+    pub recorded: RecordedConfig,
+}
+
+/// Creates the run directory and writes `config.json`.
+pub fn prepare_run_dir(
+    scenario: &Scenario,
+    rt: &RtConfig,
+    opts: &RealtimeOptions,
+    tcu: &TcuPlacement,
+) -> anyhow::Result<PreparedRun> {
+    let dir = opts.out.clone();
+    std::fs::create_dir_all(&dir)
+        .with_context(|| format!("cannot create run directory {}", dir.display()))?;
+    let duration_s = opts.duration_s.unwrap_or(scenario.duration_s);
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        anyhow::bail!("--duration-s must be a positive number of seconds, got {duration_s}");
+    }
+    let ticks = (duration_s * scenario.rate_hz).round().max(1.0) as u64;
+    let (iface, builtin) = match tcu {
+        TcuPlacement::Virtual(_) => (None, true),
+        TcuPlacement::Interface(i) => (Some(i.clone()), false),
+    };
+    let setup = RunSetup {
+        ticks,
+        iface,
+        builtin_tcu: builtin,
+        tcu_cycle_ms: opts.tcu_cycle_ms,
+        series_every: opts.series_every.max(1),
+        bench_version: env!("CARGO_PKG_VERSION").to_string(),
+    };
+    let json = RecordedConfig::to_json(scenario, rt, &setup).map_err(anyhow::Error::msg)?;
+    let recorded = RecordedConfig::from_json(&json)
+        .map_err(|e| anyhow::anyhow!("the run config does not read back: {e}"))?;
+    std::fs::write(dir.join(CONFIG_FILE), &json)
+        .with_context(|| format!("cannot write {}", dir.join(CONFIG_FILE).display()))?;
+    Ok(PreparedRun {
+        dir,
+        setup,
+        recorded,
+    })
+}
+
+/// The bus of a run besides the bench's port: its link threads, and the TCU's thread when
+/// the TCU is built in.
+pub struct RunBus {
+    link: LinkHandle,
+    tcu_thread: Option<JoinHandle<anyhow::Result<serde_json::Value>>>,
+    /// Set when the run ends: stops the built-in TCU.
+    pub tcu_stop: Arc<AtomicBool>,
+}
+
+impl RunBus {
+    /// The loop could not run: stop the link, wait for the TCU, report nothing.
+    pub fn abandon(self) {
+        let _ = self.link.stop();
+        if let Some(t) = self.tcu_thread {
+            let _ = t.join();
+        }
+    }
+
+    /// Waits for the TCU's thread (after `tcu_stop`) and stops the link: the built-in TCU's
+    /// report (None for an external TCU) and the link's.
+    pub fn finish(self) -> (Option<serde_json::Value>, LinkReport) {
+        let tcu = self.tcu_thread.map(|t| match t.join() {
+            Ok(Ok(v)) => v,
+            Ok(Err(e)) => serde_json::Value::String(format!("TCU node failed: {e:#}")),
+            Err(_) => serde_json::Value::String("TCU thread panicked".into()),
+        });
+        (tcu, self.link.stop())
+    }
+}
+
+/// The TCU's node (built-in: its thread on the virtual bus; external: the CAN interface
+/// opened) and the bench's link threads with the candump log in `dir`: the sim thread's
+/// port to them, and the rest.
+pub fn start_bus(
+    tcu: TcuPlacement,
+    rt: &RtConfig,
+    dir: &Path,
+) -> anyhow::Result<(SimPort, RunBus)> {
+    let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
+    let clock: Arc<dyn BusClock> = Arc::new(SystemClock::new());
+    let tcu_stop = Arc::new(AtomicBool::new(false));
+    let (bench_bus, tcu_thread): (Arc<dyn Bus>, Option<JoinHandle<_>>) = match tcu {
+        TcuPlacement::Virtual(node) => {
+            let vbus = dct_can::VirtualBus::with_clock("vbus0", clock.clone());
+            let tcu_bus: Arc<dyn Bus> =
+                Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
+            let bench_bus: Arc<dyn Bus> =
+                Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
+            let stop = tcu_stop.clone();
+            let scale = rt.time_scale;
+            let prio = bus_priority(rt);
+            let t = std::thread::Builder::new()
+                .name("dct-tcu".into())
+                .spawn(move || {
+                    // The TCU stands for hardware of its own: schedule it (and the link
+                    // threads it starts, which inherit this) ahead of ordinary load.
+                    fifo_for_this_thread(prio);
+                    node(tcu_bus, scale, stop)
+                })
+                .context("cannot start the TCU thread")?;
+            (bench_bus, Some(t))
+        }
+        TcuPlacement::Interface(iface) => {
+            let bus = dct_can::SocketCanBus::open(&iface)
+                .with_context(|| format!("cannot open CAN interface {iface}"))?;
+            (Arc::new(bus), None)
+        }
+    };
+    let log_path = dir.join(CANDUMP_FILE);
+    let log =
+        File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
+    // Started from a short-lived thread at the bus priority, which the link threads inherit.
+    let prio = bus_priority(rt);
+    let (port, link) = std::thread::scope(|s| {
+        s.spawn(|| {
+            fifo_for_this_thread(prio);
+            link::start(
+                bench_bus,
+                codec,
+                clock,
+                &LinkConfig::default(),
+                Some(Box::new(BufWriter::new(log))),
+            )
+        })
+        .join()
+        .map_err(|_| std::io::Error::other("the link starter thread panicked"))?
+    })
+    .context("cannot start the bench's CAN link threads")?;
+    let bus = RunBus {
+        link,
+        tcu_thread,
+        tcu_stop,
+    };
+    Ok((port, bus))
+}

@@ -1,0 +1,201 @@
+//! The writer thread: drains the sim thread's record queue into the journal, the phase
+//! tracker, the whole-run mesh statistics and the (decimated) recording.
+
+use super::fifo_for_this_thread;
+use super::sim_task::Record;
+use crate::journal::{digest_outputs, JournalWriter, JOURNAL_FILE};
+use crate::phase_tracker::PhaseTracker;
+use crate::recording::Recording;
+use crate::summary::WholeRunMeshes;
+use anyhow::Context;
+use crossbeam_channel::{Receiver, TryRecvError};
+use dct_model::driveline::{CL1, CL2, MESH_COUNT};
+use dct_model::rattle::RattleThresholds;
+use dct_model::DriveLineOutputs;
+use dct_scenario::Scenario;
+use dct_tcu::TcuOutputs;
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+use std::thread::JoinHandle;
+
+/// Nap of the writer thread between polls of the record queue.
+const WRITER_POLL: std::time::Duration = std::time::Duration::from_millis(1);
+
+/// What the writer thread gathered.
+pub struct WriterOutput {
+    pub recording: Recording,
+    pub ticks: u64,
+    pub frames: u64,
+    pub safe_state_tick: Option<u64>,
+    pub phases: Vec<crate::summary::PhaseRecord>,
+    pub shifts: Vec<crate::summary::ShiftRecord>,
+    pub meshes: BTreeMap<String, dct_model::rattle::MeshSummary>,
+    pub last_outputs: Option<DriveLineOutputs>,
+    pub last_tcu: TcuOutputs,
+    /// Times the TCU's status went from no fault flag to some (verdict facts).
+    pub tcu_fault_reports: u64,
+    /// The first error writing the journal (the run went on).
+    pub journal_error: Option<String>,
+    journal: Option<JournalWriter<BufWriter<File>>>,
+}
+
+impl WriterOutput {
+    /// Writes the journal's end line.
+    pub fn finish_journal(&mut self, dropped: u64) -> Option<String> {
+        if let Some(j) = self.journal.take() {
+            if let Err(e) = j.finish(self.ticks, dropped) {
+                self.journal_error.get_or_insert(e.to_string());
+            }
+        }
+        self.journal_error.clone()
+    }
+}
+
+/// The writer thread's state.
+struct Writer {
+    journal: Option<JournalWriter<BufWriter<File>>>,
+    journal_error: Option<String>,
+    rec: Recording,
+    every: u64,
+    tracker: PhaseTracker,
+    whole: WholeRunMeshes,
+    dt_s: f64,
+    ticks: u64,
+    frames: u64,
+    safe_state_tick: Option<u64>,
+    last_outputs: Option<DriveLineOutputs>,
+    last_tcu: TcuOutputs,
+    tcu_fault_reports: u64,
+}
+
+impl Writer {
+    fn journal_io(&mut self, r: std::io::Result<()>) {
+        if let Err(e) = r {
+            self.journal_error.get_or_insert(e.to_string());
+        }
+    }
+
+    fn handle(&mut self, r: Record) {
+        match r {
+            Record::Frame { tick, frame } => {
+                self.frames += 1;
+                if let Some(j) = self.journal.as_mut() {
+                    let res = j.frame(tick, &frame);
+                    self.journal_io(res);
+                }
+            }
+            Record::SafeState { tick } => {
+                self.safe_state_tick = Some(tick);
+                if let Some(j) = self.journal.as_mut() {
+                    let res = j.safe_state(tick);
+                    self.journal_io(res);
+                }
+            }
+            Record::Tick(t) => {
+                if let Some(j) = self.journal.as_mut() {
+                    // A dropped record leaves a hole: the journal says so in its end line.
+                    if j.next_tick() == t.tick {
+                        if let Err(e) = j.digest(t.tick, digest_outputs(&t.outputs)) {
+                            self.journal_error.get_or_insert(e.to_string());
+                        }
+                    } else if self.journal_error.is_none() {
+                        self.journal_error = Some(format!(
+                            "tick records missing from tick {} (queue full); digests stop there",
+                            j.next_tick()
+                        ));
+                    }
+                }
+                let time = t.tick as f64 * self.dt_s;
+                self.tracker.tick(time, self.dt_s, &t.tcu, &t.outputs);
+                self.whole.add(&t.outputs);
+                if t.tick % self.every == 0 {
+                    self.rec.push(&t.outputs, &t.tcu);
+                }
+                self.ticks = t.tick + 1;
+                if t.tcu.faults != 0 && self.last_tcu.faults == 0 {
+                    self.tcu_fault_reports += 1;
+                }
+                self.last_outputs = Some(t.outputs);
+                self.last_tcu = t.tcu;
+            }
+        }
+    }
+
+    fn run(mut self, queue: Receiver<Record>) -> WriterOutput {
+        // Poll, never park in recv: a parked receiver turns the sim thread's next try_send into
+        // a futex wake-up (10-15 us in a VM) on nearly every tick. The queue holds far more
+        // than 1 ms of records, so a 1 ms nap never fills it.
+        loop {
+            match queue.try_recv() {
+                Ok(r) => self.handle(r),
+                Err(TryRecvError::Empty) => std::thread::sleep(WRITER_POLL),
+                Err(TryRecvError::Disconnected) => break,
+            }
+        }
+        let end = self.ticks as f64 * self.dt_s;
+        let (phases, shifts) = self.tracker.finish(end);
+        let meshes = self.whole.summary(end);
+        WriterOutput {
+            recording: self.rec,
+            ticks: self.ticks,
+            frames: self.frames,
+            safe_state_tick: self.safe_state_tick,
+            phases,
+            shifts,
+            meshes,
+            last_outputs: self.last_outputs,
+            last_tcu: self.last_tcu,
+            tcu_fault_reports: self.tcu_fault_reports,
+            journal_error: self.journal_error,
+            journal: self.journal,
+        }
+    }
+}
+
+/// Starts the writer thread.
+pub(super) fn start_writer(
+    dir: &Path,
+    scenario: &Scenario,
+    initial: &DriveLineOutputs,
+    series_every: usize,
+    queue: Receiver<Record>,
+    priority: u8,
+    equivalent_mass_kg: [f64; MESH_COUNT],
+) -> anyhow::Result<JoinHandle<WriterOutput>> {
+    let path = dir.join(JOURNAL_FILE);
+    let file = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
+    let journal = JournalWriter::new(BufWriter::with_capacity(1 << 20, file))
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    let thresholds: RattleThresholds = scenario.rattle;
+    let writer = Writer {
+        journal: Some(journal),
+        journal_error: None,
+        rec: Recording::default(),
+        every: series_every.max(1) as u64,
+        tracker: PhaseTracker::new(
+            thresholds,
+            [initial.speed_rad_s[CL1], initial.speed_rad_s[CL2]],
+            scenario.tick_s(),
+            equivalent_mass_kg,
+        ),
+        whole: WholeRunMeshes::default(),
+        dt_s: scenario.tick_s(),
+        ticks: 0,
+        frames: 0,
+        safe_state_tick: None,
+        last_outputs: None,
+        last_tcu: TcuOutputs::default(),
+        tcu_fault_reports: 0,
+    };
+    std::thread::Builder::new()
+        .name("dct-writer".into())
+        .spawn(move || {
+            // Below the bus threads, above ordinary load: a compiler on the other core
+            // must not starve the journal (it sleeps 1 ms whenever the queue is empty).
+            fifo_for_this_thread(priority);
+            writer.run(queue)
+        })
+        .context("cannot start the writer thread")
+}
