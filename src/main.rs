@@ -5,10 +5,23 @@ use dct_rt::RtShared;
 use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, TcuKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Exit codes of every command (README, "Exit codes").
+const EXIT_CODES: &str = "Exit codes:
+  0  done; every verdict passed (or the scenario has none); replay: every tick matched
+  1  a verdict failed (sim, run); replay: a tick differs
+  2  a user or setup error: bad command line, missing or broken file, unknown key, bad value,
+     interface that cannot be opened, a run that cannot be replayed; one message, no backtrace
+  3  run: a tick hung after a watchdog abort (hung.json written)
+  101  a bug in dct-bench (a panic, with its backtrace under RUST_BACKTRACE=1): please report it";
+
+/// Exit code of a user or setup error.
+const EXIT_USER_ERROR: u8 = 2;
 
 /// dct-bench: a real-time hardware-in-the-loop test bench for dual-clutch transmission TCUs.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version, about, after_help = EXIT_CODES)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -33,7 +46,7 @@ enum Command {
     /// Run a scenario in real time on the executive, the TCU on a bus (default: the
     /// built-in reference TCU on the in-process virtual bus, and the embedded run-up).
     /// Exits 0 when every verdict passed, 1 when one failed, 3 when a tick hung after a
-    /// watchdog abort (hung.json written), other non-zero on a setup error.
+    /// watchdog abort (hung.json written), 2 on a user or setup error.
     Run {
         /// Scenario file; none: the embedded default (the paper's run-up, strategy a).
         scenario: Option<PathBuf>,
@@ -358,7 +371,8 @@ fn print_realtime_summary(r: &realtime::RealtimeRun) {
     }
 }
 
-/// Exit code 0: every tick matched; 1: a tick differs; 2: the run cannot be replayed.
+/// Exit code 0: every tick matched; 1: a tick differs; 2 ([`EXIT_USER_ERROR`]): the run
+/// cannot be replayed.
 fn replay_cmd(dir: &Path) -> i32 {
     match replay::replay_run_dir(dir, replay::bench_frames_for) {
         Ok(o) => {
@@ -389,7 +403,7 @@ fn replay_cmd(dir: &Path) -> i32 {
         }
         Err(e) => {
             eprintln!("replay: {e}");
-            2
+            i32::from(EXIT_USER_ERROR)
         }
     }
 }
@@ -412,9 +426,38 @@ fn exit_on_failed_verdict(all_passed: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn main() -> anyhow::Result<()> {
+/// A user error prints its chain of causes on one line (`{:#}`), never anyhow's backtrace
+/// (RUST_BACKTRACE=1 is common in CI shells): backtraces are for panics, which are bugs.
+fn main() -> ExitCode {
     let cli = Cli::parse();
     init_tracing();
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", error_chain(&e));
+            ExitCode::from(EXIT_USER_ERROR)
+        }
+    }
+}
+
+/// The error and its causes on one line, as `{:#}` prints them, but a cause whose text the
+/// message before already holds (an error type that prints its source) is not repeated.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Sim {
             scenario,
