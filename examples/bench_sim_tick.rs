@@ -32,11 +32,9 @@ use dct_bench::frames::{BenchFrames, BenchState, BenchStatus};
 use dct_bench::journal::digest_outputs;
 use dct_bench::realtime::{builtin_tcu, Record, TickRecord, RECORD_QUEUE};
 use dct_bench::replay::bench_frames_for;
-use dct_can::{
-    link, Bus, BusClock, Frame, LinkConfig, PeerHealth, SimPort, SystemClock, VirtualBus,
-};
+use dct_can::{link, Bus, Clock, Frame, LinkConfig, PeerHealth, SimPort, SystemClock, VirtualBus};
 use dct_model::DriveLine;
-use dct_rt::{Clock, MonotonicClock, RtConfig, RtShared, TickContext, TickOutcome, TickTask};
+use dct_rt::{MonotonicClock, RtConfig, RtShared, TickContext, TickOutcome, TickTask};
 use dct_scenario::{DriverProfile, PlantSpec, Scenario};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -177,14 +175,19 @@ fn main() -> anyhow::Result<()> {
 
     // The bus as `realtime::run` builds it: built-in TCU node, bench link threads.
     let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
-    let bus_clock: Arc<dyn BusClock> = Arc::new(SystemClock::new());
+    let bus_clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
     let vbus = VirtualBus::with_clock("vbus0", bus_clock.clone());
     let tcu_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
     let bench_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
     let tcu_stop = Arc::new(AtomicBool::new(false));
     let node = builtin_tcu(&scenario, 1.0)?;
-    let stop = tcu_stop.clone();
-    let tcu = std::thread::spawn(move || node(tcu_bus, 1.0, stop));
+    let env = dct_bench::realtime::TcuNodeEnv {
+        bus: tcu_bus,
+        time_scale: 1.0,
+        clock: bus_clock.clone(),
+        stop: tcu_stop.clone(),
+    };
+    let tcu = std::thread::spawn(move || node(env));
     let (port, link_handle) = link::start(
         bench_bus,
         codec,

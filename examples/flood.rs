@@ -252,13 +252,6 @@ fn process_cpu_s() -> f64 {
     }
 }
 
-fn json_u64(v: &serde_json::Value, path: &[&str]) -> u64 {
-    path.iter()
-        .try_fold(v, |v, k| v.get(k))
-        .and_then(|v| v.as_u64())
-        .unwrap_or(0)
-}
-
 fn one_run(
     a: &Args,
     scenario: &Scenario,
@@ -287,18 +280,18 @@ fn one_run(
     let sent_in = sent.clone();
     // The TCU node as `dct-bench run` builds it, plus (for the flood run) a flooder on the
     // same node for exactly as long as the TCU runs.
-    let node: realtime::TcuNode = Box::new(move |bus, time_scale, stop| {
+    let node: realtime::TcuNode = Box::new(move |env: realtime::TcuNodeEnv| {
         let flooder = if flood {
             let cfg = FloodConfig {
                 rate_hz,
                 duration: None,
                 ..FloodConfig::default()
             };
-            Some(spawn_flood_on(bus.clone(), cfg).context("cannot start the flood")?)
+            Some(spawn_flood_on(env.bus.clone(), cfg).context("cannot start the flood")?)
         } else {
             None
         };
-        let report = tcu(bus, time_scale, stop);
+        let report = tcu(env);
         if let Some(f) = flooder {
             sent_in.store(f.stop(), Ordering::Relaxed);
         }
@@ -319,7 +312,7 @@ fn one_run(
     let contenders = sampler.stop();
     let t = &r.timing;
     let link = &r.summary.bus.link.counts;
-    let bench = &r.summary.bus.bench;
+    let bench = r.summary.bus.bench.as_ref();
     Ok(Row {
         name: format!("{} {n}", if flood { "flood" } else { "plain" }),
         flood,
@@ -335,12 +328,11 @@ fn one_run(
         rx_frames: link.rx_frames,
         rx_unknown: link.rx_unknown_id,
         rx_queue_overflow: link.rx_queue_overflow,
-        sim_frames: ["applied", "rejected", "stale", "invalid", "foreign"]
-            .iter()
-            .map(|k| json_u64(bench, &["rx", k]))
-            .sum(),
-        sim_unknown: json_u64(bench, &["supervision", "unknown_id"]),
-        sim_rejected: json_u64(bench, &["rx", "rejected"]),
+        sim_frames: bench.map_or(0, |b| {
+            b.rx.applied + b.rx.rejected + b.rx.stale + b.rx.invalid + b.rx.foreign
+        }),
+        sim_unknown: bench.map_or(0, |b| b.supervision.unknown_id),
+        sim_rejected: bench.map_or(0, |b| b.rx.rejected),
         safe_state: r.summary.watchdog.safe_state_tick.is_some(),
         cpu_s,
         wall_s: t.wall_duration_s,

@@ -1,7 +1,7 @@
 //! The bench side of the bus as the sim thread sees it ([`BenchSide`]), and the one way every
 //! real-time run and its replay build the bench's: [`bench_frames_with`].
 
-use crate::frames::{BenchCommands, BenchFrames, BenchStatus};
+use crate::frames::{BenchCommands, BenchFrames, BenchFramesSummary, BenchStatus};
 use dct_can::{FaultConfig, PeerHealth, SupervisionConfig};
 use dct_model::DriveLineOutputs;
 use dct_scenario::{DriverSample, Scenario};
@@ -31,9 +31,10 @@ pub trait BenchSide: Send {
     fn enter_safe_state(&mut self);
     /// Receive supervision of the TCU, readable from any thread.
     fn health(&self) -> Arc<PeerHealth>;
-    /// Counters for the run summary's `bus` section (may allocate: called at the end).
-    fn bus_report(&self) -> serde_json::Value {
-        serde_json::Value::Null
+    /// Counters for the run summary's `bus.bench` section (may allocate: called at the end);
+    /// None when this bench side keeps none (the E2E and fallback verdicts then see none).
+    fn bus_report(&self) -> Option<BenchFramesSummary> {
+        None
     }
 }
 
@@ -60,8 +61,8 @@ impl BenchSide for BenchFrames {
     fn health(&self) -> Arc<PeerHealth> {
         BenchFrames::health(self)
     }
-    fn bus_report(&self) -> serde_json::Value {
-        serde_json::to_value(self.summary()).unwrap_or(serde_json::Value::Null)
+    fn bus_report(&self) -> Option<BenchFramesSummary> {
+        Some(self.summary())
     }
 }
 

@@ -81,30 +81,6 @@ pub fn write_verdicts(
     Ok(verdicts)
 }
 
-/// E2E errors (CRC, length, repeated or skipped alive counter) in a `SupervisionSummary`
-/// (JSON): timeouts are not E2E errors.
-fn supervision_e2e_errors(sup: Option<&serde_json::Value>) -> u64 {
-    let count = |v: &serde_json::Value, key: &str| v.get(key).and_then(|x| x.as_u64()).unwrap_or(0);
-    sup.and_then(|s| s.get("messages"))
-        .and_then(|m| m.as_array())
-        .map(|msgs| {
-            msgs.iter()
-                .map(|m| {
-                    [
-                        "crc_errors",
-                        "wrong_length",
-                        "counter_repeated",
-                        "counter_skipped",
-                    ]
-                    .iter()
-                    .map(|k| count(m, k))
-                    .sum::<u64>()
-                })
-                .sum()
-        })
-        .unwrap_or(0)
-}
-
 /// The facts of a real-time run: the summary's, plus deadline misses (timing report), E2E
 /// errors the bench counted on the TCU's frames, the E2E faults the TCU noticed on the
 /// bench's frames (the built-in TCU's own supervision counts; for an external TCU, the
@@ -113,20 +89,12 @@ fn supervision_e2e_errors(sup: Option<&serde_json::Value>) -> u64 {
 /// bind (a VM), if they do not.
 pub fn realtime_facts(run: &RealtimeRun, timing_relaxed: Option<String>) -> RunFacts {
     let s = &run.summary;
-    let bench = &s.bus.bench;
-    let e2e_errors = supervision_e2e_errors(bench.get("supervision"));
+    let bench = s.bus.bench.as_ref();
+    let e2e_errors = bench.map_or(0, |b| b.supervision.e2e_errors());
     // The built-in TCU's own count of what it refused; an external TCU only tells through
     // its status flags.
-    let builtin_noticed = s
-        .bus
-        .tcu
-        .as_ref()
-        .and_then(|t| t.pointer("/tcu/supervision"))
-        .map(|sup| supervision_e2e_errors(Some(sup)));
-    let fallback_safe = bench
-        .pointer("/fallback/safe_events")
-        .and_then(|x| x.as_u64())
-        .unwrap_or(0);
+    let builtin_noticed = s.bus.tcu.as_ref().map(|t| t.tcu.supervision.e2e_errors());
+    let fallback_safe = bench.map_or(0, |b| b.fallback.safe_events);
     RunFacts {
         deadline_misses: run.timing.deadline_misses,
         e2e_errors,

@@ -586,7 +586,7 @@ fn paced_bench(bus: Arc<dyn Bus>, time_scale: f64, run_s: f64) -> PacedBench {
     let scenario = scenario("runup_a.toml");
     let (mut plant, _) = driveline(&scenario);
     let codec = codec();
-    let clock: Arc<dyn dct_can::BusClock> = Arc::new(dct_can::SystemClock::new());
+    let clock: Arc<dyn dct_can::Clock> = Arc::new(dct_can::SystemClock::new());
     let (port, link) = dct_can::link::start(
         bus,
         codec.clone(),

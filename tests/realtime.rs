@@ -132,11 +132,11 @@ fn a_run_writes_every_report_and_logs_both_directions() {
 
 /// A TCU that never says a word.
 fn mute_tcu() -> TcuNode {
-    Box::new(|_bus, _scale, stop| {
-        while !stop.load(Ordering::Acquire) {
+    Box::new(|env| {
+        while !env.stop.load(Ordering::Acquire) {
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
-        Ok(serde_json::Value::Null)
+        Ok(None)
     })
 }
 

@@ -19,13 +19,13 @@ pub use report::{BusSection, JournalSection, RealtimeSummary, WatchdogSection};
 pub use sim_task::{
     LiveBench, Record, SilentAfterCatchUp, SimTask, CATCH_UP_LAG_US, SILENT_GRACE_AFTER_CATCH_UP_US,
 };
-pub use tcu_node::{builtin_tcu, builtin_tcu_silent_from, TcuNode, TcuPlacement};
+pub use tcu_node::{builtin_tcu, builtin_tcu_silent_from, TcuNode, TcuNodeEnv, TcuPlacement};
 
 use crate::bench_side::BenchSide;
 use crate::plant_core::PlantCore;
 use crate::recording::Recording;
 use anyhow::Context;
-use dct_rt::{LiveStatus, MonotonicClock, Policy, RtConfig, RtShared, TimingReport};
+use dct_rt::{Clock, LiveStatus, Policy, RtConfig, RtShared, TimingReport};
 use dct_scenario::Scenario;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -101,6 +101,10 @@ pub struct RealtimeOptions {
     /// written; with Some(code) the process then exits with it (the CLI: [`HUNG_EXIT_CODE`]),
     /// with None (tests, embedders) the run stays hung.
     pub hung_exit_code: Option<i32>,
+    /// The run's one clock: the executive's deadlines, the hang guard, the bus's frame
+    /// timestamps (the candump log) and the built-in TCU's time. Default: [`dct_rt::WallClock`]
+    /// (UNIX time advanced monotonically, the epoch candump logs want).
+    pub clock: Arc<dyn Clock>,
 }
 
 /// `dct-bench run`'s exit code when a tick never returned after an abort.
@@ -120,6 +124,7 @@ impl Default for RealtimeOptions {
             unprivileged: false,
             plots: true,
             hung_exit_code: None,
+            clock: Arc::new(dct_rt::WallClock::new()),
         }
     }
 }
@@ -165,7 +170,7 @@ where
     let core = PlantCore::new(scenario, bench).map_err(anyhow::Error::msg)?;
     let initial = *core.outputs();
 
-    let (port, bus) = setup::start_bus(tcu, rt, &dir)?;
+    let (port, bus) = setup::start_bus(tcu, rt, &dir, opts.clock.clone())?;
     let (rec_tx, rec_rx) = crossbeam_channel::bounded(RECORD_QUEUE);
     let writer = writer::start_writer(
         &dir,
@@ -187,15 +192,8 @@ where
     )
     .with_peer_stop(bus.tcu_stop.clone())
     .with_time_scale(rt.time_scale);
-    spawn_hang_guard(&shared, rt, &dir, opts.hung_exit_code)?;
-    let outcome = run_loop(
-        task,
-        rt,
-        &shared,
-        opts.live_status,
-        scenario.tick_s(),
-        &live,
-    );
+    spawn_hang_guard(&shared, rt, &dir, opts)?;
+    let outcome = run_loop(task, rt, &shared, opts, scenario.tick_s(), &live);
     // Whatever happened, stop the TCU and the link so their threads end.
     bus.tcu_stop.store(true, Ordering::Release);
     let outcome = match outcome {
@@ -232,11 +230,12 @@ fn gather<B: BenchSide>(
         .join()
         .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
     let journal_error = out.finish_journal(records_dropped);
-    let (tcu_report, link_report) = bus.finish();
+    let (tcu_report, tcu_error, link_report) = bus.finish();
     let bus_section = BusSection {
         link: link_report,
         bench: core.bench().bus_report(),
         tcu: tcu_report,
+        tcu_error,
         tx_refused,
     };
     let journal = JournalSection {
@@ -264,12 +263,13 @@ fn spawn_hang_guard(
     shared: &Arc<RtShared>,
     rt: &RtConfig,
     dir: &Path,
-    exit_code: Option<i32>,
+    opts: &RealtimeOptions,
 ) -> anyhow::Result<()> {
     let hung_file = dir.join("hung.json");
+    let exit_code = opts.hung_exit_code;
     dct_rt::hang_guard::spawn(
         shared.clone(),
-        MonotonicClock::new(),
+        opts.clock.clone(),
         HUNG_GRACE.mul_f64(rt.time_scale.max(1.0)),
         Duration::from_millis(100),
         move |h| report::report_hung(&hung_file, &h, exit_code),
@@ -283,15 +283,17 @@ fn run_loop<B: BenchSide>(
     task: SimTask<B>,
     rt: &RtConfig,
     shared: &Arc<RtShared>,
-    show: bool,
+    opts: &RealtimeOptions,
     dt_s: f64,
     live: &LiveBench,
 ) -> Result<dct_rt::RunOutcome<SimTask<B>>, dct_rt::RtError> {
     let tty = std::io::stderr().is_terminal();
-    let mut last_print = std::time::Instant::now();
+    let show = opts.live_status;
+    let clock = &opts.clock;
+    let mut last_print_ns = clock.now_ns();
     dct_rt::run_with_status(
         task,
-        MonotonicClock::new(),
+        clock.clone(),
         rt,
         shared.clone(),
         Duration::from_millis(250),
@@ -305,8 +307,8 @@ fn run_loop<B: BenchSide>(
                 if finished {
                     eprintln!();
                 }
-            } else if finished || last_print.elapsed() >= Duration::from_secs(5) {
-                last_print = std::time::Instant::now();
+            } else if finished || clock.now_ns().saturating_sub(last_print_ns) >= 5_000_000_000 {
+                last_print_ns = clock.now_ns();
                 eprintln!("{}", report::status_line(s, dt_s, live));
             }
         },

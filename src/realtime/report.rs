@@ -3,11 +3,13 @@
 
 use super::sim_task::LiveBench;
 use super::writer::WriterOutput;
+use crate::frames::BenchFramesSummary;
 use crate::summary::{EnergySummary, RunSummary};
 use dct_can::LinkReport;
 use dct_model::DriveLineOutputs;
 use dct_rt::{LiveStatus, PolicyActions, StopReason, TimingReport};
 use dct_scenario::Scenario;
+use dct_tcu::can_tcu::node::NodeReport;
 use serde::Serialize;
 use std::path::Path;
 use std::sync::atomic::Ordering;
@@ -16,10 +18,12 @@ use std::sync::atomic::Ordering;
 #[derive(Serialize)]
 pub struct BusSection {
     pub link: LinkReport,
-    /// The bench side's receive supervision and transmit counts.
-    pub bench: serde_json::Value,
+    /// The bench side's receive supervision, transmit counts and fallback.
+    pub bench: Option<BenchFramesSummary>,
     /// The built-in TCU's own report, when it ran here.
-    pub tcu: Option<serde_json::Value>,
+    pub tcu: Option<NodeReport>,
+    /// Why the built-in TCU has no report (its node failed or panicked).
+    pub tcu_error: Option<String>,
     /// Frames the sim thread could not queue for sending.
     pub tx_refused: u64,
 }

@@ -2,13 +2,14 @@
 //! will read it back), the bus (the built-in TCU's thread on the virtual bus, or a CAN
 //! interface) and the bench's link threads with the candump log.
 
-use super::tcu_node::TcuPlacement;
+use super::tcu_node::{TcuNodeEnv, TcuPlacement};
 use super::{bus_priority, fifo_for_this_thread, RealtimeOptions, CANDUMP_FILE};
 use crate::run_config::{RecordedConfig, RunSetup, CONFIG_FILE};
 use anyhow::Context;
-use dct_can::{link, Bus, BusClock, LinkConfig, LinkHandle, LinkReport, SimPort, SystemClock};
+use dct_can::{link, Bus, Clock, LinkConfig, LinkHandle, LinkReport, SimPort};
 use dct_rt::RtConfig;
 use dct_scenario::Scenario;
+use dct_tcu::can_tcu::node::NodeReport;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -67,7 +68,7 @@ pub fn prepare_run_dir(
 /// the TCU is built in.
 pub struct RunBus {
     link: LinkHandle,
-    tcu_thread: Option<JoinHandle<anyhow::Result<serde_json::Value>>>,
+    tcu_thread: Option<JoinHandle<anyhow::Result<Option<NodeReport>>>>,
     /// Set when the run ends: stops the built-in TCU.
     pub tcu_stop: Arc<AtomicBool>,
 }
@@ -82,27 +83,29 @@ impl RunBus {
     }
 
     /// Waits for the TCU's thread (after `tcu_stop`) and stops the link: the built-in TCU's
-    /// report (None for an external TCU) and the link's.
-    pub fn finish(self) -> (Option<serde_json::Value>, LinkReport) {
-        let tcu = self.tcu_thread.map(|t| match t.join() {
-            Ok(Ok(v)) => v,
-            Ok(Err(e)) => serde_json::Value::String(format!("TCU node failed: {e:#}")),
-            Err(_) => serde_json::Value::String("TCU thread panicked".into()),
-        });
-        (tcu, self.link.stop())
+    /// report (None for an external TCU) or why there is none, and the link's report.
+    pub fn finish(self) -> (Option<NodeReport>, Option<String>, LinkReport) {
+        let (tcu, error) = match self.tcu_thread.map(|t| t.join()) {
+            None => (None, None),
+            Some(Ok(Ok(report))) => (report, None),
+            Some(Ok(Err(e))) => (None, Some(format!("TCU node failed: {e:#}"))),
+            Some(Err(_)) => (None, Some("TCU thread panicked".into())),
+        };
+        (tcu, error, self.link.stop())
     }
 }
 
 /// The TCU's node (built-in: its thread on the virtual bus; external: the CAN interface
 /// opened) and the bench's link threads with the candump log in `dir`: the sim thread's
 /// port to them, and the rest.
+/// Every frame's timestamp, and the built-in TCU's time, come from `clock`.
 pub fn start_bus(
     tcu: TcuPlacement,
     rt: &RtConfig,
     dir: &Path,
+    clock: Arc<dyn Clock>,
 ) -> anyhow::Result<(SimPort, RunBus)> {
     let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
-    let clock: Arc<dyn BusClock> = Arc::new(SystemClock::new());
     let tcu_stop = Arc::new(AtomicBool::new(false));
     let (bench_bus, tcu_thread): (Arc<dyn Bus>, Option<JoinHandle<_>>) = match tcu {
         TcuPlacement::Virtual(node) => {
@@ -111,8 +114,12 @@ pub fn start_bus(
                 Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
             let bench_bus: Arc<dyn Bus> =
                 Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
-            let stop = tcu_stop.clone();
-            let scale = rt.time_scale;
+            let env = TcuNodeEnv {
+                bus: tcu_bus,
+                time_scale: rt.time_scale,
+                clock: clock.clone(),
+                stop: tcu_stop.clone(),
+            };
             let prio = bus_priority(rt);
             let t = std::thread::Builder::new()
                 .name("dct-tcu".into())
@@ -120,7 +127,7 @@ pub fn start_bus(
                     // The TCU stands for hardware of its own: schedule it (and the link
                     // threads it starts, which inherit this) ahead of ordinary load.
                     fifo_for_this_thread(prio);
-                    node(tcu_bus, scale, stop)
+                    node(env)
                 })
                 .context("cannot start the TCU thread")?;
             (bench_bus, Some(t))

@@ -2,15 +2,25 @@
 //! frames on its own node of the in-process virtual bus.
 
 use anyhow::Context;
-use dct_can::{Bus, LinkConfig};
+use dct_can::{Bus, Clock, LinkConfig};
 use dct_scenario::Scenario;
+use dct_tcu::can_tcu::node::NodeReport;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
-/// A TCU node beside the bench (the built-in TCU, or a test's): runs on its own node of the
-/// virtual bus until `stop`, with the bench's time scale, and reports for the summary.
-pub type TcuNode =
-    Box<dyn FnOnce(Arc<dyn Bus>, f64, Arc<AtomicBool>) -> anyhow::Result<serde_json::Value> + Send>;
+/// What a TCU node beside the bench is given: its node of the virtual bus, the run's time
+/// scale and clock, and the flag that ends it.
+pub struct TcuNodeEnv {
+    pub bus: Arc<dyn Bus>,
+    /// Wall seconds per simulated second.
+    pub time_scale: f64,
+    pub clock: Arc<dyn Clock>,
+    pub stop: Arc<AtomicBool>,
+}
+
+/// A TCU node beside the bench (the built-in TCU, or a test's): runs until `env.stop`, and
+/// gives its report for the summary's `bus.tcu` (None: it has none).
+pub type TcuNode = Box<dyn FnOnce(TcuNodeEnv) -> anyhow::Result<Option<NodeReport>> + Send>;
 
 /// Where the TCU is.
 pub enum TcuPlacement {
@@ -33,7 +43,7 @@ pub fn builtin_tcu_silent_from(
     cycle_ms: f64,
     silent_from_s: Option<f64>,
 ) -> anyhow::Result<TcuNode> {
-    use dct_tcu::can_tcu::node::{run_node, NodeOptions};
+    use dct_tcu::can_tcu::node::{run_node_on, NodeOptions};
     use dct_tcu::can_tcu::{silent_from, CanTcu, CanTcuConfig};
     let dct_scenario::PlantSpec::DriveLine { tcu, .. } = &scenario.plant else {
         anyhow::bail!("{}: not a driveline scenario", scenario.name);
@@ -50,13 +60,13 @@ pub fn builtin_tcu_silent_from(
         ..CanTcuConfig::default()
     };
     let can_tcu = CanTcu::new(codec, (**tcu).clone(), cfg).context("the built-in TCU")?;
-    Ok(Box::new(move |bus, time_scale, stop| {
+    Ok(Box::new(move |env: TcuNodeEnv| {
         let opts = NodeOptions {
-            time_scale,
+            time_scale: env.time_scale,
             duration_s: None,
             link: LinkConfig::default(),
         };
-        let report = run_node(bus, can_tcu, &opts, None, &stop)?;
-        Ok(serde_json::to_value(report)?)
+        let report = run_node_on(env.clock, env.bus, can_tcu, &opts, None, &env.stop)?;
+        Ok(Some(report))
     }))
 }

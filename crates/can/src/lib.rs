@@ -24,7 +24,7 @@ pub mod transmitter;
 pub mod virtual_bus;
 
 pub use bus::{Bus, RxFrame, TimestampSource};
-pub use clock::{BusClock, ManualClock, SystemClock};
+pub use clock::{Clock, ManualClock, SystemClock, WallClock};
 pub use dct_signals::Frame;
 pub use error::BusError;
 pub use fault::{FaultConfig, FaultConfigError, FaultKind, FaultSpec};

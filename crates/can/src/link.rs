@@ -18,7 +18,7 @@ use dct_signals::{Codec, Frame};
 
 use crate::bus::{Bus, RxFrame};
 use crate::candump::CandumpWriter;
-use crate::clock::BusClock;
+use crate::clock::Clock;
 use crate::error::BusError;
 use crate::period::{PeriodReport, PeriodStats};
 
@@ -218,7 +218,7 @@ pub struct LinkReport {
 pub struct LinkHandle {
     shared: Arc<Shared>,
     bus: Arc<dyn Bus>,
-    clock: Arc<dyn BusClock>,
+    clock: Arc<dyn Clock>,
     codec: Arc<Codec>,
     rx: Option<JoinHandle<()>>,
     tx: Option<JoinHandle<Vec<Option<PeriodStats>>>>,
@@ -300,7 +300,7 @@ struct LogEntry {
 pub fn start(
     bus: Arc<dyn Bus>,
     codec: Arc<Codec>,
-    clock: Arc<dyn BusClock>,
+    clock: Arc<dyn Clock>,
     config: &LinkConfig,
     log: Option<Box<dyn Write + Send>>,
 ) -> std::io::Result<(SimPort, LinkHandle)> {
@@ -391,7 +391,7 @@ fn to_log(log: Option<&Sender<LogEntry>>, shared: &Shared, timestamp_ns: u64, fr
 
 struct Rx {
     bus: Arc<dyn Bus>,
-    clock: Arc<dyn BusClock>,
+    clock: Arc<dyn Clock>,
     shared: Arc<Shared>,
     codec: Arc<Codec>,
     queue: Sender<RxFrame>,
@@ -443,7 +443,7 @@ impl Rx {
 
 fn tx_loop(
     bus: &dyn Bus,
-    clock: &dyn BusClock,
+    clock: &dyn Clock,
     shared: &Shared,
     codec: &Codec,
     queue: &Receiver<Frame>,

@@ -46,6 +46,14 @@ pub struct MessageCounts {
     pub frames_lost: u64,
 }
 
+impl MessageCounts {
+    /// End-to-end protection errors: CRC, wrong length, repeated or skipped alive counter.
+    /// Timeouts are not E2E errors.
+    pub fn e2e_errors(&self) -> u64 {
+        self.crc_errors + self.wrong_length + self.counter_repeated + self.counter_skipped
+    }
+}
+
 /// Summary of one message, for the run report.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MessageSupervision {
@@ -70,6 +78,13 @@ pub struct SupervisionSummary {
     pub corrupt_events: u64,
     pub silent_now: bool,
     pub corrupt_now: bool,
+}
+
+impl SupervisionSummary {
+    /// E2E errors over every supervised message ([`MessageCounts::e2e_errors`]).
+    pub fn e2e_errors(&self) -> u64 {
+        self.messages.iter().map(|m| m.counts.e2e_errors()).sum()
+    }
 }
 
 /// Flags the watchdog thread reads: lock-free, updated by the supervisor.

@@ -1,4 +1,4 @@
-//! An in-process CAN bus: several nodes, timestamps from a [`BusClock`], broadcast to every
+//! An in-process CAN bus: several nodes, timestamps from a [`Clock`], broadcast to every
 //! node but the sender (as SocketCAN does by default). For tests, lockstep runs and the
 //! embedded default; it can also go "down" to exercise the lost-interface handling, and
 //! flood itself with unknown identifiers.
@@ -11,7 +11,7 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 use dct_signals::Frame;
 
 use crate::bus::{Bus, RxFrame, TimestampSource};
-use crate::clock::{BusClock, SystemClock};
+use crate::clock::{Clock, SystemClock};
 use crate::error::BusError;
 pub use crate::flood::{FloodConfig, FloodHandle};
 
@@ -21,7 +21,7 @@ pub const DEFAULT_NODE_BUFFER: usize = 4096;
 struct Hub {
     name: String,
     fd: bool,
-    clock: Arc<dyn BusClock>,
+    clock: Arc<dyn Clock>,
     link_up: AtomicBool,
     nodes: Mutex<Vec<(usize, Sender<RxFrame>)>>,
     next_node: AtomicU64,
@@ -42,7 +42,7 @@ impl VirtualBus {
     }
 
     /// A bus whose timestamps come from `clock`.
-    pub fn with_clock(name: &str, clock: Arc<dyn BusClock>) -> Self {
+    pub fn with_clock(name: &str, clock: Arc<dyn Clock>) -> Self {
         Self {
             hub: Arc::new(Hub {
                 name: name.to_string(),

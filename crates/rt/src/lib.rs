@@ -22,7 +22,7 @@ pub mod stats;
 pub mod tick_loop;
 pub mod watchdog;
 
-pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use clock::{Clock, ManualClock, MonotonicClock, WallClock};
 pub use config::{Policy, RtConfig, WatchdogConfig};
 pub use error::RtError;
 pub use executive::{run, run_with_status, RunOutcome};

@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use dct_can::link::{self, LinkConfig, LinkReport};
 use dct_can::{
-    Bus, BusClock, FaultConfig, RxSupervisor, SupervisionConfig, SupervisionSummary, Transmitter,
+    Bus, Clock, FaultConfig, RxSupervisor, SupervisionConfig, SupervisionSummary, Transmitter,
 };
 use dct_signals::Codec;
 
@@ -26,7 +26,7 @@ pub struct Exchange {
 pub fn run_exchange(
     bench_bus: Arc<dyn Bus>,
     tcu_bus: Arc<dyn Bus>,
-    clock: Arc<dyn BusClock>,
+    clock: Arc<dyn Clock>,
     duration: Duration,
     log: Option<Box<dyn std::io::Write + Send>>,
 ) -> Exchange {

@@ -1,5 +1,6 @@
 //! A [`CanTcu`] as a running node on a real bus: link threads, a paced control loop on the
-//! (scaled) wall clock, and a report at the end. The `dct-tcu` binary is this on SocketCAN;
+//! (scaled) clock it is given ([`run_node_on`]; [`run_node`]: the wall clock), and a report
+//! at the end. The `dct-tcu` binary is this on SocketCAN;
 //! tests and the bench's built-in TCU run it in a thread on a [`dct_can::VirtualBus`] node.
 //!
 //! # Time scale
@@ -11,11 +12,10 @@
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use dct_can::{link, Bus, BusClock, LinkConfig, LinkReport, SystemClock};
+use dct_can::{link, Bus, Clock, LinkConfig, LinkReport, WallClock};
 
 use super::{CanTcu, CanTcuSummary};
 
@@ -66,9 +66,24 @@ pub enum NodeError {
     Link(#[from] std::io::Error),
 }
 
-/// Runs `tcu` on `bus` until `stop` is set or `duration_s` of TCU time has passed. Every
-/// frame in both directions goes to `log` (candump -L) when given.
+/// Runs `tcu` on `bus` until `stop` is set or `duration_s` of TCU time has passed, on the
+/// wall clock ([`WallClock`]). Every frame in both directions goes to `log` (candump -L)
+/// when given.
 pub fn run_node(
+    bus: Arc<dyn Bus>,
+    tcu: CanTcu,
+    opts: &NodeOptions,
+    log: Option<Box<dyn Write + Send>>,
+    stop: &AtomicBool,
+) -> Result<NodeReport, NodeError> {
+    run_node_on(Arc::new(WallClock::new()), bus, tcu, opts, log, stop)
+}
+
+/// [`run_node`] on `clock`: the TCU's time, its waits, the link's frame timestamps and the
+/// report's wall time all come from it (a [`dct_can::ManualClock`] runs the node as fast
+/// as the CPU allows, every sleep a jump).
+pub fn run_node_on(
+    clock: Arc<dyn Clock>,
     bus: Arc<dyn Bus>,
     mut tcu: CanTcu,
     opts: &NodeOptions,
@@ -84,10 +99,10 @@ pub fn run_node(
             return Err(NodeError::Duration(d));
         }
     }
-    let clock: Arc<dyn BusClock> = Arc::new(SystemClock::new());
-    let (port, handle) = link::start(bus, tcu.codec().clone(), clock, &opts.link, log)?;
-    let start = Instant::now();
-    let tcu_now_us = || (start.elapsed().as_secs_f64() * 1e6 / scale) as u64;
+    let (port, handle) = link::start(bus, tcu.codec().clone(), clock.clone(), &opts.link, log)?;
+    let start_ns = clock.now_ns();
+    let elapsed_ns = || clock.now_ns().saturating_sub(start_ns);
+    let tcu_now_us = || (elapsed_ns() as f64 * 1e-3 / scale) as u64;
     let end_us = opts.duration_s.map(|d| (d * 1e6) as u64);
     let cycle_us = tcu.cycle_us();
     let (mut late_wakeups, mut tx_refused) = (0u64, 0u64);
@@ -111,9 +126,7 @@ pub fn run_node(
         let next_us = tcu.next_step_us().unwrap_or(now_us + cycle_us);
         let wait_us = next_us.saturating_sub(tcu_now_us()) as f64 * scale;
         // Sleep at least a little so a stopped clock cannot make this a busy loop.
-        std::thread::sleep(Duration::from_secs_f64(
-            wait_us.clamp(50.0, 100_000.0) * 1e-6,
-        ));
+        clock.sleep_until_ns(clock.now_ns() + (wait_us.clamp(50.0, 100_000.0) * 1e3) as u64);
     }
     let link = handle.stop();
     Ok(NodeReport {
@@ -121,7 +134,7 @@ pub fn run_node(
         link,
         time_scale: scale,
         tcu_time_s: now_us as f64 * 1e-6,
-        wall_s: start.elapsed().as_secs_f64(),
+        wall_s: elapsed_ns() as f64 * 1e-9,
         late_wakeups,
         tx_refused,
     })

@@ -340,3 +340,36 @@ fn silent_from_drops_every_tcu_frame_from_then_on() {
     assert!(after.is_empty(), "{} frames sent while silent", after.len());
     assert_eq!(tcu.link(), BenchLink::Ok, "the TCU still hears the bench");
 }
+
+#[test]
+fn the_node_runs_on_a_hand_driven_clock() {
+    use super::node::{run_node_on, NodeOptions};
+    use dct_can::{Clock, ManualClock, VirtualBus};
+    use std::sync::atomic::AtomicBool;
+    // Every wait of the node jumps this clock: 50 ms of TCU time at time scale 2 take no
+    // wall time at all, and the report's times are exactly the clock's.
+    let clock = ManualClock::new(1_000_000_000);
+    let shared: Arc<dyn dct_can::Clock> = Arc::new(clock.clone());
+    let bus = VirtualBus::with_clock("vbus", shared.clone());
+    let node: Arc<dyn dct_can::Bus> = Arc::new(bus.node(64));
+    let tcu = CanTcu::new(codec(), calibration(), CanTcuConfig::default()).unwrap();
+    let opts = NodeOptions {
+        time_scale: 2.0,
+        duration_s: Some(0.05),
+        ..NodeOptions::default()
+    };
+    let report = run_node_on(shared, node, tcu, &opts, None, &AtomicBool::new(false)).unwrap();
+    assert!(
+        (0.0499..0.0502).contains(&report.tcu_time_s),
+        "{}",
+        report.tcu_time_s
+    );
+    assert!(
+        (report.wall_s - 2.0 * report.tcu_time_s).abs() < 1e-3,
+        "{report:?}"
+    );
+    assert!(
+        clock.now_ns() >= 1_100_000_000,
+        "the node's waits moved the clock"
+    );
+}
