@@ -7,7 +7,7 @@
 //! - `plant`     `DriveLine::step` (the physics)
 //! - `transmit`  the bench frames due, queued to the link's tx thread
 //! - `record`    build the TickRecord and `try_send` it to the writer thread
-//! - `digest`    `digest_outputs` (done by the WRITER in the real path; timed here for cost)
+//! - `digest`    `TickRecord::digest` (done by the WRITER in the real path; timed here for cost)
 //! - `misc`      status snapshot, silent-TCU flag, gear: the rest of `SimTask::tick`
 //! - `tick`      all of the above but `digest`, the figure to compare with `exec_us`
 //!
@@ -29,7 +29,6 @@
 use anyhow::Context;
 use crossbeam_channel::Sender;
 use dct_bench::frames::{BenchFrames, BenchState, BenchStatus};
-use dct_bench::journal::digest_outputs;
 use dct_bench::realtime::{builtin_tcu, Record, TickRecord, RECORD_QUEUE};
 use dct_bench::replay::bench_frames_for;
 use dct_can::{link, Bus, Clock, Frame, LinkConfig, PeerHealth, SimPort, SystemClock, VirtualBus};
@@ -221,7 +220,7 @@ fn main() -> anyhow::Result<()> {
         let mut acc = 0u64;
         let mut handle = |r: Record| {
             if let Record::Tick(t) = r {
-                acc ^= digest_outputs(&t.outputs);
+                acc ^= t.digest().whole;
             }
         };
         if poll {
@@ -453,7 +452,7 @@ impl Work {
         self.shared.set_tcu_silent(self.health.is_silent());
         std::hint::black_box(tcu_out.current_gear);
         let t6 = clock.now_ns();
-        self.digest_acc ^= digest_outputs(self.plant.outputs());
+        self.digest_acc ^= record.digest().whole;
         let t7 = clock.now_ns();
         let spans = [
             (t0, t1),

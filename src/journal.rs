@@ -14,7 +14,6 @@
 //! E 600000 0                       end: ticks run, records dropped (queue full)
 //! ```
 
-use dct_model::DriveLineOutputs;
 use dct_signals::Frame;
 use std::fmt::Write as _;
 use std::io::{self, BufRead, Write};
@@ -22,8 +21,12 @@ use std::path::Path;
 
 /// File name of the journal in a run directory.
 pub const JOURNAL_FILE: &str = "journal.txt";
-/// First line of every journal.
-pub const JOURNAL_MAGIC: &str = "dct-bench journal 1";
+/// First line of every journal: the format's version. Version 2 digests the whole
+/// [`TickRecord`](crate::tick_record::TickRecord) (version 1 digested a hand-kept list of the
+/// plant's outputs) and adds the field fingerprints; this bench reads version 2 only.
+pub const JOURNAL_MAGIC: &str = "dct-bench journal 2";
+/// The magic line prefix, whatever the version.
+const MAGIC_PREFIX: &str = "dct-bench journal ";
 /// Digests per `D` line.
 pub const DIGESTS_PER_LINE: usize = 64;
 
@@ -39,82 +42,11 @@ pub enum JournalError {
     Parse { line: usize, msg: String },
     #[error("journal: digest for tick {got} written after tick {expected} was due")]
     OutOfOrder { expected: u64, got: u64 },
-}
-
-/// FNV-1a (64 bit) over 64-bit words: stable across Rust releases and platforms, unlike
-/// `DefaultHasher`; not cryptographic, which a self-check does not need.
-#[derive(Debug, Clone, Copy)]
-pub struct Digest(u64);
-
-impl Default for Digest {
-    fn default() -> Self {
-        Digest(0xcbf2_9ce4_8422_2325)
-    }
-}
-
-impl Digest {
-    pub fn word(&mut self, v: u64) {
-        for b in v.to_le_bytes() {
-            self.0 ^= u64::from(b);
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
-    pub fn f64(&mut self, v: f64) {
-        self.word(v.to_bits());
-    }
-    pub fn finish(self) -> u64 {
-        self.0
-    }
-}
-
-/// Digest of one tick's plant outputs: every field, floats by `f64::to_bits`.
-pub fn digest_outputs(o: &DriveLineOutputs) -> u64 {
-    let mut d = Digest::default();
-    d.f64(o.time_s);
-    for v in o.speed_rad_s {
-        d.f64(v);
-    }
-    for m in &o.mesh {
-        d.f64(m.x_m);
-        d.f64(m.xdot_m_s);
-        d.f64(m.force_n);
-        d.word(m.flank as u64);
-        d.word(u64::from(m.impacts_drive));
-        d.word(u64::from(m.impacts_back));
-        d.f64(m.impact_speed_sum_m_s);
-        d.f64(m.max_impact_speed_m_s);
-        d.word(u64::from(m.drive_contact_substeps));
-        d.word(u64::from(m.back_contact_substeps));
-        d.word(u64::from(m.substeps));
-        d.f64(m.max_contact_force_n);
-    }
-    for c in &o.clutch {
-        d.f64(c.torque_nm);
-        d.f64(c.slip_rad_s);
-        d.f64(c.clamp_force_n);
-        d.word(u64::from(c.stuck));
-        d.f64(c.slip_energy_j);
-    }
-    for s in &o.synchro {
-        d.word(s.state as u64);
-        d.word(u64::from(s.gear));
-        d.word(u64::from(s.engaged_gear));
-        d.f64(s.fork_position_mm);
-        d.f64(s.cone_torque_nm);
-        d.word(u64::from(s.command_rejected));
-    }
-    d.f64(o.engine_torque_nm);
-    d.f64(o.engine_mean_torque_nm);
-    d.f64(o.engine_load);
-    d.f64(o.output_torque_nm);
-    d.f64(o.road_load_nm);
-    d.f64(o.vehicle_speed_m_s);
-    d.f64(o.oil_temperature_c);
-    d.f64(o.energy.work_in_j);
-    d.f64(o.energy.dissipated_j);
-    d.f64(o.energy.kinetic_j);
-    d.f64(o.energy.elastic_j);
-    d.finish()
+    #[error(
+        "journal format {found:?}: this dct-bench reads {JOURNAL_MAGIC:?} only (the tick \
+         record and its digest changed); re-record the run with this version"
+    )]
+    OldFormat { found: String },
 }
 
 /// The frame part of an `F` line, in `candump -L` body syntax: `ID#DATA`, `ID##<flags>DATA`.
@@ -176,20 +108,34 @@ pub fn parse_frame(body: &str) -> Result<Frame, String> {
 pub struct JournalWriter<W: Write> {
     out: W,
     pending: Vec<u64>,
+    /// The pending ticks' field fingerprints, `field_count` bytes each.
+    pending_fields: Vec<u8>,
+    field_count: usize,
     pending_first: u64,
     next_tick: u64,
     line: String,
 }
 
 impl<W: Write> JournalWriter<W> {
-    pub fn new(mut out: W) -> io::Result<Self> {
+    /// A journal whose records have the fields `field_names` (the `fields` line: replay
+    /// checks it against its own record before comparing a tick).
+    pub fn new(mut out: W, field_names: &[String]) -> io::Result<Self> {
         writeln!(out, "{JOURNAL_MAGIC}")?;
+        writeln!(
+            out,
+            "fields {} {}",
+            field_names.len(),
+            field_names.join(" ")
+        )?;
+        let field_count = field_names.len();
         Ok(JournalWriter {
             out,
             pending: Vec::with_capacity(DIGESTS_PER_LINE),
+            pending_fields: Vec::with_capacity(DIGESTS_PER_LINE * field_count),
+            field_count,
             pending_first: 0,
             next_tick: 0,
-            line: String::with_capacity(80 + 17 * DIGESTS_PER_LINE),
+            line: String::with_capacity(80 + (17 + 2 * field_count + 1) * DIGESTS_PER_LINE),
         })
     }
 
@@ -211,8 +157,9 @@ impl<W: Write> JournalWriter<W> {
         self.next_tick
     }
 
-    /// The digest of `tick`'s outputs; ticks come in order, none skipped.
-    pub fn digest(&mut self, tick: u64, digest: u64) -> Result<(), JournalError> {
+    /// The digest of `tick`'s record and its field fingerprints (as many as the `fields`
+    /// line names); ticks come in order, none skipped.
+    pub fn digest(&mut self, tick: u64, digest: u64, fields: &[u8]) -> Result<(), JournalError> {
         if tick != self.next_tick {
             return Err(JournalError::OutOfOrder {
                 expected: self.next_tick,
@@ -223,6 +170,9 @@ impl<W: Write> JournalWriter<W> {
             self.pending_first = tick;
         }
         self.pending.push(digest);
+        let n = self.field_count;
+        self.pending_fields
+            .extend((0..n).map(|i| fields.get(i).copied().unwrap_or(0)));
         self.next_tick += 1;
         if self.pending.len() == DIGESTS_PER_LINE {
             self.flush_digests().map_err(|source| JournalError::Io {
@@ -242,7 +192,17 @@ impl<W: Write> JournalWriter<W> {
         for d in &self.pending {
             let _ = write!(self.line, " {d:016x}");
         }
+        writeln!(self.out, "{}", self.line)?;
+        self.line.clear();
+        let _ = write!(self.line, "P {}", self.pending_first);
+        for tick in self.pending_fields.chunks(self.field_count.max(1)) {
+            self.line.push(' ');
+            for b in tick {
+                let _ = write!(self.line, "{b:02x}");
+            }
+        }
         self.pending.clear();
+        self.pending_fields.clear();
         writeln!(self.out, "{}", self.line)
     }
 
@@ -271,11 +231,22 @@ pub struct Journal {
     pub safe_state_tick: Option<u64>,
     /// Digest of tick k at index k.
     pub digests: Vec<u64>,
+    /// The record's field names (the `fields` line).
+    pub field_names: Vec<String>,
+    /// Field fingerprints of tick k at `k * field_names.len()..`.
+    pub fingerprints: Vec<u8>,
     /// Missing when the run did not end cleanly (the process was killed).
     pub end: Option<JournalEnd>,
 }
 
 impl Journal {
+    /// The field fingerprints of `tick` (empty when the journal has none for it).
+    pub fn fingerprints_of(&self, tick: u64) -> &[u8] {
+        let w = self.field_names.len();
+        let start = tick as usize * w;
+        self.fingerprints.get(start..start + w).unwrap_or(&[])
+    }
+
     pub fn read(path: &Path) -> Result<Journal, JournalError> {
         let file = std::fs::File::open(path).map_err(|source| JournalError::Io {
             path: path.display().to_string(),
@@ -300,7 +271,13 @@ impl Journal {
             })?;
             let bad = |msg: String| JournalError::Parse { line: n, msg };
             if n == 1 {
-                if line.trim() != JOURNAL_MAGIC {
+                let magic = line.trim();
+                if magic != JOURNAL_MAGIC {
+                    if magic.starts_with(MAGIC_PREFIX) {
+                        return Err(JournalError::OldFormat {
+                            found: magic.to_string(),
+                        });
+                    }
                     return Err(bad(format!("expected {JOURNAL_MAGIC:?}, got {line:?}")));
                 }
                 continue;
@@ -345,6 +322,29 @@ impl Journal {
                         j.digests.push(d);
                     }
                 }
+                "fields" => {
+                    let count = tick(parts.next())?;
+                    j.field_names = parts.by_ref().map(String::from).collect();
+                    if j.field_names.len() as u64 != count {
+                        return Err(bad(format!(
+                            "fields: {count} announced, {} named",
+                            j.field_names.len()
+                        )));
+                    }
+                }
+                "P" => {
+                    let first = tick(parts.next())?;
+                    let width = j.field_names.len();
+                    if first * width as u64 != j.fingerprints.len() as u64 {
+                        return Err(bad(format!("fingerprints from tick {first} out of order")));
+                    }
+                    for h in parts.by_ref() {
+                        let bytes = hex_bytes(h).filter(|b| b.len() == width).ok_or_else(|| {
+                            bad(format!("fingerprints {h:?}: not {width} hex bytes"))
+                        })?;
+                        j.fingerprints.extend(bytes);
+                    }
+                }
                 "E" => {
                     let ticks = tick(parts.next())?;
                     let dropped = tick(parts.next())?;
@@ -353,7 +353,7 @@ impl Journal {
                 "" => continue,
                 other => return Err(bad(format!("unknown line kind {other:?}"))),
             }
-            if parts.next().is_some() && kind != "D" {
+            if parts.next().is_some() && !matches!(kind, "D" | "P" | "fields") {
                 return Err(bad("trailing fields".into()));
             }
         }
@@ -396,7 +396,8 @@ mod tests {
     #[test]
     fn a_written_journal_reads_back_entry_for_entry() {
         let frames = sample_frames();
-        let mut w = JournalWriter::new(Vec::new()).unwrap();
+        let names = vec!["tick".to_string(), "outputs.time_s".to_string()];
+        let mut w = JournalWriter::new(Vec::new(), &names).unwrap();
         let mut digests = Vec::new();
         for tick in 0..150u64 {
             if tick % 40 == 3 {
@@ -407,10 +408,10 @@ mod tests {
             }
             let d = tick.wrapping_mul(0x9E37_79B9_7F4A_7C15);
             digests.push(d);
-            w.digest(tick, d).unwrap();
+            w.digest(tick, d, &[tick as u8, 0xA5]).unwrap();
         }
         assert!(matches!(
-            w.digest(151, 0),
+            w.digest(151, 0, &[]),
             Err(JournalError::OutOfOrder {
                 expected: 150,
                 got: 151
@@ -419,6 +420,10 @@ mod tests {
         let bytes = w.finish(150, 0).unwrap();
         let j = Journal::parse(&bytes[..]).unwrap();
         assert_eq!(j.digests, digests);
+        assert_eq!(j.field_names, names);
+        assert_eq!(j.fingerprints_of(77), &[77, 0xA5]);
+        assert_eq!(j.fingerprints_of(149), &[149, 0xA5]);
+        assert!(j.fingerprints_of(150).is_empty());
         assert_eq!(j.safe_state_tick, Some(77));
         assert_eq!(
             j.end,
@@ -434,18 +439,18 @@ mod tests {
 
     #[test]
     fn bad_lines_are_errors_naming_the_line() {
-        let text = "dct-bench journal 1\nD 0 00ff\nD 5 0011\n";
+        let text = "dct-bench journal 2\nD 0 00ff\nD 5 0011\n";
         match Journal::parse(text.as_bytes()) {
             Err(JournalError::Parse { line: 3, msg }) => assert!(msg.contains("tick 1"), "{msg}"),
             other => panic!("{other:?}"),
         }
-        let text = "dct-bench journal 1\nF 9 100#00\nF 8 100#00\n";
+        let text = "dct-bench journal 2\nF 9 100#00\nF 8 100#00\n";
         assert!(matches!(
             Journal::parse(text.as_bytes()),
             Err(JournalError::Parse { line: 3, .. })
         ));
         assert!(Journal::parse("not a journal\n".as_bytes()).is_err());
-        let text = "dct-bench journal 1\nD 0 xyz\n";
+        let text = "dct-bench journal 2\nD 0 xyz\n";
         assert!(matches!(
             Journal::parse(text.as_bytes()),
             Err(JournalError::Parse { line: 2, .. })
@@ -453,14 +458,14 @@ mod tests {
     }
 
     #[test]
-    fn the_digest_sees_a_one_ulp_change() {
-        let mut o = DriveLineOutputs::default();
-        let a = digest_outputs(&o);
-        o.speed_rad_s[5] = f64::from_bits(o.speed_rad_s[5].to_bits() + 1);
-        assert_ne!(digest_outputs(&o), a);
-        o.speed_rad_s[5] = 0.0;
-        assert_eq!(digest_outputs(&o), a);
-        o.mesh[7].impacts_back = 1;
-        assert_ne!(digest_outputs(&o), a);
+    fn a_journal_of_the_old_format_is_refused_saying_so() {
+        let text = "dct-bench journal 1\nD 0 00ff\nE 1 0\n";
+        let e = Journal::parse(text.as_bytes()).unwrap_err();
+        assert!(matches!(e, JournalError::OldFormat { .. }), "{e}");
+        let msg = e.to_string();
+        assert!(
+            msg.contains("re-record") && msg.contains("journal 1"),
+            "{msg}"
+        );
     }
 }

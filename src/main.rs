@@ -394,8 +394,14 @@ fn replay_cmd(dir: &Path) -> i32 {
                 }
                 Some(m) => {
                     eprintln!(
-                        "replay: MISMATCH at tick {}: recorded digest {:016x}, replayed {:016x}",
-                        m.tick, m.recorded, m.replayed
+                        "replay: MISMATCH at tick {}: recorded digest {:016x}, replayed {:016x}; {}",
+                        m.tick,
+                        m.recorded,
+                        m.replayed,
+                        match &m.field {
+                            Some(f) => format!("first differing field: {f}"),
+                            None => "no field fingerprint differs (1 in 256 chance)".into(),
+                        }
                     );
                     1
                 }

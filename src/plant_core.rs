@@ -8,6 +8,7 @@
 
 use crate::bench_side::BenchSide;
 use crate::frames::{BenchCommands, BenchStatus};
+use crate::tick_record::TickRecord;
 use dct_model::driveline::MESH_COUNT;
 use dct_model::{DriveLine, DriveLineInputs, DriveLineOutputs};
 use dct_scenario::{DriverProfile, DriverSample, PlantSpec, Scenario};
@@ -111,6 +112,16 @@ impl<B: BenchSide> PlantCore<B> {
             driver,
             commands,
             inputs,
+        }
+    }
+
+    /// The record of `tick` after its step: what the journal digests and replay checks.
+    pub fn record(&self, tick: u64, step: &CoreTick) -> TickRecord {
+        TickRecord {
+            tick,
+            outputs: *self.plant.outputs(),
+            tcu: step.commands.tcu_outputs(),
+            inputs: step.inputs,
         }
     }
 

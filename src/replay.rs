@@ -3,9 +3,10 @@
 //! Both sides step the same [`PlantCore`] (crate::plant_core).
 
 pub use crate::bench_side::{bench_frames_for, BenchSide};
-use crate::journal::{digest_outputs, Journal, JOURNAL_FILE};
+use crate::journal::{Journal, JOURNAL_FILE};
 pub use crate::plant_core::{CoreTick, PlantCore};
 pub use crate::run_config::{RecordedConfig, RunConfig, RunSetup, CONFIG_FILE};
+use crate::tick_record::TickRecord;
 use dct_scenario::Scenario;
 use serde::Serialize;
 use std::path::Path;
@@ -24,11 +25,14 @@ pub enum ReplayError {
 }
 
 /// The first tick whose digest differs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
 pub struct Mismatch {
     pub tick: u64,
     pub recorded: u64,
     pub replayed: u64,
+    /// The first field of the tick record whose fingerprint differs (None: no fingerprint
+    /// differs, a 1 in 256 chance per differing field).
+    pub field: Option<String>,
 }
 
 /// What a replay found.
@@ -73,6 +77,7 @@ pub fn replay_journal<B: BenchSide>(
             });
         }
     }
+    check_fields(journal)?;
     let started = std::time::Instant::now();
     let mut core = PlantCore::new(&config.scenario, bench).map_err(|why| ReplayError::Input {
         what: CONFIG_FILE.into(),
@@ -89,14 +94,18 @@ pub fn replay_journal<B: BenchSide>(
         if journal.safe_state_tick == Some(k) {
             core.enter_safe_state();
         }
-        core.step(k);
+        let step = core.step(k);
         ticks = k + 1;
-        let replayed = digest_outputs(core.outputs());
-        if replayed != recorded {
+        let replayed = core.record(k, &step).digest();
+        if replayed.whole != recorded {
+            let field = replayed
+                .first_differing_field(journal.fingerprints_of(k))
+                .map(|i| TickRecord::field_names()[i].clone());
             first_mismatch = Some(Mismatch {
                 tick: k,
                 recorded,
-                replayed,
+                replayed: replayed.whole,
+                field,
             });
             break;
         }
@@ -119,6 +128,31 @@ pub fn replay_journal<B: BenchSide>(
         first_mismatch,
         wall_s: started.elapsed().as_secs_f64(),
         truncated: journal.end.is_none(),
+    })
+}
+
+/// The journal's records must have this bench's fields, in this order.
+fn check_fields(journal: &Journal) -> Result<(), ReplayError> {
+    let ours = TickRecord::field_names();
+    if journal.field_names == ours {
+        return Ok(());
+    }
+    let first = journal
+        .field_names
+        .iter()
+        .zip(ours)
+        .position(|(a, b)| a != b)
+        .unwrap_or(journal.field_names.len().min(ours.len()));
+    Err(ReplayError::Input {
+        what: JOURNAL_FILE.into(),
+        why: format!(
+            "its tick record has {} fields, this bench's {} (first difference at field {first}: \
+             {:?} recorded, {:?} here): recorded by another version of dct-bench",
+            journal.field_names.len(),
+            ours.len(),
+            journal.field_names.get(first),
+            ours.get(first)
+        ),
     })
 }
 

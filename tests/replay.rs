@@ -112,10 +112,13 @@ fn a_corrupted_journal_fails_replay_naming_the_tick() {
     let m = o.first_mismatch.expect("a flipped digest must not match");
     assert_eq!(m.tick, target);
     assert_eq!(m.recorded ^ m.replayed, 1);
+    // The record itself is the same: no field's fingerprint differs, and replay says so.
+    assert_eq!(m.field, None);
     let out = bench().arg("replay").arg(&bad).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains(&format!("tick {target}")), "{stderr}");
+    assert!(stderr.contains("no field fingerprint differs"), "{stderr}");
 
     // One clutch command frame dropped from the journal: the plant gets other inputs from
     // that tick on (the previous command is held), so replay fails there or after, never
@@ -154,6 +157,23 @@ fn a_corrupted_journal_fails_replay_naming_the_tick() {
         "mismatch at {} before the frame's tick {tick}",
         m.tick
     );
+    // The plant's inputs changed first: the clutch command the frame carried.
+    assert_eq!(
+        m.field.as_deref(),
+        Some("inputs.clutch_force_cmd_n"),
+        "{m:?}"
+    );
+
+    // A journal of the old format is refused with a message that says what to do.
+    let old = tmp.path().join("old-format");
+    copy_run(tmp.path(), &old);
+    edit_journal(&old, |l| {
+        (l == dct_bench::journal::JOURNAL_MAGIC).then(|| "dct-bench journal 1".to_string())
+    });
+    let out = bench().arg("replay").arg(&old).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("re-record the run"), "{stderr}");
 }
 
 #[test]
@@ -171,7 +191,7 @@ fn a_journal_with_dropped_records_is_refused() {
     let config =
         RecordedConfig::from_json(&RecordedConfig::to_json(&scenario, &rt, &setup).unwrap())
             .unwrap();
-    let text = "dct-bench journal 1\nD 0 0000000000000000\nE 1 3\n";
+    let text = "dct-bench journal 2\nD 0 0000000000000000\nE 1 3\n";
     let journal = Journal::parse(text.as_bytes()).unwrap();
     let bench = replay::bench_frames_for(&scenario).unwrap();
     match replay::replay_journal(&config, &journal, bench) {

@@ -176,13 +176,8 @@ impl<B: BenchSide> TickTask for SimTask<B> {
             }
         });
         self.tx_refused += refused;
-        let tcu = step.commands.tcu_outputs();
-        let record = TickRecord {
-            tick: k,
-            outputs: *self.core.outputs(),
-            tcu,
-            inputs: step.inputs,
-        };
+        let record = self.core.record(k, &step);
+        let tcu = record.tcu;
         self.push(Record::Tick(record));
         let now_us = ctx.sim_time_ns / 1000;
         let lag_us = ctx.lag_ns as f64 / self.time_scale / 1e3;

@@ -3,10 +3,11 @@
 
 use super::fifo_for_this_thread;
 use super::sim_task::Record;
-use crate::journal::{digest_outputs, JournalWriter, JOURNAL_FILE};
+use crate::journal::{JournalWriter, JOURNAL_FILE};
 use crate::phase_tracker::PhaseTracker;
 use crate::recording::Recording;
 use crate::summary::WholeRunMeshes;
+use crate::tick_record::TickRecord;
 use anyhow::Context;
 use crossbeam_channel::{Receiver, TryRecvError};
 use dct_model::driveline::{CL1, CL2, MESH_COUNT};
@@ -97,7 +98,8 @@ impl Writer {
                 if let Some(j) = self.journal.as_mut() {
                     // A dropped record leaves a hole: the journal says so in its end line.
                     if j.next_tick() == t.tick {
-                        if let Err(e) = j.digest(t.tick, digest_outputs(&t.outputs)) {
+                        let d = t.digest();
+                        if let Err(e) = j.digest(t.tick, d.whole, d.fingerprints()) {
                             self.journal_error.get_or_insert(e.to_string());
                         }
                     } else if self.journal_error.is_none() {
@@ -166,8 +168,11 @@ pub(super) fn start_writer(
 ) -> anyhow::Result<JoinHandle<WriterOutput>> {
     let path = dir.join(JOURNAL_FILE);
     let file = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
-    let journal = JournalWriter::new(BufWriter::with_capacity(1 << 20, file))
-        .with_context(|| format!("cannot write {}", path.display()))?;
+    let journal = JournalWriter::new(
+        BufWriter::with_capacity(1 << 20, file),
+        TickRecord::field_names(),
+    )
+    .with_context(|| format!("cannot write {}", path.display()))?;
     let thresholds: RattleThresholds = scenario.rattle;
     let writer = Writer {
         journal: Some(journal),

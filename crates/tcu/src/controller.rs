@@ -82,7 +82,7 @@ pub struct TcuInputs {
 }
 
 /// Command to one shaft's synchroniser.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct SyncCommand {
     pub target_gear: u8,
     pub fork_force_n: f64,
@@ -99,7 +99,7 @@ pub mod faults {
 }
 
 /// Actuator commands and status.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct TcuOutputs {
     pub clutch_force_cmd_n: [f64; 2],
     pub sync: [SyncCommand; 2],
