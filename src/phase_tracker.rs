@@ -238,3 +238,194 @@ impl PhaseTracker {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! Hand-made ticks: the TCU's phase and the plant's synchroniser feedback decide the
+    //! phases; impacts with known speeds and masses decide the rattle index. The 20 ms-trend
+    //! oscillation is not tested here (its definition is being reworked).
+    use super::*;
+    use dct_model::mesh::Flank;
+
+    const DT: f64 = 1e-4;
+
+    fn thresholds() -> RattleThresholds {
+        RattleThresholds {
+            rattle_impacts_per_s: 50.0,
+            loaded_contact_fraction: 0.9,
+            rattle_min_impact_speed_m_s: 1e-4,
+            loaded_min_force_n: 10.0,
+            rattle_window_s: 0.02,
+            rattle_persistence: 0.5,
+        }
+    }
+
+    fn tcu(phase: ShiftPhase, gear: u8, target: u8) -> TcuOutputs {
+        TcuOutputs {
+            phase,
+            current_gear: gear,
+            target_gear: target,
+            ..TcuOutputs::default()
+        }
+    }
+
+    fn plant(engaged: [u8; 2]) -> DriveLineOutputs {
+        let mut o = DriveLineOutputs::default();
+        o.synchro[0].engaged_gear = engaged[0];
+        o.synchro[1].engaged_gear = engaged[1];
+        o
+    }
+
+    fn tracker(masses: [f64; MESH_COUNT]) -> PhaseTracker {
+        PhaseTracker::new(thresholds(), [0.0; 2], DT, masses)
+    }
+
+    /// Feeds `n` ticks from tick `k` on; returns the next tick.
+    fn feed(t: &mut PhaseTracker, k: u64, n: u64, tcu: TcuOutputs, o: &DriveLineOutputs) -> u64 {
+        for i in k..k + n {
+            t.tick(i as f64 * DT, DT, &tcu, o);
+        }
+        k + n
+    }
+
+    #[test]
+    fn phases_are_cut_where_the_tcu_phase_gear_or_dog_changes() {
+        let mut t = tracker([1.0; MESH_COUNT]);
+        let mut k = 0;
+        k = feed(
+            &mut t,
+            k,
+            100,
+            tcu(ShiftPhase::Launch, 1, 1),
+            &plant([1, 0]),
+        );
+        k = feed(
+            &mut t,
+            k,
+            200,
+            tcu(ShiftPhase::Running, 1, 1),
+            &plant([1, 0]),
+        );
+        // Pre-selection of 2nd: the dog is not engaged for 150 ticks, then it is.
+        k = feed(
+            &mut t,
+            k,
+            150,
+            tcu(ShiftPhase::Preselect, 1, 2),
+            &plant([1, 0]),
+        );
+        k = feed(
+            &mut t,
+            k,
+            100,
+            tcu(ShiftPhase::Preselect, 1, 2),
+            &plant([1, 2]),
+        );
+        k = feed(
+            &mut t,
+            k,
+            50,
+            tcu(ShiftPhase::Crossing, 1, 2),
+            &plant([1, 2]),
+        );
+        k = feed(
+            &mut t,
+            k,
+            80,
+            tcu(ShiftPhase::Inertia, 1, 2),
+            &plant([1, 2]),
+        );
+        k = feed(
+            &mut t,
+            k,
+            120,
+            tcu(ShiftPhase::Running, 2, 2),
+            &plant([0, 2]),
+        );
+        let (phases, shifts) = t.finish(k as f64 * DT);
+        let got: Vec<(&str, &str, u64, u64)> = phases
+            .iter()
+            .map(|p| {
+                (
+                    p.name.as_str(),
+                    p.kind.as_str(),
+                    (p.t0_s / DT).round() as u64,
+                    (p.t1_s / DT).round() as u64,
+                )
+            })
+            .collect();
+        // The synchroniser feedback is read one tick late (what the TCU decided on), so the
+        // engaged dog shows from tick 451, not 450.
+        assert_eq!(
+            got,
+            [
+                ("launch 1", "launch", 0, 100),
+                ("running 1", "running", 100, 300),
+                ("synchronising 2", SYNCHRONISING, 300, 451),
+                ("preselect 2", "preselect", 451, 550),
+                ("crossing 1-2", "crossing", 550, 600),
+                ("inertia 1-2", "inertia", 600, 680),
+                ("running 2", "running", 680, 800),
+            ]
+        );
+        assert_eq!(shifts.len(), 1, "{shifts:?}");
+        let s = &shifts[0];
+        assert_eq!((s.from, s.to), (1, 2));
+        assert_eq!(
+            ((s.t_start_s / DT).round(), (s.t_end_s / DT).round()),
+            (300.0, 680.0),
+            "a shift spans pre-selection, crossing and inertia"
+        );
+    }
+
+    #[test]
+    fn the_rattle_index_is_the_impact_power_of_the_rattling_meshes_with_their_masses() {
+        let mut masses = [0.0; MESH_COUNT];
+        masses[2] = 2.0; // g3
+        masses[4] = 3.0; // g5 (quiet below)
+        let mut t = tracker(masses);
+        // g3: an impact at 0.01 m/s every 10th tick (100 per s, in every 20 ms window),
+        // never held on a flank; g5: one impact in the whole phase.
+        for k in 0..2000u64 {
+            let mut o = plant([1, 0]);
+            if k % 10 == 0 {
+                let m = &mut o.mesh[2];
+                m.impacts_drive = 1;
+                m.impact_speed_sum_m_s = 0.01;
+                m.impact_speed2_sum_m2_s2 = 1e-4;
+                m.flank = Flank::Drive;
+                m.substeps = 20;
+                m.drive_contact_substeps = 1;
+            }
+            if k == 1000 {
+                o.mesh[4].impacts_back = 1;
+                o.mesh[4].impact_speed_sum_m_s = 0.05;
+                o.mesh[4].impact_speed2_sum_m2_s2 = 2.5e-3;
+            }
+            t.tick(k as f64 * DT, DT, &tcu(ShiftPhase::Running, 1, 1), &o);
+        }
+        let (phases, _) = t.finish(2000.0 * DT);
+        let p = &phases[0];
+        assert_eq!(p.rattling, ["g3"], "{p:?}");
+        assert!(p.quiet.iter().any(|m| m == "g5"), "{p:?}");
+        // 200 impacts of v^2 = 1e-4 in 0.2 s: 0.1 m^2/s^3; x 0.5 x 2 kg = 0.1 W. g5 does
+        // not rattle, so its impact does not count.
+        assert!(
+            (p.rattle_index_w - 0.1).abs() < 1e-12,
+            "{}",
+            p.rattle_index_w
+        );
+        let mut without = tracker([0.0; MESH_COUNT]);
+        let o = plant([1, 0]);
+        feed(&mut without, 0, 10, tcu(ShiftPhase::Running, 1, 1), &o);
+        assert_eq!(without.finish(10.0 * DT).0[0].rattle_index_w, 0.0);
+    }
+
+    #[test]
+    fn tie_up_is_the_torque_the_clutches_fight_with() {
+        assert_eq!(tie_up_nm(-30.0, 50.0), 30.0);
+        assert_eq!(tie_up_nm(80.0, -20.0), 20.0);
+        assert_eq!(tie_up_nm(40.0, 60.0), 0.0, "both drive: no fight");
+        assert_eq!(tie_up_nm(-40.0, -60.0), 0.0);
+    }
+}

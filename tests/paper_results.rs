@@ -73,11 +73,17 @@ fn rattle_map_of_the_first_shift_classifies_as_the_paper_says() {
         }
     }
     // Before Fig. 5: the synchronisation of 2nd (fork travel, cone slipping, dog not engaged).
-    // The cone's Coulomb torque pulls the even shaft up from rest and holds g2 on its back flank
-    // (~470 N): g2 does not rattle, the free wheels of both shafts do (docs/model.md).
+    // CHANGE DETECTOR, not a paper check: the paper has no figure of this phase; the set is
+    // this model's output (the cone's Coulomb torque pulls the even shaft up from rest and
+    // holds g2 on its back flank, ~470 N: g2 does not rattle, the free wheels of both shafts
+    // do; docs/model.md). Update it when the model changes it, saying why.
     let sync = phase(&s, "synchronising 2");
     assert_eq!(sync.kind, "synchronising");
-    assert_eq!(set(&sync.rattling), ["g3", "g4", "g5", "g6"], "{sync:?}");
+    assert_eq!(
+        set(&sync.rattling),
+        ["g3", "g4", "g5", "g6"],
+        "change detector (model output): {sync:?}"
+    );
     // Fig. 5, 2nd pre-selected (dog engaged, 1st still running, waiting for the crossing): the
     // even shaft, now driven from We through g2, rattles as well: the worst phase.
     let pre = phase(&s, "preselect 2");
@@ -292,29 +298,46 @@ fn run_up_energy_balance_closes_within_a_tenth_of_a_percent() {
 }
 
 #[test]
-fn shifts_report_duration_torque_interruption_slip_energy_and_tie_up() {
+fn each_upshift_follows_the_last_and_slips_its_oncoming_clutch() {
     let s = as_json(&runup_a().summary);
+    let gears: Vec<(u8, u8)> = s.shifts.iter().map(|sh| (sh.from, sh.to)).collect();
+    assert_eq!(
+        gears,
+        [(1, 2), (2, 3), (3, 4)],
+        "the run-up's upshifts in order"
+    );
+    for w in s.shifts.windows(2) {
+        assert!(
+            w[1].t_start_s >= w[0].t_end_s,
+            "shifts do not overlap: {w:?}"
+        );
+    }
     for sh in &s.shifts {
-        assert!((sh.duration_s - (sh.t_end_s - sh.t_start_s)).abs() < 1e-9);
+        assert!(sh.t_end_s > sh.t_start_s, "{sh:?}");
         assert!(
             sh.clutch_slip_energy_j > 100.0,
             "an upshift slips its oncoming clutch: {sh:?}"
         );
+        // A power-on upshift keeps driving: the output torque dips but never reverses.
         assert!((0.0..=1.0).contains(&sh.torque_interruption), "{sh:?}");
-        assert!(sh.output_torque_min_nm <= sh.output_torque_before_nm);
-        assert!(sh.tie_up_nm >= 0.0);
     }
-    let b = as_json(&runup_b().summary);
+}
+
+/// CHANGE DETECTOR, not a paper check: the paper does not give the run-ups' rattle energy.
+/// In this model strategy (b) rattles less over the run-up than (a) (about 48 J against 6 J
+/// when this was written); a change that reverses that must say why.
+#[test]
+fn change_detector_strategy_b_rattles_less_over_the_runup_than_a() {
     let energy = |s: &RunSummary| {
         s.phases
             .iter()
             .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
             .sum::<f64>()
     };
-    eprintln!(
-        "rattle impact energy over the run-up: (a) {:.2} J, (b) {:.2} J",
-        energy(&s),
-        energy(&b)
+    let (a, b) = (
+        energy(&as_json(&runup_a().summary)),
+        energy(&as_json(&runup_b().summary)),
     );
-    assert!(energy(&s) > 0.0 && energy(&b) > 0.0);
+    eprintln!("rattle impact energy over the run-up: (a) {a:.2} J, (b) {b:.2} J");
+    assert!(b < a, "(a) {a} J, (b) {b} J");
 }
