@@ -1,5 +1,8 @@
-//! dct-bench: orchestration of the layers (lockstep runs, real-time runs, replay) and the run
-//! directory. The binaries in `src/main.rs` and `src/bin/` are thin shells over this library.
+//! dct-bench: orchestration of the layers: lockstep runs, real-time runs (the plant on the
+//! executive, the TCU on a bus), replay of a run's journal, verdicts and the run directory.
+//! The binaries in `src/main.rs` and `src/bin/` are thin shells over this library.
+
+#![forbid(unsafe_code)]
 
 /// The bench side of the bus as the sim thread sees it, and how runs build it.
 pub mod bench_side;

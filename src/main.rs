@@ -1,3 +1,4 @@
+#![forbid(unsafe_code)]
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use dct_bench::{lockstep, realtime, replay, rundir, verdicts};

@@ -9,6 +9,8 @@
 //! (`dct_tcu::can_tcu::node::run_node`). Exit status: 0 after a clean stop (duration
 //! reached, SIGINT or SIGTERM), 2 for a bad argument, config or interface.
 
+#![forbid(unsafe_code)]
+
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};

@@ -102,7 +102,8 @@ pub fn spawn_flood_on(bus: Arc<dyn Bus>, config: FloodConfig) -> std::io::Result
 /// The flood stands for another node's traffic: its own CPU time must not come out of the
 /// bench's real-time budget. A thread inherits its creator's policy (the bench's bus threads
 /// run SCHED_FIFO), so the flooder drops back to SCHED_OTHER; a refusal only leaves it where
-/// it was.
+/// it was. The crate's one `unsafe`: neither rustix nor nix has `sched_setscheduler`.
+#[allow(unsafe_code)]
 fn ordinary_priority() {
     let param = libc::sched_param { sched_priority: 0 };
     // SAFETY: sched_setscheduler on the calling thread (pid 0) with a valid, initialised

@@ -9,6 +9,8 @@
 //! - [`RxSupervisor`]: timeouts and E2E checks of the peer's frames, and the
 //!   [`PeerHealth`] flags the watchdog reads.
 
+#![deny(unsafe_code)]
+
 pub mod bus;
 pub mod candump;
 pub mod clock;

@@ -2,6 +2,8 @@
 //! plots (PNG), the timing-report plot, wavelet scalograms, JUnit XML.
 //! It reads finished data; it never touches the live loop.
 
+#![forbid(unsafe_code)]
+
 /// JUnit XML verdicts for CI systems.
 pub mod junit;
 /// Plots of the plant's time series: speeds, relative mesh motion, rattle map, scalograms.

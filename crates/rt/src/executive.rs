@@ -33,8 +33,7 @@ impl Drop for FinishGuard<'_> {
 }
 
 fn current_tid() -> i64 {
-    // SAFETY: gettid takes no arguments and cannot fail.
-    i64::from(unsafe { libc::syscall(libc::SYS_gettid) } as i32)
+    crate::sys::thread_id()
 }
 
 type SimResult<T> = Result<(T, LoopSummary, RtGrants, i64), RtError>;

@@ -8,6 +8,11 @@
 //!
 //! Entry point: [`run`] with your [`TickTask`]. Time enters only through [`Clock`], so
 //! tests use [`ManualClock`] and assert no real-time figures.
+//!
+//! System calls go through [`sys`] (rustix; one commented `unsafe` for SCHED_FIFO, which
+//! neither rustix nor nix covers): the rest of the crate has no `unsafe`.
+
+#![deny(unsafe_code)]
 
 pub mod clock;
 pub mod config;
@@ -19,6 +24,7 @@ pub mod report;
 pub mod sched;
 pub mod shared;
 pub mod stats;
+pub mod sys;
 pub mod tick_loop;
 pub mod watchdog;
 

@@ -33,22 +33,7 @@ fn read_trim(path: &str) -> Option<String> {
 }
 
 fn uname() -> (String, String) {
-    // SAFETY: utsname is plain data; uname fills it with NUL-terminated strings.
-    unsafe {
-        let mut u: libc::utsname = std::mem::zeroed();
-        if libc::uname(&mut u) != 0 {
-            return ("unknown".into(), "unknown".into());
-        }
-        let s = |f: &[libc::c_char]| {
-            let bytes: Vec<u8> = f
-                .iter()
-                .take_while(|&&c| c != 0)
-                .map(|&c| c as u8)
-                .collect();
-            String::from_utf8_lossy(&bytes).into_owned()
-        };
-        (s(&u.release), s(&u.version))
-    }
+    crate::sys::kernel_release_and_version()
 }
 
 /// The preemption model from /sys/kernel/realtime, debugfs and `uname -v`.
@@ -96,14 +81,12 @@ impl MachineInfo {
             read_trim("/sys/kernel/debug/sched/preempt").as_deref(),
             &kernel_version,
         );
-        // SAFETY: sysconf takes a constant name and returns a number.
-        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
         MachineInfo {
             kernel,
             kernel_version,
             preemption,
             cpu_model: cpu_model(&std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default()),
-            cpus_online: usize::try_from(online).unwrap_or(0),
+            cpus_online: crate::sys::cpus_online(),
             cpus_allowed: crate::sched::process_cpus(),
             clocksource: read_trim(
                 "/sys/devices/system/clocksource/clocksource0/current_clocksource",

@@ -54,17 +54,7 @@ impl RtGrants {
 
 /// The CPUs this process may run on, ascending.
 pub fn allowed_cpus() -> Vec<usize> {
-    // SAFETY: cpu_set_t is plain data; zeroed is the empty set. sched_getaffinity(0)
-    // writes at most size_of::<cpu_set_t>() bytes into it.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
-            return Vec::new();
-        }
-        (0..libc::CPU_SETSIZE as usize)
-            .filter(|&c| libc::CPU_ISSET(c, &set))
-            .collect()
-    }
+    crate::sys::allowed_cpus()
 }
 
 /// The CPUs the process could use when it first asked: [`keep_off_sim_cpu`] narrows the
@@ -77,38 +67,15 @@ pub fn process_cpus() -> Vec<usize> {
 
 /// Pin the calling thread to `cpus`.
 pub fn pin_current_thread(cpus: &[usize]) -> Result<(), std::io::Error> {
-    // SAFETY: as above; CPU_SET only writes inside the set for c < CPU_SETSIZE, which the
-    // filter guarantees. pid 0 = the calling thread.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        for &c in cpus.iter().filter(|&&c| c < libc::CPU_SETSIZE as usize) {
-            libc::CPU_SET(c, &mut set);
-        }
-        if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
-            return Err(std::io::Error::last_os_error());
-        }
-    }
-    Ok(())
+    crate::sys::pin_current_thread(cpus)
 }
 
 fn set_fifo(priority: u8) -> Result<(), std::io::Error> {
-    let param = libc::sched_param {
-        sched_priority: i32::from(priority),
-    };
-    // SAFETY: pthread_self() is the calling thread; `param` is a valid sched_param.
-    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
-    if rc != 0 {
-        return Err(std::io::Error::from_raw_os_error(rc));
-    }
-    Ok(())
+    crate::sys::set_fifo(priority)
 }
 
 fn lock_memory() -> Result<(), std::io::Error> {
-    // SAFETY: mlockall takes flags only.
-    if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(())
+    crate::sys::lock_memory()
 }
 
 /// Touch 64 kB of stack so the loop's stack pages are resident before the first tick.

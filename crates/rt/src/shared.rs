@@ -285,11 +285,10 @@ mod tests {
     fn sigterm_sets_the_stop_flag() {
         let s = RtShared::new();
         s.install_signal_handlers().unwrap();
-        // SAFETY: raise() sends a signal to this thread; the handler installed above
-        // only stores an atomic flag, so the process keeps running.
-        unsafe {
-            libc::raise(libc::SIGTERM);
-        }
+        // raise(): to this very thread, handled before it returns (a kill() of the process
+        // could be handled by another thread after the assertion). The handler installed
+        // above only stores an atomic flag, so the process keeps running.
+        signal_hook::low_level::raise(signal_hook::consts::SIGTERM).unwrap();
         assert!(s.stop_requested());
     }
 }

@@ -1,5 +1,8 @@
 //! dct-scenario: loading `bench-configs/` files (plant, rig, TCU calibration, scenarios) with
-//! errors that name the file, the key and the line; driver profiles over time.
+//! errors that name the file, the key and the line; driver profiles over time; fault
+//! windows; acceptance criteria and the verdicts judged on a run's facts.
+
+#![forbid(unsafe_code)]
 
 pub mod criteria;
 pub mod driver;

@@ -1,4 +1,6 @@
 //! dct-signals: the bench's DBC and everything done with it on the hot path.
+//! Parses `dbc/dct_bench.dbc` once into a [`Codec`]; encodes and decodes frames without
+//! allocating; adds and checks the E2E alive counter and CRC-8 (SAE J1850).
 //!
 //! The DBC file (`dbc/dct_bench.dbc`) is the single source of truth: it is parsed once at
 //! start with `can-dbc` (embedded by default, or loaded from another path), checked, and
@@ -18,6 +20,8 @@
 //! assert_eq!(codec.get(frame.data(), force), 4200.0);
 //! # Ok(()) }
 //! ```
+
+#![forbid(unsafe_code)]
 
 mod bits;
 mod codec;

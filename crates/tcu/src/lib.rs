@@ -6,6 +6,8 @@
 //! Strategies from the paper: (a) pre-select the next gear just before each upshift; (b)
 //! pre-select it as soon as the previous shift's clutch engagement has ended.
 
+#![forbid(unsafe_code)]
+
 pub mod can_tcu;
 pub mod config;
 pub mod controller;
