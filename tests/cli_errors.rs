@@ -78,7 +78,8 @@ fn help_lists_the_exit_codes() {
     assert_eq!(out.status.code(), Some(0));
     for code in [
         "0  done",
-        "1  a verdict failed",
+        "1  the TCU failed",
+        "4  no TCU criterion failed",
         "2  a user or setup error",
         "3  run: a tick hung",
     ] {
