@@ -170,31 +170,24 @@ impl Clock for ManualClock {
     }
 }
 
-/// `&C` is a clock too, so a run can borrow one.
-impl<C: Clock + ?Sized> Clock for &C {
-    fn now_ns(&self) -> u64 {
-        (**self).now_ns()
-    }
-    fn sleep_until_ns(&self, deadline_ns: u64) {
-        (**self).sleep_until_ns(deadline_ns)
-    }
-    fn spin_until_ns(&self, deadline_ns: u64) -> u64 {
-        (**self).spin_until_ns(deadline_ns)
-    }
+/// A borrowed clock (`&C`) and a shared one (`Arc<dyn Clock>`, one instance for every
+/// thread) are clocks too.
+macro_rules! forward_clock {
+    ($($wrapper:ty),*) => {$(
+        impl<C: Clock + ?Sized> Clock for $wrapper {
+            fn now_ns(&self) -> u64 {
+                (**self).now_ns()
+            }
+            fn sleep_until_ns(&self, deadline_ns: u64) {
+                (**self).sleep_until_ns(deadline_ns)
+            }
+            fn spin_until_ns(&self, deadline_ns: u64) -> u64 {
+                (**self).spin_until_ns(deadline_ns)
+            }
+        }
+    )*};
 }
-
-/// A shared clock (`Arc<dyn Clock>`) is a clock: one instance can serve every thread.
-impl<C: Clock + ?Sized> Clock for Arc<C> {
-    fn now_ns(&self) -> u64 {
-        (**self).now_ns()
-    }
-    fn sleep_until_ns(&self, deadline_ns: u64) {
-        (**self).sleep_until_ns(deadline_ns)
-    }
-    fn spin_until_ns(&self, deadline_ns: u64) -> u64 {
-        (**self).spin_until_ns(deadline_ns)
-    }
-}
+forward_clock!(&C, Arc<C>);
 
 #[cfg(test)]
 mod tests {
