@@ -7,7 +7,7 @@
 //! - `plant`     `DriveLine::step` (the physics)
 //! - `transmit`  the bench frames due, queued to the link's tx thread
 //! - `record`    build the TickRecord and `try_send` it to the writer thread
-//! - `digest`    `digest_outputs` (done by the WRITER in the real path; timed here for cost)
+//! - `digest`    `TickRecord::digest` (done by the WRITER in the real path; timed here for cost)
 //! - `misc`      status snapshot, silent-TCU flag, gear: the rest of `SimTask::tick`
 //! - `tick`      all of the above but `digest`, the figure to compare with `exec_us`
 //!
@@ -29,14 +29,11 @@
 use anyhow::Context;
 use crossbeam_channel::Sender;
 use dct_bench::frames::{BenchFrames, BenchState, BenchStatus};
-use dct_bench::journal::digest_outputs;
 use dct_bench::realtime::{builtin_tcu, Record, TickRecord, RECORD_QUEUE};
 use dct_bench::replay::bench_frames_for;
-use dct_can::{
-    link, Bus, BusClock, Frame, LinkConfig, PeerHealth, SimPort, SystemClock, VirtualBus,
-};
+use dct_can::{link, Bus, Clock, Frame, LinkConfig, PeerHealth, SimPort, SystemClock, VirtualBus};
 use dct_model::DriveLine;
-use dct_rt::{Clock, MonotonicClock, RtConfig, RtShared, TickContext, TickOutcome, TickTask};
+use dct_rt::{MonotonicClock, RtConfig, RtShared, TickContext, TickOutcome, TickTask};
 use dct_scenario::{DriverProfile, PlantSpec, Scenario};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -177,14 +174,19 @@ fn main() -> anyhow::Result<()> {
 
     // The bus as `realtime::run` builds it: built-in TCU node, bench link threads.
     let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
-    let bus_clock: Arc<dyn BusClock> = Arc::new(SystemClock::new());
+    let bus_clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
     let vbus = VirtualBus::with_clock("vbus0", bus_clock.clone());
     let tcu_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
     let bench_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
     let tcu_stop = Arc::new(AtomicBool::new(false));
     let node = builtin_tcu(&scenario, 1.0)?;
-    let stop = tcu_stop.clone();
-    let tcu = std::thread::spawn(move || node(tcu_bus, 1.0, stop));
+    let env = dct_bench::realtime::TcuNodeEnv {
+        bus: tcu_bus,
+        time_scale: 1.0,
+        clock: bus_clock.clone(),
+        stop: tcu_stop.clone(),
+    };
+    let tcu = std::thread::spawn(move || node(env));
     let (port, link_handle) = link::start(
         bench_bus,
         codec,
@@ -218,7 +220,7 @@ fn main() -> anyhow::Result<()> {
         let mut acc = 0u64;
         let mut handle = |r: Record| {
             if let Record::Tick(t) = r {
-                acc ^= digest_outputs(&t.outputs);
+                acc ^= t.digest().whole;
             }
         };
         if poll {
@@ -450,7 +452,7 @@ impl Work {
         self.shared.set_tcu_silent(self.health.is_silent());
         std::hint::black_box(tcu_out.current_gear);
         let t6 = clock.now_ns();
-        self.digest_acc ^= digest_outputs(self.plant.outputs());
+        self.digest_acc ^= record.digest().whole;
         let t7 = clock.now_ns();
         let spans = [
             (t0, t1),

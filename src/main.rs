@@ -1,3 +1,4 @@
+#![forbid(unsafe_code)]
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use dct_bench::{lockstep, realtime, replay, rundir, verdicts};
@@ -5,10 +6,25 @@ use dct_rt::RtShared;
 use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, ScenarioOutcome, TcuKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+/// Exit codes of every command (README, "Exit codes").
+const EXIT_CODES: &str = "Exit codes:
+  0  done; every verdict passed (or the scenario has none); replay: every tick matched
+  1  the TCU failed a criterion (sim, run); replay: a tick differs
+  2  a user or setup error: bad command line, missing or broken file, unknown key, bad value,
+     interface that cannot be opened, a run that cannot be replayed; one message, no backtrace
+  3  run: a tick hung after a watchdog abort (hung.json written)
+  4  no TCU criterion failed but the bench is at fault (verdicts INVALID: the bench fell
+     silent longer than the TCU's timeouts, or deadline criteria failed)
+  101  a bug in dct-bench (a panic, with its backtrace under RUST_BACKTRACE=1): please report it";
+
+/// Exit code of a user or setup error.
+const EXIT_USER_ERROR: u8 = 2;
 
 /// dct-bench: a real-time hardware-in-the-loop test bench for dual-clutch transmission TCUs.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(version, about, after_help = EXIT_CODES)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -243,7 +259,9 @@ struct RunArgs {
     relax_timing: bool,
 }
 
-fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
+/// The run directory (given, or runs/<scenario>-<UTC time>) and the scenario file (given,
+/// or the embedded default written into the run directory).
+fn run_dir_and_scenario(args: &RunArgs) -> anyhow::Result<(PathBuf, PathBuf)> {
     let name = match &args.scenario {
         Some(p) => p
             .file_stem()
@@ -253,6 +271,7 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     };
     let out = args
         .out
+        .clone()
         .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-{}", utc_stamp())));
     let scenario_path = match &args.scenario {
         Some(p) => p.clone(),
@@ -264,6 +283,11 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
             })?
         }
     };
+    Ok((out, scenario_path))
+}
+
+fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
+    let (out, scenario_path) = run_dir_and_scenario(&args)?;
     let scenario = Scenario::load(&scenario_path)?;
     let faults = ScenarioFaults::load(&scenario_path)?;
     let PlantSpec::DriveLine {
@@ -303,20 +327,28 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     // The bench's frame faults (they change only what the TCU receives: the plant's
     // trajectory still replays from the journal of TCU frames).
     let bench_faults = faults.bench_config();
-    let make_bench = move |_: &Scenario| {
-        let codec = dct_signals::Codec::embedded().map_err(|e| format!("the embedded DBC: {e}"))?;
-        dct_bench::frames::BenchFrames::new(
-            std::sync::Arc::new(codec),
-            bench_faults.clone(),
-            dct_can::SupervisionConfig::default(),
-        )
-        .map_err(|e| e.to_string())
-    };
+    let make_bench =
+        move |_: &Scenario| dct_bench::bench_side::bench_frames_with(bench_faults.clone());
     let shared = RtShared::new();
     shared
         .install_signal_handlers()
         .context("cannot install the Ctrl-C / SIGTERM handlers")?;
     let r = realtime::run(&scenario, &rt, &opts, tcu, make_bench, shared)?;
+    print_realtime_summary(&r);
+    println!("run directory: {}", r.dir.display());
+    if !faults.is_empty() {
+        // config.json mirrors the scenario without its faults: keep them with the run.
+        rundir::write_json(&r.dir.join("faults.json"), &faults)?;
+    }
+    let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(args.relax_timing));
+    if let Some(why) = &facts.timing_relaxed {
+        println!("  timing verdicts relaxed: {why}");
+    }
+    judge(&r.dir, &scenario, &facts)
+}
+
+/// The console summary of a real-time run: timing, grants, the end state.
+fn print_realtime_summary(r: &realtime::RealtimeRun) {
     let t = &r.timing;
     let s = &r.summary;
     println!(
@@ -357,19 +389,10 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     if let Some(e) = &s.journal.error {
         eprintln!("warning: journal: {e}");
     }
-    println!("run directory: {}", r.dir.display());
-    if !faults.is_empty() {
-        // config.json mirrors the scenario without its faults: keep them with the run.
-        rundir::write_json(&r.dir.join("faults.json"), &faults)?;
-    }
-    let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(args.relax_timing));
-    if let Some(why) = &facts.timing_relaxed {
-        println!("  timing verdicts relaxed: {why}");
-    }
-    judge(&r.dir, &scenario, &facts)
 }
 
-/// Exit code 0: every tick matched; 1: a tick differs; 2: the run cannot be replayed.
+/// Exit code 0: every tick matched; 1: a tick differs; 2 ([`EXIT_USER_ERROR`]): the run
+/// cannot be replayed.
 fn replay_cmd(dir: &Path) -> i32 {
     match replay::replay_run_dir(dir, replay::bench_frames_for) {
         Ok(o) => {
@@ -391,8 +414,14 @@ fn replay_cmd(dir: &Path) -> i32 {
                 }
                 Some(m) => {
                     eprintln!(
-                        "replay: MISMATCH at tick {}: recorded digest {:016x}, replayed {:016x}",
-                        m.tick, m.recorded, m.replayed
+                        "replay: MISMATCH at tick {}: recorded digest {:016x}, replayed {:016x}; {}",
+                        m.tick,
+                        m.recorded,
+                        m.replayed,
+                        match &m.field {
+                            Some(f) => format!("first differing field: {f}"),
+                            None => "no field fingerprint differs (1 in 256 chance)".into(),
+                        }
                     );
                     1
                 }
@@ -400,7 +429,7 @@ fn replay_cmd(dir: &Path) -> i32 {
         }
         Err(e) => {
             eprintln!("replay: {e}");
-            2
+            i32::from(EXIT_USER_ERROR)
         }
     }
 }
@@ -431,17 +460,35 @@ fn exit_with(outcome: ScenarioOutcome) -> anyhow::Result<()> {
     }
 }
 
-/// The exit code of a setup error (a missing file, a broken config, a bad option): the
-/// error chain is printed, without a backtrace (those are for panics).
-const EXIT_SETUP_ERROR: i32 = 2;
-
-fn main() {
+/// A user error prints its chain of causes on one line (`{:#}`), never anyhow's backtrace
+/// (RUST_BACKTRACE=1 is common in CI shells): backtraces are for panics, which are bugs.
+fn main() -> ExitCode {
     let cli = Cli::parse();
     init_tracing();
-    if let Err(e) = dispatch(cli) {
-        eprintln!("error: {e:#}");
-        std::process::exit(EXIT_SETUP_ERROR);
+    match dispatch(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {}", error_chain(&e));
+            ExitCode::from(EXIT_USER_ERROR)
+        }
     }
+}
+
+/// The error and its causes on one line, as `{:#}` prints them, but a cause whose text the
+/// message before already holds (an error type that prints its source) is not repeated.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }
 
 fn dispatch(cli: Cli) -> anyhow::Result<()> {

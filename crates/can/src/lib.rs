@@ -9,6 +9,8 @@
 //! - [`RxSupervisor`]: timeouts and E2E checks of the peer's frames, and the
 //!   [`PeerHealth`] flags the watchdog reads.
 
+#![deny(unsafe_code)]
+
 pub mod bus;
 pub mod candump;
 pub mod clock;
@@ -24,7 +26,7 @@ pub mod transmitter;
 pub mod virtual_bus;
 
 pub use bus::{Bus, RxFrame, TimestampSource};
-pub use clock::{BusClock, ManualClock, SystemClock};
+pub use clock::{Clock, ManualClock, SystemClock, WallClock};
 pub use dct_signals::Frame;
 pub use error::BusError;
 pub use fault::{FaultConfig, FaultConfigError, FaultKind, FaultSpec};

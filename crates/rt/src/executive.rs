@@ -34,8 +34,7 @@ impl Drop for FinishGuard<'_> {
 }
 
 fn current_tid() -> i64 {
-    // SAFETY: gettid takes no arguments and cannot fail.
-    i64::from(unsafe { libc::syscall(libc::SYS_gettid) } as i32)
+    crate::sys::thread_id()
 }
 
 /// How often the stall sampler reads /proc/stat and the sim thread's schedstat, and how far

@@ -8,6 +8,11 @@
 //!
 //! Entry point: [`run`] with your [`TickTask`]. Time enters only through [`Clock`], so
 //! tests use [`ManualClock`] and assert no real-time figures.
+//!
+//! System calls go through [`sys`] (rustix; one commented `unsafe` for SCHED_FIFO, which
+//! neither rustix nor nix covers): the rest of the crate has no `unsafe`.
+
+#![deny(unsafe_code)]
 
 pub mod attribution;
 pub mod clock;
@@ -21,11 +26,12 @@ pub mod report;
 pub mod sched;
 pub mod shared;
 pub mod stats;
+pub mod sys;
 pub mod tick_loop;
 pub mod tune;
 pub mod watchdog;
 
-pub use clock::{Clock, ManualClock, MonotonicClock};
+pub use clock::{Clock, ManualClock, MonotonicClock, WallClock};
 pub use config::{Policy, RtConfig, Scheduler, WatchdogConfig};
 pub use error::RtError;
 pub use executive::{run, run_with_status, RunOutcome};

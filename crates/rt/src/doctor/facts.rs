@@ -169,25 +169,13 @@ pub fn rt_threads_on(root: &SysRoot, cpu: usize, own_pid: u32) -> Vec<RtThread> 
 
 /// This process's euid and real-time rlimits (from the kernel; capabilities from `root`).
 pub fn permissions(root: &SysRoot) -> Permissions {
-    let lim = |res| {
-        let mut r = libc::rlimit {
-            rlim_cur: 0,
-            rlim_max: 0,
-        };
-        // SAFETY: getrlimit writes one rlimit into `r`.
-        if unsafe { libc::getrlimit(res, &mut r) } != 0 {
-            return Some(0);
-        }
-        (r.rlim_cur != libc::RLIM_INFINITY).then_some(r.rlim_cur)
-    };
     Permissions {
-        // SAFETY: geteuid cannot fail.
-        euid: unsafe { libc::geteuid() },
+        euid: crate::sys::effective_uid(),
         cap_eff: root
             .read_raw("proc/self/status")
             .and_then(|s| parse::cap_eff(&s)),
-        rlimit_rtprio: lim(libc::RLIMIT_RTPRIO),
-        rlimit_memlock: lim(libc::RLIMIT_MEMLOCK),
+        rlimit_rtprio: crate::sys::soft_rlimit(crate::sys::Rlimit::Rtprio),
+        rlimit_memlock: crate::sys::soft_rlimit(crate::sys::Rlimit::Memlock),
     }
 }
 

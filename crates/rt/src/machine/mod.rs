@@ -34,22 +34,7 @@ pub struct MachineInfo {
 }
 
 fn uname() -> (String, String) {
-    // SAFETY: utsname is plain data; uname fills it with NUL-terminated strings.
-    unsafe {
-        let mut u: libc::utsname = std::mem::zeroed();
-        if libc::uname(&mut u) != 0 {
-            return ("unknown".into(), "unknown".into());
-        }
-        let s = |f: &[libc::c_char]| {
-            let bytes: Vec<u8> = f
-                .iter()
-                .take_while(|&&c| c != 0)
-                .map(|&c| c as u8)
-                .collect();
-            String::from_utf8_lossy(&bytes).into_owned()
-        };
-        (s(&u.release), s(&u.version))
-    }
+    crate::sys::kernel_release_and_version()
 }
 
 /// The preemption model from /sys/kernel/realtime, debugfs and `uname -v`.
@@ -116,14 +101,12 @@ impl MachineInfo {
     pub fn detect_in(root: &SysRoot) -> Self {
         let (kernel, kernel_version) = kernel_release_and_version(root);
         let preemption = detect_preemption(root, &kernel_version);
-        // SAFETY: sysconf takes a constant name and returns a number.
-        let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
         MachineInfo {
             kernel,
             kernel_version,
             preemption,
             cpu_model: cpu_model(&root.read_raw("proc/cpuinfo").unwrap_or_default()),
-            cpus_online: usize::try_from(online).unwrap_or(0),
+            cpus_online: crate::sys::cpus_online(),
             cpus_allowed: crate::sched::process_cpus(),
             clocksource: root
                 .read("sys/devices/system/clocksource/clocksource0/current_clocksource")
