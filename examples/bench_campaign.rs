@@ -5,6 +5,7 @@
 //! - peak memory of the process running 2 workers with no series (goal: <= 100 MB a worker);
 //! - the 200-case campaign's wall time, estimated from the 2-worker rate, or measured with
 //!   `--full` (goal: <= 2 min).
+//!
 //! The machine is shared: the load average before and after, and the CPU share the workers
 //! got (CPU time / (wall x workers)), say how contended each figure was.
 //!

@@ -83,7 +83,7 @@ impl DriverTrace {
         if d.brake > 0.0 {
             s.braking_s += self.dt_s;
         }
-        if self.record && k % self.every_ticks == 0 {
+        if self.record && k.is_multiple_of(self.every_ticks) {
             self.rows
                 .push([t_s, target, vehicle_km_h, d.pedal, d.brake]);
         }

@@ -147,7 +147,7 @@ pub fn fmt_num(v: Option<f64>) -> String {
     match v {
         None => "-".into(),
         Some(x) if !x.is_finite() => format!("{x}"),
-        Some(x) if x == 0.0 => "0".into(),
+        Some(0.0) => "0".into(),
         Some(x) if x.abs() >= 1e7 || x.abs() < 1e-4 => format!("{x:.3e}"),
         Some(x) => {
             let decimals = (3 - x.abs().log10().floor() as i32).max(0) as usize;

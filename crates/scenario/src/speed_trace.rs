@@ -229,7 +229,7 @@ mod tests {
             let time = k as f64 * dt;
             let o = f.step(&t, time, v);
             // 3 m/s^2 at full pedal, 8 m/s^2 at full brake, a little drag (km/h per s).
-            let a_km_h_s = 3.6 * (3.0 * o.pedal - 8.0 * o.brake * v.min(1.0).max(0.0)) - 0.01 * v;
+            let a_km_h_s = 3.6 * (3.0 * o.pedal - 8.0 * o.brake * v.clamp(0.0, 1.0)) - 0.01 * v;
             v = (v + a_km_h_s * dt).max(0.0);
             if time > 4.0 {
                 worst = worst.max((o.target_km_h - v).abs());
