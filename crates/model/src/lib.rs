@@ -10,13 +10,16 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod clutch;
+pub mod drag;
 pub mod driveline;
 pub mod engine;
+pub mod lumped;
 pub mod mesh;
 pub mod params;
 pub mod rattle;
 pub mod rig;
 pub mod synchro;
+pub mod vehicle;
 
 pub use driveline::{DriveLine, DriveLineInputs, DriveLineOutputs, SynchroCommand};
 pub use params::{DriveLineParams, InitialState, ParamError, RigParams};

@@ -6,6 +6,7 @@
 //! `x ≤ −b`: back-flank contact (the wheel drives the pinion, or a rebound).
 //! The contact force `F` acts on the pinion as `−F r_p` and on the wheel as `+F r_w`.
 
+use crate::lumped::{damping_for_ratio, reduced};
 use crate::params::MeshCommon;
 use std::f64::consts::PI;
 
@@ -16,6 +17,30 @@ pub enum Flank {
     Free,
     Drive,
     Back,
+}
+
+impl Flank {
+    /// The flank in contact at relative displacement `x` with half backlash `b`.
+    #[inline]
+    pub fn at(x: f64, b: f64) -> Flank {
+        if x >= b {
+            Flank::Drive
+        } else if x <= -b {
+            Flank::Back
+        } else {
+            Flank::Free
+        }
+    }
+}
+
+/// How far the teeth are pressed into each other (m, signed like `x`; 0 while apart).
+#[inline]
+pub fn penetration_m(x: f64, b: f64) -> f64 {
+    match Flank::at(x, b) {
+        Flank::Drive => x - b,
+        Flank::Back => x + b,
+        Flank::Free => 0.0,
+    }
 }
 
 /// Geometry and tribology of one pair, derived once at build.
@@ -34,6 +59,8 @@ pub struct Mesh {
     pub contact_damping_n_s_m: f64,
     /// Equivalent (reduced) mass of the pair along the pitch line (kg).
     pub equivalent_mass_kg: f64,
+    /// `r_p² / J_p + r_w² / J_w`: the pair's inverse mass along the pitch line (1/kg).
+    inverse_mass_per_kg: f64,
     /// `3 μ Z R^1.5` of eq. 29.
     squeeze_factor: f64,
     reduced_radius_m: f64,
@@ -102,13 +129,11 @@ impl Mesh {
         let m_p = pinion_inertia_kg_m2 / (pinion_radius_m * pinion_radius_m);
         let m_w = wheel_inertia_kg_m2 / (wheel_radius_m * wheel_radius_m);
         // A driven pinion (the rig's) has infinite inertia: the wheel alone sets the mass.
-        let m_eq = if m_p.is_finite() {
-            m_p * m_w / (m_p + m_w)
-        } else {
-            m_w
-        };
+        let m_eq = reduced(m_p, m_w);
+        let inverse_mass_per_kg = pinion_radius_m * pinion_radius_m * (1.0 / pinion_inertia_kg_m2)
+            + wheel_radius_m * wheel_radius_m * (1.0 / wheel_inertia_kg_m2);
         let contact_damping_n_s_m =
-            2.0 * common.contact_damping_ratio * (mean_stiffness_n_m * m_eq).sqrt();
+            damping_for_ratio(common.contact_damping_ratio, mean_stiffness_n_m, m_eq);
         // Flank radii of curvature at the pitch point: r_pitch sin α (the paper's cylinders).
         let r1 = pinion_radius_m * alpha.sin();
         let r2 = wheel_radius_m * alpha.sin();
@@ -126,6 +151,7 @@ impl Mesh {
             mean_stiffness_n_m,
             contact_damping_n_s_m,
             equivalent_mass_kg: m_eq,
+            inverse_mass_per_kg,
             squeeze_factor,
             reduced_radius_m,
             film_semi_length_m: common.film_semi_length_m,
@@ -160,13 +186,11 @@ impl Mesh {
     #[inline]
     pub fn contact(&self, x_pinion_m: f64, x: f64, xdot: f64, damping_on: bool) -> MeshContact {
         let b = self.half_backlash_m;
-        let (flank, penetration) = if x >= b {
-            (Flank::Drive, x - b)
-        } else if x <= -b {
-            (Flank::Back, x + b)
-        } else {
+        let flank = Flank::at(x, b);
+        if flank == Flank::Free {
             return MeshContact::default();
-        };
+        }
+        let penetration = penetration_m(x, b);
         let (k, dk) = self.stiffness_at(x_pinion_m);
         let c = if damping_on {
             self.contact_damping_n_s_m
@@ -203,20 +227,14 @@ impl Mesh {
         let b = self.half_backlash_m;
         let dx = h * xdot;
         let x1 = x + dx;
-        let apart_now = x < b && x > -b;
-        let apart_then = x1 < b && x1 > -b;
+        let apart_now = Flank::at(x, b) == Flank::Free;
+        let apart_then = Flank::at(x1, b) == Flank::Free;
         if apart_now == apart_then || dx == 0.0 {
             return None;
         }
         let (k, _) = self.stiffness_at(x_pinion_m);
         let potential = |y: f64| {
-            let d = if y >= b {
-                y - b
-            } else if y <= -b {
-                y + b
-            } else {
-                0.0
-            };
+            let d = penetration_m(y, b);
             0.5 * k * d * d
         };
         Some((potential(x1) - potential(x)) / dx)
@@ -236,6 +254,17 @@ impl Mesh {
         let a2_rh = a * a + rh;
         let bracket = a * (a * a - rh) * sqrt_rh + a2_rh * a2_rh * (a / sqrt_rh).atan();
         self.squeeze_factor * bracket / (h * h.sqrt() * a2_rh * a2_rh)
+    }
+
+    /// Squeeze-film force (N) over a substep of `h` for teeth apart at `x`, approaching at
+    /// `ẋ` before it: the film is a damper far too stiff for an explicit step near the flanks,
+    /// so the force is the implicit one, `S ẋ⁺` with `ẋ⁺ = ẋ / (1 + w S h)`, `w` the pair's
+    /// inverse mass. Apply it as `−F r_p` on the pinion and `+F r_w` on the wheel.
+    #[inline]
+    pub fn squeeze_film_force_n(&self, x: f64, xdot: f64, h: f64) -> f64 {
+        let s = self.squeeze_coefficient(x, xdot);
+        let xd_new = xdot / (1.0 + self.inverse_mass_per_kg * s * h);
+        s * xd_new
     }
 }
 

@@ -26,6 +26,13 @@ pub struct MeshTick {
 }
 
 impl MeshTick {
+    /// Records the mesh force of a substep (N): the force at the end of the tick, and its peak.
+    #[inline]
+    pub fn record_force(&mut self, force_n: f64) {
+        self.force_n = force_n;
+        self.max_contact_force_n = self.max_contact_force_n.max(force_n.abs());
+    }
+
     /// Records the state at the end of a substep; returns the flank now in contact.
     #[inline]
     pub fn record_substep(
@@ -36,13 +43,7 @@ impl MeshTick {
         half_backlash_m: f64,
         impact_speed_min_m_s: f64,
     ) -> Flank {
-        let flank = if x >= half_backlash_m {
-            Flank::Drive
-        } else if x <= -half_backlash_m {
-            Flank::Back
-        } else {
-            Flank::Free
-        };
+        let flank = Flank::at(x, half_backlash_m);
         if before == Flank::Free && flank != Flank::Free && xdot.abs() >= impact_speed_min_m_s {
             match flank {
                 Flank::Drive => self.impacts_drive += 1,

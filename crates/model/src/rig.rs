@@ -2,6 +2,7 @@
 //! `ω_p(t) = ω0 + Δω sin(2π f t)`, the wheel is free with bearing drag, the contact is the full
 //! mesh model. The model's smallest honest check, and where the oil parameters are calibrated.
 
+use crate::drag::Drag;
 use crate::mesh::{Flank, Mesh};
 use crate::params::RigParams;
 use crate::rattle::MeshTick;
@@ -25,9 +26,7 @@ pub struct Rig {
     omega0_rad_s: f64,
     amplitude_rad_s: f64,
     fluctuation_rad_s: f64,
-    drag_constant_nm: f64,
-    drag_viscous: f64,
-    drag_fade_rad_s: f64,
+    drag: Drag,
     substep_s: f64,
     /// Substeps done so far: time is `substeps · h`, never accumulated in floating point.
     substeps_done: u64,
@@ -58,9 +57,7 @@ impl Rig {
             omega0_rad_s: omega0,
             amplitude_rad_s: p.speed_amplitude_rpm * rpm,
             fluctuation_rad_s: 2.0 * PI * p.fluctuation_hz,
-            drag_constant_nm: p.drag.constant_nm,
-            drag_viscous: p.drag.viscous_nm_s_rad,
-            drag_fade_rad_s: p.drag.fade_speed_rad_s,
+            drag: Drag::new(&p.drag),
             substep_s: p.solver.substep_s,
             substeps_done: 0,
             sub_h: p.solver.substep_s,
@@ -110,18 +107,12 @@ impl Rig {
                 let (x, xd) = m.relative(theta_p, omega_p, self.theta_w, self.omega_w);
                 let c = m.contact(m.pinion_radius_m * theta_p, x, xd, true);
                 torque += c.force_n * m.wheel_radius_m;
-                let (k, _) = m.stiffness_at(m.pinion_radius_m * theta_p);
-                let b = m.half_backlash_m;
-                let pen = if x > 0.0 { x - b } else { x + b };
                 if c.flank != Flank::Free {
-                    dissipative_n = c.force_n - k * pen;
+                    dissipative_n = c.force_n - c.spring_force_n;
                 }
-                tick.force_n = c.force_n;
-                tick.max_contact_force_n = tick.max_contact_force_n.max(c.force_n.abs());
+                tick.record_force(c.force_n);
             }
-            let w = self.omega_w;
-            let drag = self.drag_constant_nm * w / (w.abs() + self.drag_fade_rad_s)
-                + self.drag_viscous * w;
+            let drag = self.drag.torque_nm(self.omega_w);
             torque -= drag;
             let omega_before = self.omega_w;
             self.omega_w += h * torque * inv_j;
@@ -130,9 +121,7 @@ impl Rig {
             if self.flank == Flank::Free {
                 let (x, _) = m.relative(theta_p, omega_p, self.theta_w, self.omega_w);
                 let xd = m.pinion_radius_m * omega_p1 - m.wheel_radius_m * self.omega_w;
-                let s = m.squeeze_coefficient(x, xd);
-                let xd_new = xd / (1.0 + m.wheel_radius_m * m.wheel_radius_m * inv_j * s * h);
-                squeeze_n = s * xd_new;
+                squeeze_n = m.squeeze_film_force_n(x, xd, h);
                 self.omega_w += m.wheel_radius_m * squeeze_n * h * inv_j;
                 tick.force_n = squeeze_n;
             }

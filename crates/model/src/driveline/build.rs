@@ -1,0 +1,179 @@
+//! Building the plant from its parameters, and the speeds it starts with.
+
+use super::*;
+use crate::params::{DriveLineParams, InitialState};
+use std::f64::consts::PI;
+
+impl DriveLine {
+    /// Builds the plant from validated parameters and initial conditions.
+    pub fn new(p: &DriveLineParams, init: &InitialState) -> DriveLine {
+        let inertia = body_inertias(p);
+        let inv_inertia = inertia.map(|j| 1.0 / j);
+        let z = p.shafts.damping_ratio;
+        let s = &p.shafts;
+        let spring = |a, b, k| TorsionSpring::with_ratio(a, b, k, z, &inertia);
+        let shafts = [
+            spring(CL1, pinion(5), s.k5p_n_m_rad),
+            spring(pinion(5), pinion(3), s.k35_n_m_rad),
+            spring(pinion(3), pinion(1), s.k13_n_m_rad),
+            spring(CL2, pinion(6), s.k6p_n_m_rad),
+            spring(pinion(6), pinion(4), s.k46_n_m_rad),
+            spring(pinion(4), pinion(2), s.k24_n_m_rad),
+        ];
+        let meshes = build_meshes(p);
+        let mesh_discrete_gradient = meshes.each_ref().map(|m| {
+            let omega_h = (m.mean_stiffness_n_m / m.equivalent_mass_kg).sqrt() * p.solver.substep_s;
+            p.solver
+                .discrete_gradient_above_omega_h
+                .is_some_and(|limit| omega_h > limit)
+        });
+        let mut mesh_bodies = [(0, 0); MESH_COUNT];
+        for (g, mb) in mesh_bodies.iter_mut().enumerate().take(6) {
+            *mb = (pinion(g + 1), wheel(g + 1));
+        }
+        mesh_bodies[6] = (WO, D);
+        mesh_bodies[7] = (WE, D);
+        let sync_of = |gear: u8| -> SynchroniserParams {
+            let name = &p.gears[usize::from(gear) - 1].synchroniser;
+            // Validation guarantees every gear names an existing synchroniser.
+            p.synchronisers
+                .iter()
+                .find(|s| &s.name == name)
+                .cloned()
+                .unwrap_or_else(|| p.synchronisers[0].clone())
+        };
+        let synchro_params = SHAFT_GEARS.map(|gears| gears.map(sync_of));
+        let dog = std::array::from_fn(|g| {
+            let sp = sync_of(g as u8 + 1);
+            let out = SHAFT_OUTPUT[g % 2];
+            TorsionSpring::with_ratio(
+                wheel(g + 1),
+                out,
+                sp.dog_stiffness_n_m_rad,
+                sp.dog_damping_ratio,
+                &inertia,
+            )
+        });
+        let mut plant = DriveLine {
+            inertia,
+            inv_inertia,
+            theta: [0.0; BODY_COUNT],
+            omega: [0.0; BODY_COUNT],
+            shafts,
+            meshes,
+            mesh_bodies,
+            mesh_flank: [Flank::Free; MESH_COUNT],
+            mesh_discrete_gradient,
+            clutches: [
+                Clutch::new(&p.clutch1, init.clutch1_force_n),
+                Clutch::new(&p.clutch2, init.clutch2_force_n),
+            ],
+            synchro: [ShaftSynchro::default(); 2],
+            synchro_params,
+            dog,
+            engine: Engine::new(&p.engine),
+            controller: EngineController::default(),
+            drag: Drag::new(&p.drag),
+            road: RoadLoad::new(&p.vehicle),
+            oil_temperature_c: p.vehicle.oil_temperature_c,
+            substep_s: p.solver.substep_s,
+            friction_iterations: p.solver.friction_iterations,
+            excitation: Excitation::default(),
+            ticks: 0,
+            tick_s: 0.0,
+            ledger: EnergyLedger::default(),
+            out: DriveLineOutputs::default(),
+        };
+        plant.set_initial_speeds(init);
+        plant.ledger.kinetic_j = plant.kinetic_energy_j();
+        plant.ledger.elastic_j = plant.elastic_energy_j();
+        plant.fill_outputs(0.0);
+        plant
+    }
+
+    /// Speeds consistent with the engaged gears, the vehicle speed and the engine speed.
+    fn set_initial_speeds(&mut self, init: &InitialState) {
+        let w_engine = init.engine_speed_rpm * PI / 30.0;
+        let w_d = init.vehicle_speed_km_h / 3.6 / self.road.speed_per_rad_s;
+        self.omega[F] = w_engine;
+        self.omega[D] = w_d;
+        let d_r = self.meshes[6].wheel_radius_m;
+        self.omega[WO] = w_d * d_r / self.meshes[6].pinion_radius_m;
+        self.omega[WE] = w_d * d_r / self.meshes[7].pinion_radius_m;
+        let engaged = [init.odd_gear, init.even_gear];
+        for shaft in 0..2 {
+            let gear = engaged[shaft];
+            let primary_speed = if gear != 0 && SHAFT_GEARS[shaft].contains(&gear) {
+                let sp = &self.synchro_params[shaft][SHAFT_GEARS[shaft]
+                    .iter()
+                    .position(|&g| g == gear)
+                    .unwrap_or(0)];
+                self.synchro[shaft] = ShaftSynchro::locked_on(gear, sp.engaged_position_mm);
+                let m = &self.meshes[usize::from(gear) - 1];
+                self.omega[SHAFT_OUTPUT[shaft]] * m.wheel_radius_m / m.pinion_radius_m
+            } else if self.clutches[shaft].clamp_force_n > 0.0 {
+                w_engine
+            } else {
+                0.0
+            };
+            self.omega[CLUTCH_HUB[shaft]] = primary_speed;
+            for &g in &SHAFT_GEARS[shaft] {
+                let g = usize::from(g);
+                self.omega[pinion(g)] = primary_speed;
+                let m = &self.meshes[g - 1];
+                self.omega[wheel(g)] = primary_speed * m.pinion_radius_m / m.wheel_radius_m;
+            }
+        }
+    }
+}
+
+/// Every body's inertia (kg m²), indexed as in `layout.rs`.
+fn body_inertias(p: &DriveLineParams) -> [f64; BODY_COUNT] {
+    let mut inertia = [0.0; BODY_COUNT];
+    inertia[F] = p.engine.flywheel_inertia_kg_m2;
+    inertia[CL1] = p.clutch1.hub_inertia_kg_m2;
+    inertia[CL2] = p.clutch2.hub_inertia_kg_m2;
+    for (i, g) in p.gears.iter().enumerate() {
+        inertia[pinion(i + 1)] = g.pinion_inertia_kg_m2;
+        inertia[wheel(i + 1)] = g.wheel_inertia_kg_m2;
+    }
+    let fd = &p.final_drive;
+    inertia[WO] = fd.wo_inertia_kg_m2;
+    inertia[WE] = fd.we_inertia_kg_m2;
+    inertia[D] = fd.d_inertia_kg_m2;
+    inertia
+}
+
+/// The six speed meshes and the final drive's Wo-D and We-D.
+fn build_meshes(p: &DriveLineParams) -> [Mesh; MESH_COUNT] {
+    let fd = &p.final_drive;
+    std::array::from_fn(|i| match i {
+        0..=5 => {
+            let g = &p.gears[i];
+            Mesh::new(
+                &p.mesh,
+                g.pinion_pitch_radius_m,
+                g.wheel_pitch_radius_m,
+                g.pinion_teeth,
+                g.pinion_inertia_kg_m2,
+                g.wheel_inertia_kg_m2,
+            )
+        }
+        6 => Mesh::new(
+            &p.mesh,
+            fd.wo_pitch_radius_m,
+            fd.d_pitch_radius_m,
+            fd.wo_teeth,
+            fd.wo_inertia_kg_m2,
+            fd.d_inertia_kg_m2,
+        ),
+        _ => Mesh::new(
+            &p.mesh,
+            fd.we_pitch_radius_m,
+            fd.d_pitch_radius_m,
+            fd.we_teeth,
+            fd.we_inertia_kg_m2,
+            fd.d_inertia_kg_m2,
+        ),
+    })
+}
