@@ -50,11 +50,14 @@ pub struct Mesh {
     pub wheel_radius_m: f64,
     pub pinion_teeth: u32,
     pub half_backlash_m: f64,
-    /// Transverse base pitch `X_z = π m_t cos α`.
+    /// Transverse base pitch `X_z = π m_t cos α`: one tooth along the base circle.
     pub base_pitch_m: f64,
+    /// `z / 2π`: base pitches per radian of pinion rotation.
+    teeth_per_rad: f64,
+    /// `K` over one base pitch, `stiffness_table_points + 1` entries, closed periodically.
     stiffness_table_n_m: Vec<f64>,
-    /// Derivative of the stiffness along X, same grid.
-    stiffness_slope_n_m2: Vec<f64>,
+    /// Derivative of the stiffness per radian of pinion rotation, `dK/dθ_p` (N/(m rad)).
+    stiffness_slope_n_m_rad: Vec<f64>,
     pub mean_stiffness_n_m: f64,
     pub contact_damping_n_s_m: f64,
     /// Equivalent (reduced) mass of the pair along the pitch line (kg).
@@ -75,9 +78,9 @@ pub struct MeshContact {
     pub flank: Flank,
     /// Elastic plus contact-damping force along the pitch line (N), zero when free.
     pub force_n: f64,
-    /// Force on the pinion along X from the varying stiffness (`−½ K'(X) δ²`, N): it keeps the
+    /// Torque on the pinion from the varying stiffness (`−½ dK/dθ_p δ²`, N m): it keeps the
     /// parametric spring conservative. Zero when free.
-    pub stiffness_force_n: f64,
+    pub stiffness_torque_nm: f64,
     /// The spring part `K(X) δ` of the force (N), before the no-pull clamp; zero when free.
     pub spring_force_n: f64,
     /// Potential energy in the teeth (J).
@@ -117,13 +120,17 @@ impl Mesh {
         let step = base_pitch_m / n as f64;
         let mut stiffness_table_n_m: Vec<f64> =
             (0..=n).map(|i| stiffness(i as f64 * step)).collect();
+        // The tooth pairs' positions are arcs of the base circle, `X = r_b θ_p`: one base pitch
+        // per tooth, so K(θ_p) repeats exactly z times per revolution.
+        let teeth_per_rad = f64::from(pinion_teeth) / (2.0 * PI);
+        let step_rad = 1.0 / (teeth_per_rad * n as f64);
         // A new pair enters at the start of each base pitch: K jumps there. Closing the table on
         // its first value smears that jump over the last cell, as interpolation smears the exit
         // jump mid-pitch, so that the slope force `−½ K' δ²` accounts for both and the mesh
         // stays conservative.
         stiffness_table_n_m[n] = stiffness_table_n_m[0];
-        let stiffness_slope_n_m2: Vec<f64> = (0..n)
-            .map(|i| (stiffness_table_n_m[i + 1] - stiffness_table_n_m[i]) / step)
+        let stiffness_slope_n_m_rad: Vec<f64> = (0..n)
+            .map(|i| (stiffness_table_n_m[i + 1] - stiffness_table_n_m[i]) / step_rad)
             .collect();
         let mean_stiffness_n_m = stiffness_table_n_m[..n].iter().sum::<f64>() / n as f64;
         let m_p = pinion_inertia_kg_m2 / (pinion_radius_m * pinion_radius_m);
@@ -146,8 +153,9 @@ impl Mesh {
             pinion_teeth,
             half_backlash_m: common.half_backlash_m,
             base_pitch_m,
+            teeth_per_rad,
             stiffness_table_n_m,
-            stiffness_slope_n_m2,
+            stiffness_slope_n_m_rad,
             mean_stiffness_n_m,
             contact_damping_n_s_m,
             equivalent_mass_kg: m_eq,
@@ -160,14 +168,16 @@ impl Mesh {
         }
     }
 
-    /// Mesh stiffness `K(X)` and its slope `dK/dX` at pinion pitch-line position `X = r_p θ_p`.
+    /// Mesh stiffness `K` (N/m) and its slope `dK/dθ_p` (N/(m rad)) at pinion angle `θ_p`
+    /// (rad). Eq. 22's position is the base-circle arc `X = r_b θ_p`, so the phase in the base
+    /// pitch is `z θ_p / 2π` (mod 1).
     #[inline]
-    pub fn stiffness_at(&self, x_pinion_m: f64) -> (f64, f64) {
-        let n = self.stiffness_slope_n_m2.len();
-        let phase = x_pinion_m.rem_euclid(self.base_pitch_m) / self.base_pitch_m * n as f64;
+    pub fn stiffness_at(&self, theta_p_rad: f64) -> (f64, f64) {
+        let n = self.stiffness_slope_n_m_rad.len();
+        let phase = (theta_p_rad * self.teeth_per_rad).rem_euclid(1.0) * n as f64;
         let i = (phase as usize).min(n - 1);
         let frac = phase - i as f64;
-        let slope = self.stiffness_slope_n_m2[i];
+        let slope = self.stiffness_slope_n_m_rad[i];
         let k = self.stiffness_table_n_m[i]
             + frac * (self.stiffness_table_n_m[i + 1] - self.stiffness_table_n_m[i]);
         (k, slope)
@@ -184,14 +194,14 @@ impl Mesh {
 
     /// Contact force when the teeth touch (eq. 21-22 with the backlash offset; never pulling).
     #[inline]
-    pub fn contact(&self, x_pinion_m: f64, x: f64, xdot: f64, damping_on: bool) -> MeshContact {
+    pub fn contact(&self, theta_p_rad: f64, x: f64, xdot: f64, damping_on: bool) -> MeshContact {
         let b = self.half_backlash_m;
         let flank = Flank::at(x, b);
         if flank == Flank::Free {
             return MeshContact::default();
         }
         let penetration = penetration_m(x, b);
-        let (k, dk) = self.stiffness_at(x_pinion_m);
+        let (k, dk) = self.stiffness_at(theta_p_rad);
         let c = if damping_on {
             self.contact_damping_n_s_m
         } else {
@@ -208,7 +218,7 @@ impl Mesh {
         MeshContact {
             flank,
             force_n: force,
-            stiffness_force_n: -0.5 * dk * penetration * penetration,
+            stiffness_torque_nm: -0.5 * dk * penetration * penetration,
             spring_force_n: spring,
             elastic_energy_j: 0.5 * k * penetration * penetration,
         }
@@ -223,7 +233,7 @@ impl Mesh {
     /// does the spring's work over the predicted path exactly. Never pulling; no damping or
     /// slope force in that substep.
     #[inline]
-    pub fn switching_force(&self, x_pinion_m: f64, x: f64, xdot: f64, h: f64) -> Option<f64> {
+    pub fn switching_force(&self, theta_p_rad: f64, x: f64, xdot: f64, h: f64) -> Option<f64> {
         let b = self.half_backlash_m;
         let dx = h * xdot;
         let x1 = x + dx;
@@ -232,7 +242,7 @@ impl Mesh {
         if apart_now == apart_then || dx == 0.0 {
             return None;
         }
-        let (k, _) = self.stiffness_at(x_pinion_m);
+        let (k, _) = self.stiffness_at(theta_p_rad);
         let potential = |y: f64| {
             let d = penetration_m(y, b);
             0.5 * k * d * d
@@ -301,17 +311,66 @@ mod tests {
         assert!((module - 2.407e-3).abs() < 1e-6, "module {module}");
     }
 
+    /// Angle of one tooth (rad).
+    fn tooth_rad(m: &Mesh) -> f64 {
+        2.0 * PI / f64::from(m.pinion_teeth)
+    }
+
     #[test]
-    fn stiffness_is_periodic_and_between_two_and_three_pairs() {
+    fn stiffness_is_between_two_and_three_pairs() {
         let m = first_gear();
-        let (k0, _) = m.stiffness_at(0.3 * m.base_pitch_m);
-        let (k1, _) = m.stiffness_at(1.3 * m.base_pitch_m);
-        let (k2, _) = m.stiffness_at(-0.7 * m.base_pitch_m);
-        assert!((k0 - k1).abs() < 1e-3 * k0 && (k0 - k2).abs() < 1e-3 * k0);
         // ε = 2.5: two or three pairs, the end pairs at about 0.3 k_p.
         for i in 0..100 {
-            let (k, _) = m.stiffness_at(i as f64 / 100.0 * m.base_pitch_m);
+            let (k, _) = m.stiffness_at(i as f64 / 100.0 * tooth_rad(&m));
             assert!(k > 1.3 * 2.0e8 && k < 3.0 * 2.0e8, "K = {k}");
+        }
+    }
+
+    #[test]
+    fn stiffness_repeats_exactly_z_times_per_revolution() {
+        // Every pinion of the box (11..39 teeth): K(θ + 2π/z) = K(θ), over several revolutions
+        // and backwards; and the mesh cycle is z per revolution, not the 1.064 z that a phase
+        // from the pitch circle (X = r_p θ) would give.
+        for (teeth, r_p) in [
+            (11, 13.24e-3),
+            (19, 20.58e-3),
+            (25, 26.21e-3),
+            (39, 34.26e-3),
+        ] {
+            let m = Mesh::new(&common(), r_p, 65e-3 - r_p, teeth, 1e-4, 1e-3);
+            let tooth = tooth_rad(&m);
+            let k_mean = m.mean_stiffness_n_m;
+            for i in 0..500 {
+                let theta = -7.0 + 0.0371 * f64::from(i);
+                let (k0, _) = m.stiffness_at(theta);
+                let (k1, _) = m.stiffness_at(theta + tooth);
+                let (k5, _) = m.stiffness_at(theta + 5.0 * tooth);
+                assert!(
+                    (k1 - k0).abs() < 1e-6 * k_mean && (k5 - k0).abs() < 1e-6 * k_mean,
+                    "{teeth} teeth at {theta} rad: {k0} {k1} {k5}"
+                );
+            }
+            // Mesh cycles in one revolution: the order with the largest Fourier amplitude.
+            let n = 64 * teeth as usize;
+            let amplitude = |order: f64| {
+                let (mut c, mut s) = (0.0, 0.0);
+                for j in 0..n {
+                    let theta = 2.0 * PI * j as f64 / n as f64;
+                    let (k, _) = m.stiffness_at(theta);
+                    c += k * (order * theta).cos();
+                    s += k * (order * theta).sin();
+                }
+                (c * c + s * s).sqrt() / n as f64
+            };
+            let z = f64::from(teeth);
+            let at_z = amplitude(z);
+            for other in [z - 1.0, z + 1.0, (z * 1.064).round().max(z + 1.0)] {
+                assert!(
+                    at_z > 10.0 * amplitude(other),
+                    "{teeth} teeth: order {z} {at_z:.3e}, order {other} {:.3e}",
+                    amplitude(other)
+                );
+            }
         }
     }
 

@@ -105,7 +105,7 @@ impl Rig {
             let mut dissipative_n = 0.0;
             if self.flank != Flank::Free {
                 let (x, xd) = m.relative(theta_p, omega_p, self.theta_w, self.omega_w);
-                let c = m.contact(m.pinion_radius_m * theta_p, x, xd, true);
+                let c = m.contact(theta_p, x, xd, true);
                 torque += c.force_n * m.wheel_radius_m;
                 if c.flank != Flank::Free {
                     dissipative_n = c.force_n - c.spring_force_n;

@@ -57,9 +57,7 @@ impl DriveLine {
         for (i, m) in self.meshes.iter().enumerate() {
             let (p, w) = self.mesh_bodies[i];
             let xd_mid = m.pinion_radius_m * mid(p) - m.wheel_radius_m * mid(w);
-            conservative += (f.mesh_stiffness_n[i] * m.pinion_radius_m * mid(p)
-                - f.mesh_elastic_n[i] * xd_mid)
-                * h;
+            conservative += (f.mesh_stiffness_nm[i] * mid(p) - f.mesh_elastic_n[i] * xd_mid) * h;
         }
         for shaft in 0..2 {
             let g = usize::from(self.synchro[shaft].engaged_gear());
@@ -87,9 +85,7 @@ impl DriveLine {
         for (i, m) in self.meshes.iter().enumerate() {
             let (p, w) = self.mesh_bodies[i];
             let (x, xd) = m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
-            e += m
-                .contact(m.pinion_radius_m * self.theta[p], x, xd, false)
-                .elastic_energy_j;
+            e += m.contact(self.theta[p], x, xd, false).elastic_energy_j;
         }
         for shaft in 0..2 {
             let g = usize::from(self.synchro[shaft].engaged_gear());

@@ -18,8 +18,8 @@ pub(super) struct SubstepForces {
     pub mesh_dissipative_n: [f64; MESH_COUNT],
     /// Conservative spring force of each contact (N).
     pub mesh_elastic_n: [f64; MESH_COUNT],
-    /// Slope force of the varying stiffness on each pinion (N).
-    pub mesh_stiffness_n: [f64; MESH_COUNT],
+    /// Torque of the varying stiffness on each pinion (N m).
+    pub mesh_stiffness_nm: [f64; MESH_COUNT],
     /// Implicit squeeze-film force of each mesh whose teeth are apart (N).
     pub squeeze_n: [f64; MESH_COUNT],
     /// Drag on each free wheel, gears 1..=6 (N m).
@@ -135,8 +135,7 @@ impl DriveLine {
             if self.mesh_discrete_gradient[i] {
                 let (x, xd) =
                     m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
-                if let Some(force) = m.switching_force(m.pinion_radius_m * self.theta[p], x, xd, h)
-                {
+                if let Some(force) = m.switching_force(self.theta[p], x, xd, h) {
                     f.tau[p] -= force * m.pinion_radius_m;
                     f.tau[w] += force * m.wheel_radius_m;
                     f.mesh_elastic_n[i] = force;
@@ -148,14 +147,14 @@ impl DriveLine {
                 continue;
             }
             let (x, xd) = m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
-            let c = m.contact(m.pinion_radius_m * self.theta[p], x, xd, true);
-            f.tau[p] += (c.stiffness_force_n - c.force_n) * m.pinion_radius_m;
+            let c = m.contact(self.theta[p], x, xd, true);
+            f.tau[p] += c.stiffness_torque_nm - c.force_n * m.pinion_radius_m;
             f.tau[w] += c.force_n * m.wheel_radius_m;
             if c.flank != Flank::Free {
                 // The part of the force that is not the conservative spring.
                 f.mesh_dissipative_n[i] = c.force_n - c.spring_force_n;
                 f.mesh_elastic_n[i] = c.spring_force_n;
-                f.mesh_stiffness_n[i] = c.stiffness_force_n;
+                f.mesh_stiffness_nm[i] = c.stiffness_torque_nm;
             }
             ticks[i].record_force(c.force_n);
         }
