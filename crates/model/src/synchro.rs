@@ -84,12 +84,19 @@ impl ShaftSynchro {
                     self.fork_position_mm =
                         (self.fork_position_mm + travel_mm).min(p.blocker_position_mm);
                 }
-                self.cone_active = self.fork_position_mm >= p.blocker_position_mm && force > 0.0;
-                if self.fork_position_mm >= p.blocker_position_mm
-                    && slip_rad_s(self.gear).abs() < p.blocker_release_speed_rad_s
-                {
+                let at_blocker = self.fork_position_mm >= p.blocker_position_mm;
+                self.cone_active = at_blocker && force > 0.0;
+                // The ring indexes only once the speeds have stayed synchronous for the dwell:
+                // meanwhile the cone holds them together.
+                if at_blocker && slip_rad_s(self.gear).abs() < p.blocker_release_speed_rad_s {
+                    self.synchronous_s += dt_s;
+                } else {
+                    self.synchronous_s = 0.0;
+                }
+                if at_blocker && self.synchronous_s >= p.blocker_dwell_s {
                     self.dog_locked = true;
                     self.cone_active = false;
+                    self.synchronous_s = 0.0;
                     self.dog_reference_rad = angle_rad(self.gear);
                 }
                 self.state = SyncState::Synchronising;
@@ -157,7 +164,7 @@ mod tests {
             cone_radius_m: 0.04,
             cone_angle_deg: 6.5,
             blocker_release_speed_rad_s: 1.0,
-            blocker_dwell_s: 1e-3,
+            blocker_dwell_s: 2e-3,
             dog_stiffness_n_m_rad: 1e5,
             dog_damping_ratio: 0.1,
             blocker_position_mm: 4.0,
@@ -190,6 +197,21 @@ mod tests {
         );
         assert!(s.dog_locked && s.engaged_gear() == 3);
         assert_eq!(s.dog_reference_rad, 0.25);
+        // Synchronous from the first step at the blocker: it still waits the 2 ms dwell.
+        let mut s = ShaftSynchro::default();
+        let mut steps_at_blocker = 0;
+        for _ in 0..10_000 {
+            s.update(3, 500.0, &gears, ps, |_| 0.0, |_| 0.0, 1e-4);
+            if s.dog_locked {
+                break;
+            }
+            steps_at_blocker += u32::from(s.cone_active);
+        }
+        assert!(s.dog_locked);
+        assert!(
+            (19..=21).contains(&steps_at_blocker),
+            "locks after 2 ms of synchronous steps of 0.1 ms, not {steps_at_blocker}"
+        );
         for _ in 0..10_000 {
             s.update(0, 500.0, &gears, ps, |_| 0.0, |_| 0.0, 1e-4);
         }

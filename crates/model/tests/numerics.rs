@@ -33,9 +33,6 @@ fn lossless_with(mut p: DriveLineParams) -> DriveLine {
     for s in p.synchronisers.iter_mut() {
         s.dog_damping_ratio = 0.0;
     }
-    // At the shipped 5 us substep: the final drive's light pinions (omega h ~ 0.9 on their
-    // meshes) switch contact by the discrete gradient. Without it this run blows up within 1 s
-    // (and at 2.5 us within 2.5 s): see the check below.
     assert_eq!(p.solver.substep_s, 5e-6, "the shipped substep");
     let init = InitialState {
         engine_speed_rpm: 3000.0,
@@ -62,9 +59,15 @@ fn lossless_with(mut p: DriveLineParams) -> DriveLine {
     d
 }
 
-#[test]
-fn energy_is_conserved_without_losses_over_three_seconds() {
-    let mut d = lossless();
+/// Table A4's literal final-drive pinions (1.37e-5 kg m², omega h ~ 0.9 on their meshes at 5 us).
+fn with_table_a4_pinions(mut p: DriveLineParams) -> DriveLineParams {
+    p.final_drive.wo_inertia_kg_m2 = 1.37e-5;
+    p.final_drive.we_inertia_kg_m2 = 1.37e-5;
+    p
+}
+
+/// Runs a lossless plant for 3 s: impacts, worst relative energy error (infinite once it blew up).
+fn lossless_run(mut d: DriveLine) -> (u64, f64) {
     let e0 = d.outputs().energy;
     let total0 = e0.kinetic_j + e0.elastic_j;
     let inputs = DriveLineInputs::default();
@@ -78,7 +81,11 @@ fn energy_is_conserved_without_losses_over_three_seconds() {
             .map(|m| u64::from(m.impacts_drive + m.impacts_back))
             .sum::<u64>();
         let e = o.energy;
-        worst = worst.max(((e.kinetic_j + e.elastic_j) - total0).abs() / total0);
+        let err = ((e.kinetic_j + e.elastic_j) - total0).abs() / total0;
+        if !err.is_finite() {
+            return (impacts, f64::INFINITY);
+        }
+        worst = worst.max(err);
         assert!(
             e.dissipated_j.abs() < 1e-9 * total0,
             "nothing may dissipate in the lossless plant: {} J",
@@ -86,42 +93,53 @@ fn energy_is_conserved_without_losses_over_three_seconds() {
         );
         assert_eq!(e.work_in_j, 0.0);
     }
-    assert!(impacts > 100, "the check must include impacts: {impacts}");
-    eprintln!("lossless: {impacts} impacts, worst relative energy error {worst:.2e}");
-    assert!(
-        worst < 1e-3,
-        "energy drifted by {worst:.2e} of {total0:.1} J"
-    );
     let o = d.outputs();
     assert!(
         o.mesh.iter().all(|m| m.x_m.abs() < 1e-3) && o.speed_rad_s.iter().all(|w| w.is_finite()),
         "the rattle stays bounded: {:?}",
         o.mesh.map(|m| m.x_m)
     );
+    (impacts, worst)
 }
 
 #[test]
-fn without_the_discrete_gradient_switch_the_final_drive_gains_energy_at_5_us() {
-    // The check above must be able to fail: the same run with the explicit contact switch.
-    let mut p = plant_params();
+fn energy_is_conserved_without_losses_over_three_seconds() {
+    // The shipped plant: every mesh switches contact by the discrete gradient.
+    let d = lossless();
+    let omega_h: Vec<String> = (0..8)
+        .map(|i| {
+            let m = d.mesh(i);
+            format!(
+                "{:.2}",
+                (m.mean_stiffness_n_m / m.equivalent_mass_kg).sqrt() * 5e-6
+            )
+        })
+        .collect();
+    eprintln!(
+        "omega h of g1..g6, wo_d, we_d at 5 us: {}",
+        omega_h.join(" ")
+    );
+    let (impacts, worst) = lossless_run(d);
+    eprintln!("lossless: {impacts} impacts, worst relative energy error {worst:.2e}");
+    assert!(impacts > 100, "the check must include impacts: {impacts}");
+    assert!(worst <= 1e-6, "energy drifted by {worst:.2e}");
+}
+
+#[test]
+fn light_final_drive_pinions_conserve_energy_only_with_the_discrete_gradient_switch() {
+    // Table A4's literal 1.37e-5 kg m^2 pinions: a Wo-D contact lasts about three substeps. The
+    // discrete gradient keeps the lossless run within 1e-6; the explicit switch pumps energy
+    // into every impact and blows up within 1 s (and at 2.5 us within 2.5 s).
+    let (impacts, worst) = lossless_run(lossless_with(with_table_a4_pinions(plant_params())));
+    eprintln!("Table A4 pinions, discrete gradient: {impacts} impacts, worst {worst:.2e}");
+    assert!(
+        impacts > 100 && worst <= 1e-6,
+        "energy drifted by {worst:.2e}"
+    );
+    let mut p = with_table_a4_pinions(plant_params());
     p.solver.discrete_gradient_above_omega_h = None;
-    let mut d = lossless_with(p);
-    let total0 = d.outputs().energy.kinetic_j + d.outputs().energy.elastic_j;
-    let inputs = DriveLineInputs::default();
-    let mut worst: f64 = 0.0;
-    for _ in 0..30_000 {
-        let e = d.step(&inputs, 1e-4).energy;
-        let err = ((e.kinetic_j + e.elastic_j) - total0).abs() / total0;
-        worst = if err.is_finite() {
-            worst.max(err)
-        } else {
-            f64::INFINITY
-        };
-        if !worst.is_finite() {
-            break;
-        }
-    }
-    eprintln!("explicit switch: worst relative energy error {worst:.2e}");
+    let (_, worst) = lossless_run(lossless_with(p));
+    eprintln!("Table A4 pinions, explicit switch: worst relative energy error {worst:.2e}");
     assert!(
         worst > 1e-3,
         "expected the explicit switch to drift: {worst:.2e}"

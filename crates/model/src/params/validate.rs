@@ -149,6 +149,7 @@ impl SynchroniserParams {
             &k("blocker_release_speed_rad_s"),
             self.blocker_release_speed_rad_s,
         )?;
+        non_negative(&k("blocker_dwell_s"), self.blocker_dwell_s)?;
         positive(&k("dog_stiffness_n_m_rad"), self.dog_stiffness_n_m_rad)?;
         non_negative(&k("dog_damping_ratio"), self.dog_damping_ratio)?;
         positive(&k("blocker_position_mm"), self.blocker_position_mm)?;
