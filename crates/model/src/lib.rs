@@ -15,6 +15,7 @@ pub mod driveline;
 pub mod engine;
 pub mod lumped;
 pub mod mesh;
+pub mod modal;
 pub mod params;
 pub mod rattle;
 pub mod rig;

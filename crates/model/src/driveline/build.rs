@@ -8,7 +8,17 @@ impl DriveLine {
     /// Builds the plant from validated parameters and initial conditions.
     pub fn new(p: &DriveLineParams, init: &InitialState) -> DriveLine {
         let inertia = body_inertias(p);
-        let inv_inertia = inertia.map(|j| 1.0 / j);
+        let mut inv_inertia = inertia.map(|j| 1.0 / j);
+        let axle = p.axle.as_ref().map(|a| TorsionSpring {
+            a: D,
+            b: V,
+            k_n_m_rad: a.stiffness_n_m_rad,
+            c_n_m_s_rad: a.damping_n_m_s_rad,
+        });
+        if axle.is_none() {
+            // V is no body of its own: it never moves.
+            inv_inertia[V] = 0.0;
+        }
         let z = p.shafts.damping_ratio;
         let s = &p.shafts;
         let spring = |a, b, k| TorsionSpring::with_ratio(a, b, k, z, &inertia);
@@ -71,6 +81,9 @@ impl DriveLine {
             synchro: [ShaftSynchro::default(); 2],
             synchro_params,
             dog,
+            axle,
+            vehicle_body: if axle.is_some() { V } else { D },
+            vehicle_omega_before_rad_s: 0.0,
             engine: Engine::new(&p.engine),
             controller: EngineController::default(),
             drag: Drag::new(&p.drag),
@@ -97,6 +110,9 @@ impl DriveLine {
         let w_d = init.vehicle_speed_km_h / 3.6 / self.road.speed_per_rad_s;
         self.omega[F] = w_engine;
         self.omega[D] = w_d;
+        if self.axle.is_some() {
+            self.omega[V] = w_d;
+        }
         let d_r = self.meshes[6].wheel_radius_m;
         self.omega[WO] = w_d * d_r / self.meshes[6].pinion_radius_m;
         self.omega[WE] = w_d * d_r / self.meshes[7].pinion_radius_m;
@@ -141,6 +157,7 @@ fn body_inertias(p: &DriveLineParams) -> [f64; BODY_COUNT] {
     inertia[WO] = fd.wo_inertia_kg_m2;
     inertia[WE] = fd.we_inertia_kg_m2;
     inertia[D] = fd.d_inertia_kg_m2;
+    inertia[V] = p.axle.as_ref().map_or(0.0, |a| a.vehicle_inertia_kg_m2);
     inertia
 }
 

@@ -33,6 +33,9 @@ impl DriveLine {
                     f.dog_damper_nm[shaft] * (mid(wheel(g)) - mid(SHAFT_OUTPUT[shaft])) * h;
             }
         }
+        if let Some(axle) = &self.axle {
+            dissipated += f.axle_damper_nm * (mid(axle.a) - mid(axle.b)) * h;
+        }
         for k in 0..friction.count {
             let (a, b) = friction.bodies[k];
             let heat = friction.torque_nm[k] * (mid(a) - mid(b)) * h;
@@ -66,9 +69,12 @@ impl DriveLine {
                     f.dog_spring_nm[shaft] * (mid(wheel(g)) - mid(SHAFT_OUTPUT[shaft])) * h;
             }
         }
+        if let Some(axle) = &self.axle {
+            conservative -= f.axle_spring_nm * (mid(axle.a) - mid(axle.b)) * h;
+        }
         self.ledger.conservative_work_j += conservative;
         self.ledger.dissipated_j += dissipated;
-        self.ledger.work_in_j += (f.engine_nm * mid(F) - f.road_nm * mid(D)) * h;
+        self.ledger.work_in_j += (f.engine_nm * mid(F) - f.road_nm * mid(self.vehicle_body)) * h;
     }
 
     pub(super) fn kinetic_energy_j(&self) -> f64 {
@@ -86,6 +92,9 @@ impl DriveLine {
             let (p, w) = self.mesh_bodies[i];
             let (x, xd) = m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
             e += m.contact(self.theta[p], x, xd, false).elastic_energy_j;
+        }
+        if let Some(axle) = &self.axle {
+            e += axle.energy_j(&self.theta, 0.0);
         }
         for shaft in 0..2 {
             let g = usize::from(self.synchro[shaft].engaged_gear());

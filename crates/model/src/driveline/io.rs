@@ -82,6 +82,8 @@ pub struct DriveLineOutputs {
     pub output_torque_nm: f64,
     pub road_load_nm: f64,
     pub vehicle_speed_m_s: f64,
+    /// Mean longitudinal acceleration over the tick (m/s²), from the vehicle body's speed.
+    pub vehicle_acceleration_m_s2: f64,
     pub oil_temperature_c: f64,
     pub energy: EnergyLedger,
 }

@@ -14,6 +14,7 @@ mod build;
 mod energy;
 mod io;
 mod layout;
+mod linear;
 mod substep;
 
 pub use io::{
@@ -51,6 +52,12 @@ pub struct DriveLine {
     synchro_params: [[SynchroniserParams; 3]; 2],
     /// Dog spring and damper per gear 1..=6 (index g − 1), wheel to its shaft's output.
     dog: [TorsionSpring; 6],
+    /// Half-shafts and tyres, D to V; `None`: V is D (the paper's rigid vehicle).
+    axle: Option<TorsionSpring>,
+    /// The body that carries the vehicle: road load, vehicle speed (V, or D when rigid).
+    vehicle_body: usize,
+    /// Vehicle-body speed at the start of the tick (rad/s): the tick's mean acceleration.
+    vehicle_omega_before_rad_s: f64,
     engine: Engine,
     controller: EngineController,
     drag: Drag,
@@ -91,6 +98,7 @@ impl DriveLine {
             0.0
         };
         let mut totals = TickTotals::default();
+        self.vehicle_omega_before_rad_s = self.omega[self.vehicle_body];
         for _ in 0..substeps {
             self.substep(inputs, load, h, &mut totals);
         }
@@ -112,6 +120,7 @@ impl DriveLine {
         let o = &mut self.out;
         o.time_s = self.ticks as f64 * self.tick_s;
         o.speed_rad_s = self.omega;
+        o.speed_rad_s[V] = self.omega[self.vehicle_body];
         for c in 0..2 {
             let cl = &self.clutches[c];
             o.clutch[c].clamp_force_n = cl.clamp_force_n;
@@ -131,7 +140,14 @@ impl DriveLine {
             out_nm += o.mesh[i].force_n * self.meshes[i].wheel_radius_m;
         }
         o.output_torque_nm = out_nm;
-        o.vehicle_speed_m_s = self.omega[D] * self.road.speed_per_rad_s;
+        o.vehicle_speed_m_s = self.omega[self.vehicle_body] * self.road.speed_per_rad_s;
+        o.vehicle_acceleration_m_s2 = if self.tick_s > 0.0 {
+            (self.omega[self.vehicle_body] - self.vehicle_omega_before_rad_s)
+                * self.road.speed_per_rad_s
+                / self.tick_s
+        } else {
+            0.0
+        };
         o.oil_temperature_c = self.oil_temperature_c;
         o.energy = self.ledger;
     }
@@ -147,6 +163,11 @@ impl DriveLine {
 
     pub fn inertia_kg_m2(&self) -> &[f64; BODY_COUNT] {
         &self.inertia
+    }
+
+    /// Half-shafts and tyres between D and the vehicle body, if the plant has them.
+    pub fn axle(&self) -> Option<&TorsionSpring> {
+        self.axle.as_ref()
     }
 
     pub fn mesh(&self, i: usize) -> &Mesh {
@@ -168,6 +189,11 @@ impl DriveLine {
     pub fn set_state(&mut self, theta: [f64; BODY_COUNT], omega: [f64; BODY_COUNT]) {
         self.theta = theta;
         self.omega = omega;
+        if self.axle.is_none() {
+            // No vehicle body of its own: it is D.
+            self.theta[V] = 0.0;
+            self.omega[V] = 0.0;
+        }
         for (i, m) in self.meshes.iter().enumerate() {
             let (p, w) = self.mesh_bodies[i];
             let (x, _) = m.relative(theta[p], omega[p], theta[w], omega[w]);

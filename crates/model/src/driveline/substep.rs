@@ -26,6 +26,8 @@ pub(super) struct SubstepForces {
     pub drag_nm: [f64; 6],
     pub dog_damper_nm: [f64; 2],
     pub dog_spring_nm: [f64; 2],
+    pub axle_damper_nm: f64,
+    pub axle_spring_nm: f64,
 }
 
 /// The clutch and cone friction constraints of one substep and their torques.
@@ -56,6 +58,7 @@ impl DriveLine {
         self.add_contact_forces(h, &mut f, &mut totals.meshes);
         self.add_drag_torques(&mut f);
         self.add_dog_torques(&mut f);
+        self.add_axle_torque(&mut f);
         self.add_road_load(inputs.brake, &mut f);
         self.integrate_velocities(h, &f.tau);
         self.apply_squeeze_films(h, &mut f, &mut totals.meshes);
@@ -194,14 +197,27 @@ impl DriveLine {
         }
     }
 
+    /// Half-shafts and tyres between D and the vehicle body.
+    #[inline]
+    fn add_axle_torque(&self, f: &mut SubstepForces) {
+        if let Some(axle) = &self.axle {
+            let (t, damper) = axle.torques_nm(&self.theta, &self.omega, 0.0);
+            f.tau[axle.a] -= t;
+            f.tau[axle.b] += t;
+            f.axle_damper_nm = damper;
+            f.axle_spring_nm = t - damper;
+        }
+    }
+
     #[inline]
     fn add_road_load(&self, brake: f64, f: &mut SubstepForces) {
+        let body = self.vehicle_body;
         f.road_nm = if self.excitation.road_load {
-            self.road.torque_nm(self.omega[D], brake)
+            self.road.torque_nm(self.omega[body], brake)
         } else {
             0.0
         };
-        f.tau[D] -= f.road_nm;
+        f.tau[body] -= f.road_nm;
     }
 
     #[inline]

@@ -196,6 +196,17 @@ pub struct VehicleParams {
     pub oil_temperature_c: f64,
 }
 
+/// The differential's output to the vehicle: both half-shafts and tyres as one spring-damper,
+/// and the vehicle's inertia behind it, all referred to D (divide wheel-side values by the axle
+/// ratio squared). Absent, D carries the vehicle rigidly (the paper).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxleParams {
+    pub vehicle_inertia_kg_m2: f64,
+    pub stiffness_n_m_rad: f64,
+    pub damping_n_m_s_rad: f64,
+}
+
 /// Numerical integration.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -225,6 +236,9 @@ pub struct DriveLineParams {
     pub synchronisers: Vec<SynchroniserParams>,
     pub engine: EngineParams,
     pub vehicle: VehicleParams,
+    /// Half-shafts, tyres and the vehicle body behind D; `None`: the vehicle is D (rigid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axle: Option<AxleParams>,
     pub solver: SolverParams,
 }
 

@@ -332,6 +332,11 @@ impl DriveLineParams {
         self.clutch2.validate("clutch2")?;
         self.engine.validate("engine")?;
         self.vehicle.validate("vehicle")?;
+        if let Some(a) = &self.axle {
+            positive("axle.vehicle_inertia_kg_m2", a.vehicle_inertia_kg_m2)?;
+            positive("axle.stiffness_n_m_rad", a.stiffness_n_m_rad)?;
+            non_negative("axle.damping_n_m_s_rad", a.damping_n_m_s_rad)?;
+        }
         self.solver.validate("solver")
     }
 }
