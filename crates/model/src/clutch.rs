@@ -13,13 +13,23 @@ pub struct Clutch {
     lever_m: f64,
     /// Actual clamp force (N).
     pub clamp_force_n: f64,
+    /// Viscous drag of the oil between the open plates (N m per rad/s of slip).
+    open_drag_nm_s_rad: f64,
 }
 
 impl Clutch {
-    pub fn new(p: &ClutchParams, initial_clamp_force_n: f64) -> Clutch {
+    /// A clutch with oil of dynamic viscosity `oil_viscosity_pa_s` between its plates.
+    pub fn new(p: &ClutchParams, initial_clamp_force_n: f64, oil_viscosity_pa_s: f64) -> Clutch {
         let (ro, ri) = (p.outer_radius_m, p.inner_radius_m);
         let mean_radius_m = 2.0 / 3.0 * (ro.powi(3) - ri.powi(3)) / (ro * ro - ri * ri);
+        // Couette shear over each face's annulus: ∫ μ (Δω r / h) r 2π r dr.
+        let open_drag_nm_s_rad = f64::from(p.friction_faces)
+            * std::f64::consts::PI
+            * oil_viscosity_pa_s
+            * (ro.powi(4) - ri.powi(4))
+            / (2.0 * p.running_clearance_m);
         Clutch {
+            open_drag_nm_s_rad,
             lever_m: mean_radius_m * f64::from(p.friction_faces),
             p: p.clone(),
             clamp_force_n: initial_clamp_force_n.clamp(0.0, p.max_clamp_force_n),
@@ -66,6 +76,14 @@ impl Clutch {
         }
     }
 
+    /// Viscous drag of the oil between the plates (N m, from flywheel to hub) at a slip: what
+    /// spins an open clutch's hub up, more in cold oil; capped where the film breaks up.
+    #[inline]
+    pub fn oil_drag_nm(&self, slip_rad_s: f64) -> f64 {
+        let cap = self.p.open_drag_max_nm;
+        (self.open_drag_nm_s_rad * slip_rad_s).clamp(-cap, cap)
+    }
+
     pub fn max_clamp_force_n(&self) -> f64 {
         self.p.max_clamp_force_n
     }
@@ -89,12 +107,14 @@ mod tests {
             max_clamp_force_n: 10_000.0,
             actuator_lag_s: 0.015,
             actuator_rate_n_s: 100_000.0,
+            running_clearance_m: 0.2e-3,
+            open_drag_max_nm: 2.0,
         }
     }
 
     #[test]
     fn mean_radius_and_capacity() {
-        let mut c = Clutch::new(&params(), 10_000.0);
+        let mut c = Clutch::new(&params(), 10_000.0, 0.02);
         // R_m = 2/3 (Ro³ − Ri³)/(Ro² − Ri²) ≈ 75.0 mm.
         let rm = c.lever_m / 4.0;
         assert!((rm - 0.0750).abs() < 2e-4, "R_m {rm}");
@@ -107,14 +127,26 @@ mod tests {
     }
 
     #[test]
+    fn open_clutch_drag_is_couette_shear_capped_and_grows_in_cold_oil() {
+        let warm = Clutch::new(&params(), 0.0, 0.02);
+        let cold = Clutch::new(&params(), 0.0, 0.07);
+        // 4 faces, π μ (Ro⁴ − Ri⁴) / (2 h) = 0.0222 N m s/rad at 0.02 Pa s, 0.2 mm.
+        let c = 4.0 * std::f64::consts::PI * 0.02 * (0.085f64.powi(4) - 0.064f64.powi(4)) / 4e-4;
+        assert!((warm.oil_drag_nm(10.0) - 10.0 * c).abs() < 1e-12);
+        assert!(cold.oil_drag_nm(10.0) > 3.0 * warm.oil_drag_nm(10.0));
+        assert_eq!(warm.oil_drag_nm(1e4), 2.0);
+        assert_eq!(warm.oil_drag_nm(-1e4), -2.0);
+    }
+
+    #[test]
     fn actuator_lags_and_is_rate_limited() {
-        let mut c = Clutch::new(&params(), 0.0);
+        let mut c = Clutch::new(&params(), 0.0, 0.02);
         c.update_actuator(10_000.0, 1e-3);
         assert!(
             c.clamp_force_n <= 100.0 + 1e-9,
             "rate limit 100 kN/s over 1 ms"
         );
-        let mut c = Clutch::new(&params(), 0.0);
+        let mut c = Clutch::new(&params(), 0.0, 0.02);
         for _ in 0..15 {
             c.update_actuator(1_000.0, 1e-3);
         }

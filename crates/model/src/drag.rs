@@ -11,10 +11,11 @@ pub struct Drag {
 }
 
 impl Drag {
-    pub fn new(p: &DragParams) -> Drag {
+    /// The drag with oil of dynamic viscosity `oil_viscosity_pa_s`: the viscous part scales with it.
+    pub fn new(p: &DragParams, oil_viscosity_pa_s: f64) -> Drag {
         Drag {
             constant_nm: p.constant_nm,
-            viscous_nm_s_rad: p.viscous_nm_s_rad,
+            viscous_nm_s_rad: p.viscous_nm_s_rad_per_pa_s * oil_viscosity_pa_s,
             fade_speed_rad_s: p.fade_speed_rad_s,
         }
     }
@@ -33,11 +34,14 @@ mod tests {
 
     #[test]
     fn drag_opposes_motion_and_vanishes_at_standstill() {
-        let d = Drag::new(&DragParams {
-            constant_nm: 0.01,
-            viscous_nm_s_rad: 1e-5,
-            fade_speed_rad_s: 0.5,
-        });
+        let d = Drag::new(
+            &DragParams {
+                constant_nm: 0.01,
+                viscous_nm_s_rad_per_pa_s: 5e-4,
+                fade_speed_rad_s: 0.5,
+            },
+            0.02,
+        );
         assert_eq!(d.torque_nm(0.0), 0.0);
         assert!(d.torque_nm(100.0) > 0.0 && d.torque_nm(-100.0) < 0.0);
         assert!((d.torque_nm(1e6) - (0.01 + 10.0)).abs() < 1e-6);

@@ -16,6 +16,7 @@ pub mod engine;
 pub mod lumped;
 pub mod mesh;
 pub mod modal;
+pub mod oil;
 pub mod params;
 pub mod rattle;
 pub mod rig;

@@ -88,9 +88,11 @@ pub struct MeshContact {
 }
 
 impl Mesh {
-    /// Builds a mesh from its pair geometry and the common tooth and oil parameters.
+    /// Builds a mesh from its pair geometry, the common tooth and film parameters and the oil's
+    /// dynamic viscosity (Pa s).
     pub fn new(
         common: &MeshCommon,
+        oil_viscosity_pa_s: f64,
         pinion_radius_m: f64,
         wheel_radius_m: f64,
         pinion_teeth: u32,
@@ -146,7 +148,7 @@ impl Mesh {
         let r2 = wheel_radius_m * alpha.sin();
         let reduced_radius_m = 2.0 * r1 * r2 / (r1 + r2);
         let squeeze_factor =
-            3.0 * common.oil_viscosity_pa_s * common.face_width_m * reduced_radius_m.powf(1.5);
+            3.0 * oil_viscosity_pa_s * common.face_width_m * reduced_radius_m.powf(1.5);
         Mesh {
             pinion_radius_m,
             wheel_radius_m,
@@ -292,7 +294,6 @@ mod tests {
             pair_stiffness_n_m: 2.0e8,
             contact_damping_ratio: 0.05,
             face_width_m: 15e-3,
-            oil_viscosity_pa_s: 0.02,
             film_semi_length_m: 2e-3,
             min_film_m: 0.4e-6,
             impact_speed_min_m_s: 1e-4,
@@ -301,7 +302,7 @@ mod tests {
     }
 
     fn first_gear() -> Mesh {
-        Mesh::new(&common(), 13.24e-3, 51.76e-3, 11, 1.38e-5, 1.36e-3)
+        Mesh::new(&common(), 0.02, 13.24e-3, 51.76e-3, 11, 1.38e-5, 1.36e-3)
     }
 
     #[test]
@@ -337,7 +338,7 @@ mod tests {
             (25, 26.21e-3),
             (39, 34.26e-3),
         ] {
-            let m = Mesh::new(&common(), r_p, 65e-3 - r_p, teeth, 1e-4, 1e-3);
+            let m = Mesh::new(&common(), 0.02, r_p, 65e-3 - r_p, teeth, 1e-4, 1e-3);
             let tooth = tooth_rad(&m);
             let k_mean = m.mean_stiffness_n_m;
             for i in 0..500 {

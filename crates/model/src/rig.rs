@@ -39,8 +39,10 @@ pub struct Rig {
 
 impl Rig {
     pub fn new(p: &RigParams) -> Rig {
+        let mu = crate::oil::dynamic_viscosity_pa_s(&p.oil, p.oil.temperature_c);
         let mesh = Mesh::new(
             &p.mesh,
+            mu,
             p.pinion_pitch_radius_m,
             p.wheel_pitch_radius_m,
             p.pinion_teeth,
@@ -57,7 +59,7 @@ impl Rig {
             omega0_rad_s: omega0,
             amplitude_rad_s: p.speed_amplitude_rpm * rpm,
             fluctuation_rad_s: 2.0 * PI * p.fluctuation_hz,
-            drag: Drag::new(&p.drag),
+            drag: Drag::new(&p.drag, mu),
             substep_s: p.solver.substep_s,
             substeps_done: 0,
             sub_h: p.solver.substep_s,

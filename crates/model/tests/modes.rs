@@ -104,7 +104,7 @@ fn free_decay_after_a_torque_step_matches_the_first_mode() {
         odd_gear: 1,
         even_gear: 0,
         clutch1_force_n: 10_000.0,
-        clutch2_force_n: 0.0,
+        ..Default::default()
     };
     let mut d = DriveLine::new(&p, &init);
     let mode = d.modes_in_gear(1)[0].clone();

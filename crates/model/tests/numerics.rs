@@ -27,9 +27,12 @@ fn lossless() -> DriveLine {
 fn lossless_with(mut p: DriveLineParams) -> DriveLine {
     p.shafts.damping_ratio = 0.0;
     p.mesh.contact_damping_ratio = 0.0;
-    p.mesh.oil_viscosity_pa_s = 0.0;
+    // Dry teeth (no film), no drag, no oil between the clutch plates.
+    p.mesh.film_semi_length_m = 0.0;
     p.drag.constant_nm = 0.0;
-    p.drag.viscous_nm_s_rad = 0.0;
+    p.drag.viscous_nm_s_rad_per_pa_s = 0.0;
+    p.clutch1.open_drag_max_nm = 0.0;
+    p.clutch2.open_drag_max_nm = 0.0;
     for s in p.synchronisers.iter_mut() {
         s.dog_damping_ratio = 0.0;
     }
@@ -183,8 +186,9 @@ fn rig_statistics_converge_as_the_substep_halves() {
     );
     assert!(finest.impacts > 10, "the rig must rattle");
     // Differences to the finest substep shrink as the substep halves (down to a noise floor of
-    // 0.2 %), and the default 5 us is within 1 % (rms x) and 2 % (impact speed) of it.
-    let floor = 2e-3;
+    // 0.5 %: the rig's ~50 impacts make the mean impact speed's sampling noise that large), and
+    // the default 5 us is within 1 % (rms x) and 2 % (impact speed) of it.
+    let floor = 5e-3;
     for (name, f) in [
         (
             "rms_x",

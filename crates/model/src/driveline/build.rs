@@ -1,12 +1,15 @@
 //! Building the plant from its parameters, and the speeds it starts with.
 
 use super::*;
+use crate::oil;
 use crate::params::{DriveLineParams, InitialState};
 use std::f64::consts::PI;
 
 impl DriveLine {
     /// Builds the plant from validated parameters and initial conditions.
     pub fn new(p: &DriveLineParams, init: &InitialState) -> DriveLine {
+        let oil_temperature_c = init.oil_temperature_c.unwrap_or(p.oil.temperature_c);
+        let mu = oil::dynamic_viscosity_pa_s(&p.oil, oil_temperature_c);
         let inertia = body_inertias(p);
         let mut inv_inertia = inertia.map(|j| 1.0 / j);
         let axle = p.axle.as_ref().map(|a| TorsionSpring {
@@ -30,7 +33,7 @@ impl DriveLine {
             spring(pinion(6), pinion(4), s.k46_n_m_rad),
             spring(pinion(4), pinion(2), s.k24_n_m_rad),
         ];
-        let meshes = build_meshes(p);
+        let meshes = build_meshes(p, mu);
         let mesh_discrete_gradient = meshes.each_ref().map(|m| {
             let omega_h = (m.mean_stiffness_n_m / m.equivalent_mass_kg).sqrt() * p.solver.substep_s;
             p.solver
@@ -75,8 +78,8 @@ impl DriveLine {
             mesh_flank: [Flank::Free; MESH_COUNT],
             mesh_discrete_gradient,
             clutches: [
-                Clutch::new(&p.clutch1, init.clutch1_force_n),
-                Clutch::new(&p.clutch2, init.clutch2_force_n),
+                Clutch::new(&p.clutch1, init.clutch1_force_n, mu),
+                Clutch::new(&p.clutch2, init.clutch2_force_n, mu),
             ],
             synchro: [ShaftSynchro::default(); 2],
             synchro_params,
@@ -86,9 +89,10 @@ impl DriveLine {
             vehicle_omega_before_rad_s: 0.0,
             engine: Engine::new(&p.engine),
             controller: EngineController::default(),
-            drag: Drag::new(&p.drag),
+            drag: Drag::new(&p.drag, mu),
+            oil_viscosity_pa_s: mu,
             road: RoadLoad::new(&p.vehicle),
-            oil_temperature_c: p.vehicle.oil_temperature_c,
+            oil_temperature_c,
             substep_s: p.solver.substep_s,
             friction_iterations: p.solver.friction_iterations,
             excitation: Excitation::default(),
@@ -161,14 +165,15 @@ fn body_inertias(p: &DriveLineParams) -> [f64; BODY_COUNT] {
     inertia
 }
 
-/// The six speed meshes and the final drive's Wo-D and We-D.
-fn build_meshes(p: &DriveLineParams) -> [Mesh; MESH_COUNT] {
+/// The six speed meshes and the final drive's Wo-D and We-D, in oil of viscosity `mu` (Pa s).
+fn build_meshes(p: &DriveLineParams, mu: f64) -> [Mesh; MESH_COUNT] {
     let fd = &p.final_drive;
     std::array::from_fn(|i| match i {
         0..=5 => {
             let g = &p.gears[i];
             Mesh::new(
                 &p.mesh,
+                mu,
                 g.pinion_pitch_radius_m,
                 g.wheel_pitch_radius_m,
                 g.pinion_teeth,
@@ -178,6 +183,7 @@ fn build_meshes(p: &DriveLineParams) -> [Mesh; MESH_COUNT] {
         }
         6 => Mesh::new(
             &p.mesh,
+            mu,
             fd.wo_pitch_radius_m,
             fd.d_pitch_radius_m,
             fd.wo_teeth,
@@ -186,6 +192,7 @@ fn build_meshes(p: &DriveLineParams) -> [Mesh; MESH_COUNT] {
         ),
         _ => Mesh::new(
             &p.mesh,
+            mu,
             fd.we_pitch_radius_m,
             fd.d_pitch_radius_m,
             fd.we_teeth,

@@ -18,6 +18,9 @@ impl DriveLine {
         for (i, s) in self.shafts.iter().enumerate() {
             dissipated += f.shaft_damper_nm[i] * (mid(s.a) - mid(s.b)) * h;
         }
+        for c in 0..2 {
+            dissipated += f.clutch_oil_nm[c] * (mid(F) - mid(CLUTCH_HUB[c])) * h;
+        }
         for (i, m) in self.meshes.iter().enumerate() {
             let (p, w) = self.mesh_bodies[i];
             let xd_mid = m.pinion_radius_m * mid(p) - m.wheel_radius_m * mid(w);

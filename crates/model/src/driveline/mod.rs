@@ -63,6 +63,8 @@ pub struct DriveLine {
     drag: Drag,
     road: RoadLoad,
     oil_temperature_c: f64,
+    /// Dynamic viscosity of the oil at that temperature (Pa s).
+    oil_viscosity_pa_s: f64,
     substep_s: f64,
     friction_iterations: u32,
     pub excitation: Excitation,
@@ -163,6 +165,11 @@ impl DriveLine {
 
     pub fn inertia_kg_m2(&self) -> &[f64; BODY_COUNT] {
         &self.inertia
+    }
+
+    /// Dynamic viscosity of the oil (Pa s) at the run's oil temperature.
+    pub fn oil_viscosity_pa_s(&self) -> f64 {
+        self.oil_viscosity_pa_s
     }
 
     /// Half-shafts and tyres between D and the vehicle body, if the plant has them.

@@ -12,6 +12,8 @@ pub(super) struct SubstepForces {
     pub tau: [f64; BODY_COUNT],
     pub engine_nm: f64,
     pub road_nm: f64,
+    /// Viscous drag of the oil between each clutch's plates, flywheel to hub (N m).
+    pub clutch_oil_nm: [f64; 2],
     pub shaft_damper_nm: [f64; 6],
     pub shaft_spring_nm: [f64; 6],
     /// Contact force that is not the conservative spring (damping, no-pull clamp) (N).
@@ -54,6 +56,7 @@ impl DriveLine {
         self.update_actuators(inputs, h);
         let mut f = SubstepForces::default();
         self.add_engine_torque(load, &mut f);
+        self.add_clutch_oil_drag(&mut f);
         self.add_shaft_torques(&mut f);
         self.add_contact_forces(h, &mut f, &mut totals.meshes);
         self.add_drag_torques(&mut f);
@@ -111,6 +114,18 @@ impl DriveLine {
             0.0
         };
         f.tau[F] += f.engine_nm;
+    }
+
+    /// The oil between each clutch's plates drags its hub towards the flywheel's speed.
+    #[inline]
+    fn add_clutch_oil_drag(&self, f: &mut SubstepForces) {
+        for c in 0..2 {
+            let hub = CLUTCH_HUB[c];
+            let t = self.clutches[c].oil_drag_nm(self.omega[F] - self.omega[hub]);
+            f.tau[F] -= t;
+            f.tau[hub] += t;
+            f.clutch_oil_nm[c] = t;
+        }
     }
 
     #[inline]

@@ -37,7 +37,7 @@ pub struct MeshCommon {
     pub pair_stiffness_n_m: f64,
     pub contact_damping_ratio: f64,
     pub face_width_m: f64,
-    pub oil_viscosity_pa_s: f64,
+    /// Semi-length `a` of the oil film along the flank (eq. 28-29); 0: dry teeth, no film.
     pub film_semi_length_m: f64,
     pub min_film_m: f64,
     /// An entry into contact slower than this is a settling touch, not an impact.
@@ -90,12 +90,26 @@ pub struct ShaftParams {
     pub damping_ratio: f64,
 }
 
+/// The transmission fluid (docs/model.md, "Oil"): its temperature and the data that give its
+/// viscosity at any temperature (Walther, ASTM D341).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OilParams {
+    /// Oil temperature of the run (°C); a scenario's `[initial] oil_temperature_c` overrides it.
+    pub temperature_c: f64,
+    pub kinematic_viscosity_40c_mm2_s: f64,
+    pub kinematic_viscosity_100c_mm2_s: f64,
+    pub density_15c_kg_m3: f64,
+    pub thermal_expansion_per_k: f64,
+}
+
 /// Drag on free wheels: bearing and churning (docs/model.md).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DragParams {
     pub constant_nm: f64,
-    pub viscous_nm_s_rad: f64,
+    /// Viscous part per unit of oil viscosity: times μ (Pa s) gives N m s/rad.
+    pub viscous_nm_s_rad_per_pa_s: f64,
     /// Speed below which the constant part fades out smoothly (no torque at standstill).
     pub fade_speed_rad_s: f64,
 }
@@ -116,6 +130,11 @@ pub struct ClutchParams {
     pub max_clamp_force_n: f64,
     pub actuator_lag_s: f64,
     pub actuator_rate_n_s: f64,
+    /// Oil gap per friction face of the open clutch: its viscous drag is
+    /// `N π μ Δω (Ro⁴ − Ri⁴) / (2 h)`.
+    pub running_clearance_m: f64,
+    /// Cap on that drag (N m): the film breaks up at high slip; 0: no drag.
+    pub open_drag_max_nm: f64,
 }
 
 /// One synchroniser (cone, blocker, dog teeth) and its fork.
@@ -193,7 +212,6 @@ pub struct VehicleParams {
     pub max_brake_torque_nm: f64,
     /// Speed band over which rolling resistance and brake fade to zero at standstill.
     pub standstill_speed_rad_s: f64,
-    pub oil_temperature_c: f64,
 }
 
 /// The differential's output to the vehicle: both half-shafts and tyres as one spring-damper,
@@ -236,6 +254,7 @@ pub struct DriveLineParams {
     pub synchronisers: Vec<SynchroniserParams>,
     pub engine: EngineParams,
     pub vehicle: VehicleParams,
+    pub oil: OilParams,
     /// Half-shafts, tyres and the vehicle body behind D; `None`: the vehicle is D (rigid).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub axle: Option<AxleParams>,
@@ -255,6 +274,7 @@ pub struct RigParams {
     pub mean_speed_rpm: f64,
     pub speed_amplitude_rpm: f64,
     pub fluctuation_hz: f64,
+    pub oil: OilParams,
     pub drag: DragParams,
     pub solver: SolverParams,
     /// Statistics window (the paper's figure shows t in [0.5, 2.0] s).
@@ -282,4 +302,7 @@ pub struct InitialState {
     pub even_gear: u8,
     pub clutch1_force_n: f64,
     pub clutch2_force_n: f64,
+    /// Oil temperature (°C) instead of the plant's `oil.temperature_c` (a cold start).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oil_temperature_c: Option<f64>,
 }

@@ -71,8 +71,7 @@ impl MeshCommon {
         positive(&k("pair_stiffness_n_m"), self.pair_stiffness_n_m)?;
         non_negative(&k("contact_damping_ratio"), self.contact_damping_ratio)?;
         positive(&k("face_width_m"), self.face_width_m)?;
-        non_negative(&k("oil_viscosity_pa_s"), self.oil_viscosity_pa_s)?;
-        positive(&k("film_semi_length_m"), self.film_semi_length_m)?;
+        non_negative(&k("film_semi_length_m"), self.film_semi_length_m)?;
         positive(&k("min_film_m"), self.min_film_m)?;
         if self.min_film_m >= self.half_backlash_m {
             return Err(err(k("min_film_m"), "must be smaller than half_backlash_m"));
@@ -89,7 +88,10 @@ impl MeshCommon {
 impl DragParams {
     pub fn validate(&self, at: &str) -> Result<(), ParamError> {
         non_negative(&format!("{at}.constant_nm"), self.constant_nm)?;
-        non_negative(&format!("{at}.viscous_nm_s_rad"), self.viscous_nm_s_rad)?;
+        non_negative(
+            &format!("{at}.viscous_nm_s_rad_per_pa_s"),
+            self.viscous_nm_s_rad_per_pa_s,
+        )?;
         positive(&format!("{at}.fade_speed_rad_s"), self.fade_speed_rad_s)
     }
 }
@@ -132,7 +134,9 @@ impl ClutchParams {
         at_least(&k("friction_faces"), self.friction_faces as u64, 1)?;
         positive(&k("max_clamp_force_n"), self.max_clamp_force_n)?;
         positive(&k("actuator_lag_s"), self.actuator_lag_s)?;
-        positive(&k("actuator_rate_n_s"), self.actuator_rate_n_s)
+        positive(&k("actuator_rate_n_s"), self.actuator_rate_n_s)?;
+        positive(&k("running_clearance_m"), self.running_clearance_m)?;
+        non_negative(&k("open_drag_max_nm"), self.open_drag_max_nm)
     }
 }
 
@@ -237,8 +241,47 @@ impl VehicleParams {
         finite(&k("grade_percent"), self.grade_percent)?;
         positive(&k("gravity_m_s2"), self.gravity_m_s2)?;
         non_negative(&k("max_brake_torque_nm"), self.max_brake_torque_nm)?;
-        positive(&k("standstill_speed_rad_s"), self.standstill_speed_rad_s)?;
-        finite(&k("oil_temperature_c"), self.oil_temperature_c)
+        positive(&k("standstill_speed_rad_s"), self.standstill_speed_rad_s)
+    }
+}
+
+/// Oil temperatures the viscosity line is trusted over (°C): a DCT fluid's operating range.
+const OIL_TEMPERATURE_C: std::ops::RangeInclusive<f64> = -40.0..=150.0;
+
+/// Checks an oil temperature (°C) against the range the viscosity line is trusted over.
+pub(crate) fn oil_temperature(key: &str, t: f64) -> Result<(), ParamError> {
+    if OIL_TEMPERATURE_C.contains(&t) {
+        Ok(())
+    } else {
+        Err(err(
+            key,
+            format!("must be within -40..150 degC (the viscosity line's range), got {t}"),
+        ))
+    }
+}
+
+impl OilParams {
+    pub fn validate(&self, at: &str) -> Result<(), ParamError> {
+        let k = |f: &str| format!("{at}.{f}");
+        oil_temperature(&k("temperature_c"), self.temperature_c)?;
+        positive(
+            &k("kinematic_viscosity_100c_mm2_s"),
+            self.kinematic_viscosity_100c_mm2_s,
+        )?;
+        if self.kinematic_viscosity_40c_mm2_s.is_nan()
+            || self.kinematic_viscosity_40c_mm2_s <= self.kinematic_viscosity_100c_mm2_s
+        {
+            return Err(err(
+                k("kinematic_viscosity_40c_mm2_s"),
+                "must be above the 100 degC viscosity (oil thins as it warms)",
+            ));
+        }
+        positive(&k("density_15c_kg_m3"), self.density_15c_kg_m3)?;
+        non_negative(&k("thermal_expansion_per_k"), self.thermal_expansion_per_k)?;
+        if self.thermal_expansion_per_k * 150.0 >= 1.0 {
+            return Err(err(k("thermal_expansion_per_k"), "too large for a liquid"));
+        }
+        Ok(())
     }
 }
 
@@ -332,6 +375,7 @@ impl DriveLineParams {
         self.clutch2.validate("clutch2")?;
         self.engine.validate("engine")?;
         self.vehicle.validate("vehicle")?;
+        self.oil.validate("oil")?;
         if let Some(a) = &self.axle {
             positive("axle.vehicle_inertia_kg_m2", a.vehicle_inertia_kg_m2)?;
             positive("axle.stiffness_n_m_rad", a.stiffness_n_m_rad)?;
@@ -352,6 +396,7 @@ impl RigParams {
         finite("mean_speed_rpm", self.mean_speed_rpm)?;
         non_negative("speed_amplitude_rpm", self.speed_amplitude_rpm)?;
         non_negative("fluctuation_hz", self.fluctuation_hz)?;
+        self.oil.validate("oil")?;
         self.drag.validate("drag")?;
         self.solver.validate("solver")?;
         non_negative("stats_from_s", self.stats_from_s)?;
@@ -379,6 +424,10 @@ impl InitialState {
             ));
         }
         non_negative(&format!("{at}.clutch1_force_n"), self.clutch1_force_n)?;
-        non_negative(&format!("{at}.clutch2_force_n"), self.clutch2_force_n)
+        non_negative(&format!("{at}.clutch2_force_n"), self.clutch2_force_n)?;
+        match self.oil_temperature_c {
+            Some(t) => oil_temperature(&format!("{at}.oil_temperature_c"), t),
+            None => Ok(()),
+        }
     }
 }
