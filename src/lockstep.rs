@@ -360,7 +360,7 @@ pub fn run_driveline(
             plant.outputs().speed_rad_s[CL2],
         ],
         dt,
-        std::array::from_fn(|i| plant.mesh(i).equivalent_mass_kg),
+        plant.mesh_equivalent_masses_kg(),
     );
     let mut whole = [MeshStats::default(); MESH_COUNT];
     let driver: &DriverProfile = &scenario.driver;
@@ -405,6 +405,7 @@ pub fn run_driveline(
         final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
         energy: crate::summary::EnergySummary::between(&start_energy, &e),
         stats_window_s: None,
+        modes: crate::summary::driveline_modes(&plant),
     };
     progress(1.0);
     Ok(LockstepRun {
@@ -467,6 +468,7 @@ pub fn run_rig(
         final_vehicle_speed_km_h: 0.0,
         energy: crate::summary::EnergySummary::default(),
         stats_window_s: Some([params.stats_from_s, params.stats_to_s]),
+        modes: vec![],
     };
     progress(1.0);
     Ok((summary, rec))

@@ -846,6 +846,7 @@ where
         final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
         energy: EnergySummary::between(&start_energy, &final_out.energy),
         stats_window_s: None,
+        modes: crate::summary::scenario_modes(scenario),
     };
     let summary = RealtimeSummary {
         run: run_summary,

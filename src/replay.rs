@@ -144,7 +144,7 @@ impl<B: BenchSide> PlantCore<B> {
 
     /// Each gear pair's equivalent mass, kg (for the rattle index).
     pub fn mesh_equivalent_masses_kg(&self) -> [f64; dct_model::driveline::MESH_COUNT] {
-        std::array::from_fn(|i| self.plant.mesh(i).equivalent_mass_kg)
+        self.plant.mesh_equivalent_masses_kg()
     }
 
     pub fn outputs(&self) -> &DriveLineOutputs {

@@ -1,7 +1,9 @@
 //! `summary.json`: what a run shows about rattle, shifts and energy.
 
 use dct_model::driveline::EnergyLedger;
+use dct_model::modal::Mode;
 use dct_model::rattle::{MeshCondition, MeshSummary, RattleThresholds};
+use dct_model::DriveLine;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -152,4 +154,42 @@ pub struct RunSummary {
     /// For the rig: the window the mesh statistics cover.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub stats_window_s: Option<[f64; 2]>,
+    /// The driveline's lowest modes in each gear (linearised; docs/model.md, "Modes").
+    #[serde(skip_serializing_if = "Vec::is_empty", default)]
+    pub modes: Vec<GearModes>,
+}
+
+/// The lowest modes of the driveline running in one gear.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GearModes {
+    pub gear: u8,
+    pub modes: Vec<Mode>,
+}
+
+/// How many modes per gear `summary.json` lists (the first is the shuffle with a compliant axle).
+const MODES_PER_GEAR: usize = 4;
+
+/// The lowest modes in gears 1..=6 of a scenario's driveline (none for the rig): they depend
+/// on the parameters only.
+pub fn scenario_modes(scenario: &dct_scenario::Scenario) -> Vec<GearModes> {
+    match &scenario.plant {
+        dct_scenario::PlantSpec::DriveLine {
+            params, initial, ..
+        } => driveline_modes(&DriveLine::new(params, initial)),
+        dct_scenario::PlantSpec::Rig { .. } => Vec::new(),
+    }
+}
+
+/// The plant's lowest modes in gears 1..=6.
+pub fn driveline_modes(plant: &DriveLine) -> Vec<GearModes> {
+    (1..=6)
+        .map(|gear| GearModes {
+            gear,
+            modes: plant
+                .modes_in_gear(gear)
+                .into_iter()
+                .take(MODES_PER_GEAR)
+                .collect(),
+        })
+        .collect()
 }
