@@ -26,7 +26,10 @@ fn main() -> anyhow::Result<()> {
     let PlantSpec::DriveLine { params, .. } = &scenario.plant else {
         anyhow::bail!("not a driveline scenario")
     };
-    for (name, plant_params) in [("paper preset", params.as_ref()), ("vehicle preset", &vehicle)] {
+    for (name, plant_params) in [
+        ("paper preset", params.as_ref()),
+        ("vehicle preset", &vehicle),
+    ] {
         tick_cost(&scenario, name, plant_params)?;
     }
     // The whole lockstep run-up (plant + TCU + phase statistics), no recording, several times.
