@@ -3,7 +3,6 @@
 
 use crate::driver_trace::DriverTrace;
 use crate::phase_tracker::PhaseTracker;
-use crate::plant_core::mesh_equivalent_masses_kg;
 pub use crate::recording::{Recording, RigRecording};
 use crate::summary::{EnergySummary, RunSummary, WholeRunMeshes};
 use dct_model::driveline::{CL1, CL2};
@@ -108,7 +107,7 @@ pub fn run_driveline(
             plant.outputs().speed_rad_s[CL2],
         ],
         dt,
-        mesh_equivalent_masses_kg(&plant),
+        plant.mesh_equivalent_masses_kg(),
     );
     let mut whole = WholeRunMeshes::default();
     let mut driver = Driver::new(&scenario.driver);
@@ -156,6 +155,7 @@ pub fn run_driveline(
         energy: EnergySummary::between(&start_energy, &final_out.energy),
         stats_window_s: None,
         driver: driver_trace.tracking(),
+        modes: crate::summary::driveline_modes(&plant),
     };
     progress(1.0);
     Ok(LockstepRun {
@@ -211,6 +211,7 @@ pub fn run_rig(
         energy: crate::summary::EnergySummary::default(),
         stats_window_s: Some([params.stats_from_s, params.stats_to_s]),
         driver: None,
+        modes: vec![],
     };
     progress(1.0);
     Ok((summary, rec))

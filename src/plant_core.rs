@@ -14,12 +14,6 @@ use dct_model::{DriveLine, DriveLineInputs, DriveLineOutputs};
 use dct_scenario::{Driver, DriverSample, PlantSpec, Scenario};
 use dct_signals::Frame;
 
-/// Each gear pair's equivalent mass in `plant`, kg: what weighs its impacts in the rattle
-/// index.
-pub fn mesh_equivalent_masses_kg(plant: &DriveLine) -> [f64; MESH_COUNT] {
-    std::array::from_fn(|i| plant.mesh(i).equivalent_mass_kg)
-}
-
 /// One tick's result.
 #[derive(Debug, Clone, Copy)]
 pub struct CoreTick {
@@ -76,7 +70,7 @@ impl<B: BenchSide> PlantCore<B> {
 
     /// Each gear pair's equivalent mass, kg (for the rattle index).
     pub fn mesh_equivalent_masses_kg(&self) -> [f64; MESH_COUNT] {
-        mesh_equivalent_masses_kg(&self.plant)
+        self.plant.mesh_equivalent_masses_kg()
     }
 
     pub fn outputs(&self) -> &DriveLineOutputs {

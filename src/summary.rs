@@ -1,8 +1,9 @@
 //! `summary.json`: what a run shows about rattle, shifts and energy.
 
 use dct_model::driveline::{EnergyLedger, MESH_COUNT, MESH_NAMES};
+use dct_model::modal::Mode;
 use dct_model::rattle::{MeshCondition, MeshStats, MeshSummary, RattleThresholds};
-use dct_model::DriveLineOutputs;
+use dct_model::{DriveLine, DriveLineOutputs};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -158,6 +159,9 @@ pub struct RunSummary {
     /// A speed-trace driver's tracking of its trace.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub driver: Option<crate::driver_trace::DriverTracking>,
+    /// The driveline's lowest modes in each gear (linearised; docs/model.md, "Modes").
+    #[serde(skip_serializing_if = "Vec::is_empty", default)]
+    pub modes: Vec<GearModes>,
 }
 
 /// Each mesh's statistics over the whole run: `summary.json`'s `meshes`.
@@ -180,4 +184,39 @@ impl WholeRunMeshes {
             .map(|(s, name)| (name.to_string(), s.summary(duration_s)))
             .collect()
     }
+}
+
+/// The lowest modes of the driveline running in one gear.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct GearModes {
+    pub gear: u8,
+    pub modes: Vec<Mode>,
+}
+
+/// How many modes per gear `summary.json` lists (the first is the shuffle with a compliant axle).
+const MODES_PER_GEAR: usize = 4;
+
+/// The lowest modes in gears 1..=6 of a scenario's driveline (none for the rig): they depend
+/// on the parameters only.
+pub fn scenario_modes(scenario: &dct_scenario::Scenario) -> Vec<GearModes> {
+    match &scenario.plant {
+        dct_scenario::PlantSpec::DriveLine {
+            params, initial, ..
+        } => driveline_modes(&DriveLine::new(params, initial)),
+        dct_scenario::PlantSpec::Rig { .. } => Vec::new(),
+    }
+}
+
+/// The plant's lowest modes in gears 1..=6.
+pub fn driveline_modes(plant: &DriveLine) -> Vec<GearModes> {
+    (1..=6)
+        .map(|gear| GearModes {
+            gear,
+            modes: plant
+                .modes_in_gear(gear)
+                .into_iter()
+                .take(MODES_PER_GEAR)
+                .collect(),
+        })
+        .collect()
 }

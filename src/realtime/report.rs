@@ -133,6 +133,7 @@ pub(super) fn realtime_summary(
         energy: EnergySummary::between(&initial.energy, &final_out.energy),
         stats_window_s: None,
         driver: None,
+        modes: crate::summary::scenario_modes(scenario),
     };
     RealtimeSummary {
         run,

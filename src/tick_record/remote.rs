@@ -117,6 +117,7 @@ pub(super) struct DriveLineOutputsDef {
     output_torque_nm: f64,
     road_load_nm: f64,
     vehicle_speed_m_s: f64,
+    vehicle_acceleration_m_s2: f64,
     oil_temperature_c: f64,
     #[serde(with = "EnergyLedgerDef")]
     energy: EnergyLedger,
@@ -158,6 +159,7 @@ fn every_plant_field_is_mirrored(o: &DriveLineOutputs, i: &DriveLineInputs) {
         output_torque_nm: _,
         road_load_nm: _,
         vehicle_speed_m_s: _,
+        vehicle_acceleration_m_s2: _,
         oil_temperature_c: _,
         energy,
     } = o;

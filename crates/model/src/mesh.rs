@@ -6,6 +6,7 @@
 //! `x ≤ −b`: back-flank contact (the wheel drives the pinion, or a rebound).
 //! The contact force `F` acts on the pinion as `−F r_p` and on the wheel as `+F r_w`.
 
+use crate::lumped::{damping_for_ratio, reduced};
 use crate::params::MeshCommon;
 use std::f64::consts::PI;
 
@@ -18,6 +19,30 @@ pub enum Flank {
     Back,
 }
 
+impl Flank {
+    /// The flank in contact at relative displacement `x` with half backlash `b`.
+    #[inline]
+    pub fn at(x: f64, b: f64) -> Flank {
+        if x >= b {
+            Flank::Drive
+        } else if x <= -b {
+            Flank::Back
+        } else {
+            Flank::Free
+        }
+    }
+}
+
+/// How far the teeth are pressed into each other (m, signed like `x`; 0 while apart).
+#[inline]
+pub fn penetration_m(x: f64, b: f64) -> f64 {
+    match Flank::at(x, b) {
+        Flank::Drive => x - b,
+        Flank::Back => x + b,
+        Flank::Free => 0.0,
+    }
+}
+
 /// Geometry and tribology of one pair, derived once at build.
 #[derive(Debug, Clone)]
 pub struct Mesh {
@@ -25,15 +50,20 @@ pub struct Mesh {
     pub wheel_radius_m: f64,
     pub pinion_teeth: u32,
     pub half_backlash_m: f64,
-    /// Transverse base pitch `X_z = π m_t cos α`.
+    /// Transverse base pitch `X_z = π m_t cos α`: one tooth along the base circle.
     pub base_pitch_m: f64,
+    /// `z / 2π`: base pitches per radian of pinion rotation.
+    teeth_per_rad: f64,
+    /// `K` over one base pitch, `stiffness_table_points + 1` entries, closed periodically.
     stiffness_table_n_m: Vec<f64>,
-    /// Derivative of the stiffness along X, same grid.
-    stiffness_slope_n_m2: Vec<f64>,
+    /// Derivative of the stiffness per radian of pinion rotation, `dK/dθ_p` (N/(m rad)).
+    stiffness_slope_n_m_rad: Vec<f64>,
     pub mean_stiffness_n_m: f64,
     pub contact_damping_n_s_m: f64,
     /// Equivalent (reduced) mass of the pair along the pitch line (kg).
     pub equivalent_mass_kg: f64,
+    /// `r_p² / J_p + r_w² / J_w`: the pair's inverse mass along the pitch line (1/kg).
+    inverse_mass_per_kg: f64,
     /// `3 μ Z R^1.5` of eq. 29.
     squeeze_factor: f64,
     reduced_radius_m: f64,
@@ -48,9 +78,9 @@ pub struct MeshContact {
     pub flank: Flank,
     /// Elastic plus contact-damping force along the pitch line (N), zero when free.
     pub force_n: f64,
-    /// Force on the pinion along X from the varying stiffness (`−½ K'(X) δ²`, N): it keeps the
+    /// Torque on the pinion from the varying stiffness (`−½ dK/dθ_p δ²`, N m): it keeps the
     /// parametric spring conservative. Zero when free.
-    pub stiffness_force_n: f64,
+    pub stiffness_torque_nm: f64,
     /// The spring part `K(X) δ` of the force (N), before the no-pull clamp; zero when free.
     pub spring_force_n: f64,
     /// Potential energy in the teeth (J).
@@ -58,9 +88,11 @@ pub struct MeshContact {
 }
 
 impl Mesh {
-    /// Builds a mesh from its pair geometry and the common tooth and oil parameters.
+    /// Builds a mesh from its pair geometry, the common tooth and film parameters and the oil's
+    /// dynamic viscosity (Pa s).
     pub fn new(
         common: &MeshCommon,
+        oil_viscosity_pa_s: f64,
         pinion_radius_m: f64,
         wheel_radius_m: f64,
         pinion_teeth: u32,
@@ -90,42 +122,46 @@ impl Mesh {
         let step = base_pitch_m / n as f64;
         let mut stiffness_table_n_m: Vec<f64> =
             (0..=n).map(|i| stiffness(i as f64 * step)).collect();
+        // The tooth pairs' positions are arcs of the base circle, `X = r_b θ_p`: one base pitch
+        // per tooth, so K(θ_p) repeats exactly z times per revolution.
+        let teeth_per_rad = f64::from(pinion_teeth) / (2.0 * PI);
+        let step_rad = 1.0 / (teeth_per_rad * n as f64);
         // A new pair enters at the start of each base pitch: K jumps there. Closing the table on
         // its first value smears that jump over the last cell, as interpolation smears the exit
         // jump mid-pitch, so that the slope force `−½ K' δ²` accounts for both and the mesh
         // stays conservative.
         stiffness_table_n_m[n] = stiffness_table_n_m[0];
-        let stiffness_slope_n_m2: Vec<f64> = (0..n)
-            .map(|i| (stiffness_table_n_m[i + 1] - stiffness_table_n_m[i]) / step)
+        let stiffness_slope_n_m_rad: Vec<f64> = (0..n)
+            .map(|i| (stiffness_table_n_m[i + 1] - stiffness_table_n_m[i]) / step_rad)
             .collect();
         let mean_stiffness_n_m = stiffness_table_n_m[..n].iter().sum::<f64>() / n as f64;
         let m_p = pinion_inertia_kg_m2 / (pinion_radius_m * pinion_radius_m);
         let m_w = wheel_inertia_kg_m2 / (wheel_radius_m * wheel_radius_m);
         // A driven pinion (the rig's) has infinite inertia: the wheel alone sets the mass.
-        let m_eq = if m_p.is_finite() {
-            m_p * m_w / (m_p + m_w)
-        } else {
-            m_w
-        };
+        let m_eq = reduced(m_p, m_w);
+        let inverse_mass_per_kg = pinion_radius_m * pinion_radius_m * (1.0 / pinion_inertia_kg_m2)
+            + wheel_radius_m * wheel_radius_m * (1.0 / wheel_inertia_kg_m2);
         let contact_damping_n_s_m =
-            2.0 * common.contact_damping_ratio * (mean_stiffness_n_m * m_eq).sqrt();
+            damping_for_ratio(common.contact_damping_ratio, mean_stiffness_n_m, m_eq);
         // Flank radii of curvature at the pitch point: r_pitch sin α (the paper's cylinders).
         let r1 = pinion_radius_m * alpha.sin();
         let r2 = wheel_radius_m * alpha.sin();
         let reduced_radius_m = 2.0 * r1 * r2 / (r1 + r2);
         let squeeze_factor =
-            3.0 * common.oil_viscosity_pa_s * common.face_width_m * reduced_radius_m.powf(1.5);
+            3.0 * oil_viscosity_pa_s * common.face_width_m * reduced_radius_m.powf(1.5);
         Mesh {
             pinion_radius_m,
             wheel_radius_m,
             pinion_teeth,
             half_backlash_m: common.half_backlash_m,
             base_pitch_m,
+            teeth_per_rad,
             stiffness_table_n_m,
-            stiffness_slope_n_m2,
+            stiffness_slope_n_m_rad,
             mean_stiffness_n_m,
             contact_damping_n_s_m,
             equivalent_mass_kg: m_eq,
+            inverse_mass_per_kg,
             squeeze_factor,
             reduced_radius_m,
             film_semi_length_m: common.film_semi_length_m,
@@ -134,14 +170,16 @@ impl Mesh {
         }
     }
 
-    /// Mesh stiffness `K(X)` and its slope `dK/dX` at pinion pitch-line position `X = r_p θ_p`.
+    /// Mesh stiffness `K` (N/m) and its slope `dK/dθ_p` (N/(m rad)) at pinion angle `θ_p`
+    /// (rad). Eq. 22's position is the base-circle arc `X = r_b θ_p`, so the phase in the base
+    /// pitch is `z θ_p / 2π` (mod 1).
     #[inline]
-    pub fn stiffness_at(&self, x_pinion_m: f64) -> (f64, f64) {
-        let n = self.stiffness_slope_n_m2.len();
-        let phase = x_pinion_m.rem_euclid(self.base_pitch_m) / self.base_pitch_m * n as f64;
+    pub fn stiffness_at(&self, theta_p_rad: f64) -> (f64, f64) {
+        let n = self.stiffness_slope_n_m_rad.len();
+        let phase = (theta_p_rad * self.teeth_per_rad).rem_euclid(1.0) * n as f64;
         let i = (phase as usize).min(n - 1);
         let frac = phase - i as f64;
-        let slope = self.stiffness_slope_n_m2[i];
+        let slope = self.stiffness_slope_n_m_rad[i];
         let k = self.stiffness_table_n_m[i]
             + frac * (self.stiffness_table_n_m[i + 1] - self.stiffness_table_n_m[i]);
         (k, slope)
@@ -158,16 +196,14 @@ impl Mesh {
 
     /// Contact force when the teeth touch (eq. 21-22 with the backlash offset; never pulling).
     #[inline]
-    pub fn contact(&self, x_pinion_m: f64, x: f64, xdot: f64, damping_on: bool) -> MeshContact {
+    pub fn contact(&self, theta_p_rad: f64, x: f64, xdot: f64, damping_on: bool) -> MeshContact {
         let b = self.half_backlash_m;
-        let (flank, penetration) = if x >= b {
-            (Flank::Drive, x - b)
-        } else if x <= -b {
-            (Flank::Back, x + b)
-        } else {
+        let flank = Flank::at(x, b);
+        if flank == Flank::Free {
             return MeshContact::default();
-        };
-        let (k, dk) = self.stiffness_at(x_pinion_m);
+        }
+        let penetration = penetration_m(x, b);
+        let (k, dk) = self.stiffness_at(theta_p_rad);
         let c = if damping_on {
             self.contact_damping_n_s_m
         } else {
@@ -184,7 +220,7 @@ impl Mesh {
         MeshContact {
             flank,
             force_n: force,
-            stiffness_force_n: -0.5 * dk * penetration * penetration,
+            stiffness_torque_nm: -0.5 * dk * penetration * penetration,
             spring_force_n: spring,
             elastic_energy_j: 0.5 * k * penetration * penetration,
         }
@@ -199,24 +235,18 @@ impl Mesh {
     /// does the spring's work over the predicted path exactly. Never pulling; no damping or
     /// slope force in that substep.
     #[inline]
-    pub fn switching_force(&self, x_pinion_m: f64, x: f64, xdot: f64, h: f64) -> Option<f64> {
+    pub fn switching_force(&self, theta_p_rad: f64, x: f64, xdot: f64, h: f64) -> Option<f64> {
         let b = self.half_backlash_m;
         let dx = h * xdot;
         let x1 = x + dx;
-        let apart_now = x < b && x > -b;
-        let apart_then = x1 < b && x1 > -b;
+        let apart_now = Flank::at(x, b) == Flank::Free;
+        let apart_then = Flank::at(x1, b) == Flank::Free;
         if apart_now == apart_then || dx == 0.0 {
             return None;
         }
-        let (k, _) = self.stiffness_at(x_pinion_m);
+        let (k, _) = self.stiffness_at(theta_p_rad);
         let potential = |y: f64| {
-            let d = if y >= b {
-                y - b
-            } else if y <= -b {
-                y + b
-            } else {
-                0.0
-            };
+            let d = penetration_m(y, b);
             0.5 * k * d * d
         };
         Some((potential(x1) - potential(x)) / dx)
@@ -237,6 +267,17 @@ impl Mesh {
         let bracket = a * (a * a - rh) * sqrt_rh + a2_rh * a2_rh * (a / sqrt_rh).atan();
         self.squeeze_factor * bracket / (h * h.sqrt() * a2_rh * a2_rh)
     }
+
+    /// Squeeze-film force (N) over a substep of `h` for teeth apart at `x`, approaching at
+    /// `ẋ` before it: the film is a damper far too stiff for an explicit step near the flanks,
+    /// so the force is the implicit one, `S ẋ⁺` with `ẋ⁺ = ẋ / (1 + w S h)`, `w` the pair's
+    /// inverse mass. Apply it as `−F r_p` on the pinion and `+F r_w` on the wheel.
+    #[inline]
+    pub fn squeeze_film_force_n(&self, x: f64, xdot: f64, h: f64) -> f64 {
+        let s = self.squeeze_coefficient(x, xdot);
+        let xd_new = xdot / (1.0 + self.inverse_mass_per_kg * s * h);
+        s * xd_new
+    }
 }
 
 #[cfg(test)]
@@ -253,7 +294,6 @@ mod tests {
             pair_stiffness_n_m: 2.0e8,
             contact_damping_ratio: 0.05,
             face_width_m: 15e-3,
-            oil_viscosity_pa_s: 0.02,
             film_semi_length_m: 2e-3,
             min_film_m: 0.4e-6,
             impact_speed_min_m_s: 1e-4,
@@ -262,7 +302,7 @@ mod tests {
     }
 
     fn first_gear() -> Mesh {
-        Mesh::new(&common(), 13.24e-3, 51.76e-3, 11, 1.38e-5, 1.36e-3)
+        Mesh::new(&common(), 0.02, 13.24e-3, 51.76e-3, 11, 1.38e-5, 1.36e-3)
     }
 
     #[test]
@@ -272,17 +312,66 @@ mod tests {
         assert!((module - 2.407e-3).abs() < 1e-6, "module {module}");
     }
 
+    /// Angle of one tooth (rad).
+    fn tooth_rad(m: &Mesh) -> f64 {
+        2.0 * PI / f64::from(m.pinion_teeth)
+    }
+
     #[test]
-    fn stiffness_is_periodic_and_between_two_and_three_pairs() {
+    fn stiffness_is_between_two_and_three_pairs() {
         let m = first_gear();
-        let (k0, _) = m.stiffness_at(0.3 * m.base_pitch_m);
-        let (k1, _) = m.stiffness_at(1.3 * m.base_pitch_m);
-        let (k2, _) = m.stiffness_at(-0.7 * m.base_pitch_m);
-        assert!((k0 - k1).abs() < 1e-3 * k0 && (k0 - k2).abs() < 1e-3 * k0);
         // ε = 2.5: two or three pairs, the end pairs at about 0.3 k_p.
         for i in 0..100 {
-            let (k, _) = m.stiffness_at(i as f64 / 100.0 * m.base_pitch_m);
+            let (k, _) = m.stiffness_at(i as f64 / 100.0 * tooth_rad(&m));
             assert!(k > 1.3 * 2.0e8 && k < 3.0 * 2.0e8, "K = {k}");
+        }
+    }
+
+    #[test]
+    fn stiffness_repeats_exactly_z_times_per_revolution() {
+        // Every pinion of the box (11..39 teeth): K(θ + 2π/z) = K(θ), over several revolutions
+        // and backwards; and the mesh cycle is z per revolution, not the 1.064 z that a phase
+        // from the pitch circle (X = r_p θ) would give.
+        for (teeth, r_p) in [
+            (11, 13.24e-3),
+            (19, 20.58e-3),
+            (25, 26.21e-3),
+            (39, 34.26e-3),
+        ] {
+            let m = Mesh::new(&common(), 0.02, r_p, 65e-3 - r_p, teeth, 1e-4, 1e-3);
+            let tooth = tooth_rad(&m);
+            let k_mean = m.mean_stiffness_n_m;
+            for i in 0..500 {
+                let theta = -7.0 + 0.0371 * f64::from(i);
+                let (k0, _) = m.stiffness_at(theta);
+                let (k1, _) = m.stiffness_at(theta + tooth);
+                let (k5, _) = m.stiffness_at(theta + 5.0 * tooth);
+                assert!(
+                    (k1 - k0).abs() < 1e-6 * k_mean && (k5 - k0).abs() < 1e-6 * k_mean,
+                    "{teeth} teeth at {theta} rad: {k0} {k1} {k5}"
+                );
+            }
+            // Mesh cycles in one revolution: the order with the largest Fourier amplitude.
+            let n = 64 * teeth as usize;
+            let amplitude = |order: f64| {
+                let (mut c, mut s) = (0.0, 0.0);
+                for j in 0..n {
+                    let theta = 2.0 * PI * j as f64 / n as f64;
+                    let (k, _) = m.stiffness_at(theta);
+                    c += k * (order * theta).cos();
+                    s += k * (order * theta).sin();
+                }
+                (c * c + s * s).sqrt() / n as f64
+            };
+            let z = f64::from(teeth);
+            let at_z = amplitude(z);
+            for other in [z - 1.0, z + 1.0, (z * 1.064).round().max(z + 1.0)] {
+                assert!(
+                    at_z > 10.0 * amplitude(other),
+                    "{teeth} teeth: order {z} {at_z:.3e}, order {other} {:.3e}",
+                    amplitude(other)
+                );
+            }
         }
     }
 
