@@ -16,12 +16,12 @@ fn scenario(name: &str) -> PathBuf {
 }
 
 /// A campaign file in `dir`: run-up (a) cut to `duration_s`, a grid of crossing time x oil
-/// viscosity (`n` x 2 cases).
+/// temperature (`n` x 2 cases).
 fn small_campaign(dir: &Path, duration_s: f64, n: usize) -> PathBuf {
     let text = format!(
         "name = \"small\"\nscenarios = [{:?}]\n[set]\nduration_s = {duration_s}\n\
          [[axes]]\npath = \"tcu.crossing_time_s\"\nrange = {{ from = 0.2, to = 0.4, steps = {n} }}\n\
-         [[axes]]\npath = \"plant.mesh.oil_viscosity_pa_s\"\nvalues = [0.01, 0.03]\n",
+         [[axes]]\npath = \"plant.oil.temperature_c\"\nvalues = [40.0, 90.0]\n",
         scenario("runup_a.toml")
     );
     let path = dir.join("small.toml");
@@ -363,4 +363,29 @@ fn a_diverging_case_is_recorded_as_an_error_and_the_campaign_goes_on() {
         rows[1]
     );
     assert_eq!(o.status.code(), Some(1));
+}
+
+/// Every shipped campaign resolves: a plant or TCU key renamed under it fails here, not in a
+/// user's sweep.
+#[test]
+fn every_shipped_campaign_resolves() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/campaigns");
+    let mut checked = 0;
+    for entry in std::fs::read_dir(&dir).expect("bench-configs/campaigns") {
+        let path = entry.expect("dir entry").path();
+        if path.extension().and_then(|e| e.to_str()) != Some("toml") {
+            continue;
+        }
+        let file = dct_bench::campaign::spec::CampaignFile::load(&path)
+            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let resolved = dct_bench::campaign::resolve::resolve(&path, file)
+            .unwrap_or_else(|errors| panic!("{}:\n{}", path.display(), errors.join("\n")));
+        assert!(!resolved.cases.is_empty(), "{}: no cases", path.display());
+        checked += 1;
+    }
+    assert!(
+        checked >= 4,
+        "only {checked} campaign files found in {}",
+        dir.display()
+    );
 }

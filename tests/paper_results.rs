@@ -392,10 +392,12 @@ fn each_upshift_follows_the_last_and_slips_its_oncoming_clutch() {
 }
 
 /// CHANGE DETECTOR, not a paper check: the paper does not give the run-ups' rattle energy.
-/// In this model strategy (b) rattles less over the run-up than (a) (about 48 J against 6 J
-/// when this was written); a change that reverses that must say why.
+/// With the final-drive inertias of Table A1 the two strategies rattle alike over the run-up
+/// ((a) 3.56 J, (b) 3.87 J when this was written, both mostly in "running 3"; docs/model.md);
+/// before, with Table A4's light We, (a) rattled 32 J in one pre-selection. A change that
+/// moves the ratio out of 0.5..2 must say why.
 #[test]
-fn change_detector_strategy_b_rattles_less_over_the_runup_than_a() {
+fn change_detector_strategies_a_and_b_rattle_alike_over_the_runup() {
     let energy = |s: &RunSummary| {
         s.phases
             .iter()
@@ -407,5 +409,6 @@ fn change_detector_strategy_b_rattles_less_over_the_runup_than_a() {
         energy(&as_json(&runup_b().summary)),
     );
     eprintln!("rattle impact energy over the run-up: (a) {a:.2} J, (b) {b:.2} J");
-    assert!(b < a, "(a) {a} J, (b) {b} J");
+    assert!(a > 0.0 && b > 0.0, "(a) {a} J, (b) {b} J");
+    assert!((0.5..=2.0).contains(&(b / a)), "(a) {a} J, (b) {b} J");
 }

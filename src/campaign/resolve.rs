@@ -430,8 +430,8 @@ mod tests {
     #[test]
     fn paths_address_the_right_document() {
         assert_eq!(
-            target(&kp("plant.mesh.oil_viscosity_pa_s")),
-            Ok(Target::Plant(kp("mesh.oil_viscosity_pa_s")))
+            target(&kp("plant.oil.temperature_c")),
+            Ok(Target::Plant(kp("oil.temperature_c")))
         );
         assert_eq!(
             target(&kp("tcu.preselect_lead_s[0]")),
