@@ -1,10 +1,9 @@
 //! The codec: messages and signals from the DBC, handles, and the allocation-free
 //! encode/decode used on the simulation thread.
 
-use crate::bits::{self, Order};
-use crate::crc::e2e_crc;
 use crate::error::{DecodeError, LookupError};
 use crate::frame::Frame;
+use crate::layout::{ByteOrder, CrcMismatch, E2eLayout, Range, SignalLayout};
 
 /// Index of a message in the codec. Resolve once with [`Codec::message`], then reuse.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -47,7 +46,7 @@ pub struct SignalDef {
     pub name: String,
     pub start_bit: u32,
     pub size: u32,
-    pub(crate) order: Order,
+    pub(crate) order: ByteOrder,
     pub signed: bool,
     pub factor: f64,
     pub offset: f64,
@@ -60,46 +59,42 @@ pub struct SignalDef {
     pub receivers: Vec<String>,
     /// `VAL_` table: raw value and its name.
     pub value_table: Vec<(i64, String)>,
-    pub(crate) raw_min: i128,
-    pub(crate) raw_max: i128,
+    /// The DBC's `CM_ SG_` comment.
+    pub comment: Option<String>,
 }
 
 impl SignalDef {
     /// Intel (little-endian) byte order; Motorola otherwise.
     pub fn is_intel(&self) -> bool {
-        self.order == Order::Intel
+        self.order == ByteOrder::Intel
+    }
+
+    pub fn byte_order(&self) -> ByteOrder {
+        self.order
+    }
+
+    /// Field and scaling, for encode and decode.
+    pub fn layout(&self) -> SignalLayout {
+        SignalLayout {
+            start_bit: self.start_bit,
+            size: self.size,
+            order: self.order,
+            signed: self.signed,
+            factor: self.factor,
+            offset: self.offset,
+            min: self.min,
+            max: self.max,
+        }
     }
 
     /// Physical value of a raw field value.
     pub fn to_physical(&self, raw: u64) -> f64 {
-        let raw = if self.signed {
-            bits::sign_extend(raw, self.size) as f64
-        } else {
-            raw as f64
-        };
-        raw * self.factor + self.offset
+        self.layout().to_physical(raw)
     }
 
     /// Raw field value for a physical one, clamped to the signal's range.
     pub fn to_raw(&self, physical: f64) -> (u64, Range) {
-        if physical.is_nan() {
-            let (raw, _) = self.to_raw(self.min);
-            return (raw, Range::NotANumber);
-        }
-        let clamped_phys = physical.clamp(self.min, self.max);
-        let mut range = if clamped_phys == physical {
-            Range::InRange
-        } else {
-            Range::Clamped
-        };
-        // Float-to-int `as` saturates, so huge values cannot wrap here.
-        let raw = ((clamped_phys - self.offset) / self.factor).round() as i128;
-        let raw_clamped = raw.clamp(self.raw_min, self.raw_max);
-        if raw_clamped != raw {
-            range = Range::Clamped;
-        }
-        let bits = (raw_clamped as u64) & mask(self.size);
-        (bits, range)
+        self.layout().to_raw(physical)
     }
 
     /// One least significant bit, in physical units.
@@ -116,22 +111,16 @@ impl SignalDef {
     }
 }
 
-fn mask(size: u32) -> u64 {
-    if size >= 64 {
-        u64::MAX
-    } else {
-        (1u64 << size) - 1
-    }
-}
-
 /// E2E protection of a message: data ID, alive counter and CRC signals.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct E2eDef {
     pub data_id: u16,
     pub counter: SignalHandle,
     pub crc: SignalHandle,
     /// Payload byte that holds the CRC.
     pub crc_byte: usize,
+    /// The fields, for sealing and checking frames.
+    pub layout: E2eLayout,
 }
 
 /// A message as the DBC defines it.
@@ -148,31 +137,14 @@ pub struct MessageDef {
     pub send_type: SendType,
     pub signals: Vec<SignalDef>,
     pub e2e: Option<E2eDef>,
+    /// The DBC's `CM_ BO_` comment.
+    pub comment: Option<String>,
 }
 
 impl MessageDef {
     /// Carried as CAN FD (payload longer than 8 bytes).
     pub fn is_fd(&self) -> bool {
         self.len > 8
-    }
-}
-
-/// How an encoded value relates to the signal's range.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Range {
-    InRange,
-    /// Outside the signal's range: the nearest limit was sent.
-    Clamped,
-    /// NaN: the signal's minimum was sent.
-    NotANumber,
-    /// The handle belongs to another message (or codec): nothing was written.
-    BadHandle,
-}
-
-impl Range {
-    /// The value was not sent as given.
-    pub fn is_flagged(self) -> bool {
-        self != Range::InRange
     }
 }
 
@@ -194,9 +166,17 @@ impl Payload {
     pub fn data(&self) -> &[u8] {
         self.frame.data()
     }
+    /// The payload bytes, for code that writes whole messages (generated encoders).
+    pub fn data_mut(&mut self) -> &mut [u8] {
+        self.frame.data_mut()
+    }
     /// Values clamped or invalid since the payload was made (saturating).
     pub fn flagged(&self) -> u16 {
         self.flagged
+    }
+    /// Counts `n` more flagged values, written through [`Payload::data_mut`].
+    pub fn add_flagged(&mut self, n: u16) {
+        self.flagged = self.flagged.saturating_add(n);
     }
 }
 
@@ -216,6 +196,18 @@ pub struct Codec {
     /// (identifier key, message index), sorted by key for binary search.
     pub(crate) by_key: Vec<(u32, u16)>,
     pub(crate) nodes: Vec<String>,
+    pub(crate) network_attributes: Vec<(String, AttrValue)>,
+}
+
+/// The value of a network attribute (`BA_ "Name" value;`), typed by its `BA_DEF_`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum AttrValue {
+    /// `INT` and `HEX`.
+    Int(i64),
+    /// `FLOAT`.
+    Float(f64),
+    /// `STRING`, and `ENUM` by the value's name.
+    Str(String),
 }
 
 /// Identifier key: the 29/11-bit identifier with the extended flag in bit 31.
@@ -283,6 +275,20 @@ impl Codec {
     /// Node names (`BU_`).
     pub fn nodes(&self) -> &[String] {
         &self.nodes
+    }
+
+    /// Network attributes (`BA_DEF_` without an object type) with their values, the
+    /// `BA_DEF_DEF_` default where the DBC sets none, in definition order.
+    pub fn network_attributes(&self) -> &[(String, AttrValue)] {
+        &self.network_attributes
+    }
+
+    /// The value of one network attribute.
+    pub fn network_attribute(&self, name: &str) -> Option<&AttrValue> {
+        self.network_attributes
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v)
     }
 
     /// Number of messages; handles index `0..len`.
@@ -392,14 +398,7 @@ impl Codec {
         let Some(def) = self.signal_def(sig) else {
             return Range::BadHandle;
         };
-        let (raw, range) = def.to_raw(physical);
-        bits::write(
-            payload.frame.data_mut(),
-            def.order,
-            def.start_bit,
-            def.size,
-            raw,
-        );
+        let range = def.layout().encode(payload.frame.data_mut(), physical);
         if range.is_flagged() {
             payload.flagged = payload.flagged.saturating_add(1);
         }
@@ -414,20 +413,14 @@ impl Codec {
         let Some(def) = self.signal_def(sig) else {
             return Range::BadHandle;
         };
-        bits::write(
-            payload.frame.data_mut(),
-            def.order,
-            def.start_bit,
-            def.size,
-            raw,
-        );
+        def.layout().write_raw(payload.frame.data_mut(), raw);
         Range::InRange
     }
 
     /// Decodes a physical value from a payload. NaN for a handle of another codec.
     pub fn get(&self, data: &[u8], sig: SignalHandle) -> f64 {
         match self.signal_def(sig) {
-            Some(def) => def.to_physical(bits::read(data, def.order, def.start_bit, def.size)),
+            Some(def) => def.layout().decode(data),
             None => f64::NAN,
         }
     }
@@ -435,7 +428,7 @@ impl Codec {
     /// The raw field value (unsigned, low `size` bits). 0 for a handle of another codec.
     pub fn get_raw(&self, data: &[u8], sig: SignalHandle) -> u64 {
         match self.signal_def(sig) {
-            Some(def) => bits::read(data, def.order, def.start_bit, def.size),
+            Some(def) => def.layout().read_raw(data),
             None => 0,
         }
     }
@@ -444,38 +437,33 @@ impl Codec {
     /// payload, for E2E-protected messages; unprotected ones are returned as they are.
     pub fn seal(&self, payload: &Payload, counter: u8) -> Frame {
         let mut frame = payload.frame;
-        if let Some(e2e) = self.def(payload.msg).and_then(|d| d.e2e) {
-            self.write_field(&mut frame, e2e.counter, u64::from(counter));
-            self.write_crc(payload.msg, &mut frame);
+        if let Some(e2e) = self.e2e_layout(payload.msg) {
+            e2e.seal(frame.data_mut(), counter);
         }
         frame
     }
 
+    fn e2e_layout(&self, msg: MessageHandle) -> Option<E2eLayout> {
+        Some(self.def(msg)?.e2e?.layout)
+    }
+
     /// Recomputes and writes the E2E CRC of a frame of `msg` (no-op if unprotected).
     pub fn write_crc(&self, msg: MessageHandle, frame: &mut Frame) {
-        if let Some(e2e) = self.def(msg).and_then(|d| d.e2e) {
-            let crc = e2e_crc(e2e.data_id, frame.data(), e2e.crc_byte);
-            self.write_field(frame, e2e.crc, u64::from(crc));
+        if let Some(e2e) = self.e2e_layout(msg) {
+            e2e.write_crc(frame.data_mut());
         }
     }
 
     /// Overwrites the alive counter of a frame of `msg` without touching the CRC.
     pub fn write_counter(&self, msg: MessageHandle, frame: &mut Frame, counter: u8) {
-        if let Some(e2e) = self.def(msg).and_then(|d| d.e2e) {
-            self.write_field(frame, e2e.counter, u64::from(counter));
+        if let Some(e2e) = self.e2e_layout(msg) {
+            e2e.counter.write_raw(frame.data_mut(), u64::from(counter));
         }
     }
 
     /// The alive counter in a frame of `msg`, for E2E-protected messages.
     pub fn counter_of(&self, msg: MessageHandle, data: &[u8]) -> Option<u8> {
-        let e2e = self.def(msg)?.e2e?;
-        Some(self.get_raw(data, e2e.counter) as u8)
-    }
-
-    fn write_field(&self, frame: &mut Frame, sig: SignalHandle, raw: u64) {
-        if let Some(def) = self.signal_def(sig) {
-            bits::write(frame.data_mut(), def.order, def.start_bit, def.size, raw);
-        }
+        Some(self.e2e_layout(msg)?.counter_of(data))
     }
 
     /// Identifies a received frame and checks its length and E2E CRC. Never panics and
@@ -498,19 +486,16 @@ impl Codec {
         let Some(e2e) = def.e2e else {
             return Ok(RxMessage { msg, counter: None });
         };
-        let data = frame.data();
-        let computed = e2e_crc(e2e.data_id, data, e2e.crc_byte);
-        let received = self.get_raw(data, e2e.crc) as u8;
-        if computed != received {
-            return Err(DecodeError::BadCrc {
+        match e2e.layout.check(frame.data()) {
+            Ok(counter) => Ok(RxMessage {
+                msg,
+                counter: Some(counter),
+            }),
+            Err(CrcMismatch { received, computed }) => Err(DecodeError::BadCrc {
                 msg,
                 received,
                 computed,
-            });
+            }),
         }
-        Ok(RxMessage {
-            msg,
-            counter: Some(self.get_raw(data, e2e.counter) as u8),
-        })
     }
 }

@@ -25,16 +25,18 @@ pub mod crc;
 mod e2e;
 mod error;
 mod frame;
+mod layout;
 mod load;
 mod stats;
 
 pub use codec::{
-    Codec, E2eDef, MessageDef, MessageHandle, MessageRef, Payload, Range, RxMessage, SendType,
+    AttrValue, Codec, E2eDef, MessageDef, MessageHandle, MessageRef, Payload, RxMessage, SendType,
     SignalDef, SignalHandle,
 };
 pub use e2e::{CounterCheck, CounterStatus};
 pub use error::{DecodeError, FrameError, LoadError, LookupError};
 pub use frame::{Frame, MAX_CLASSIC_LEN, MAX_FD_LEN};
+pub use layout::{ByteOrder, CrcMismatch, E2eLayout, Range, SignalLayout};
 pub use stats::DecodeStats;
 
 /// The bench's DBC, embedded at build time so that a binary needs no file to run.

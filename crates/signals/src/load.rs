@@ -10,10 +10,11 @@ use can_dbc::{
 
 use crate::bits::{self, Order};
 use crate::codec::{
-    id_key, Codec, E2eDef, MessageDef, MessageHandle, SendType, SignalDef, SignalHandle,
+    id_key, AttrValue, Codec, E2eDef, MessageDef, MessageHandle, SendType, SignalDef, SignalHandle,
 };
 use crate::error::LoadError;
 use crate::frame::{is_valid_fd_len, MAX_FD_LEN};
+use crate::layout::E2eLayout;
 
 const ATTR_CYCLE_TIME: &str = "GenMsgCycleTime";
 const ATTR_SEND_TYPE: &str = "GenMsgSendType";
@@ -170,6 +171,7 @@ fn build(dbc: &Dbc) -> Result<Codec, LoadError> {
             send_type,
             signals,
             e2e,
+            comment: dbc.message_comment(m.id).map(str::to_string),
         });
     }
     by_key.sort_unstable();
@@ -185,7 +187,52 @@ fn build(dbc: &Dbc) -> Result<Codec, LoadError> {
         messages,
         by_key,
         nodes: dbc.nodes.iter().map(|n| n.0.clone()).collect(),
+        network_attributes: network_attributes(dbc)?,
     })
+}
+
+/// Every network attribute defined (`BA_DEF_ "Name" ...;`), with its `BA_` value or its
+/// default, typed by the definition.
+fn network_attributes(dbc: &Dbc) -> Result<Vec<(String, AttrValue)>, LoadError> {
+    let mut out = Vec::new();
+    for def in &dbc.attribute_definitions {
+        let AttributeDefinition::Plain(name, kind) = def else {
+            continue;
+        };
+        let value = dbc
+            .attribute_values_database
+            .iter()
+            .find(|a| &a.name == name)
+            .map(|a| &a.value)
+            .or_else(|| dbc.attribute_default(name));
+        let Some(value) = value else {
+            continue;
+        };
+        let fail = |what: &str| LoadError::Other(format!("network attribute {name}: {what}"));
+        let typed = match (kind, value) {
+            (AttributeValueType::String, AttributeValue::String(s)) => AttrValue::Str(s.clone()),
+            (AttributeValueType::Enum(names), v) => match v {
+                AttributeValue::String(s) if names.contains(s) => AttrValue::Str(s.clone()),
+                v => attr_number(v)
+                    .and_then(|i| names.get(i as usize))
+                    .map(|n| AttrValue::Str(n.clone()))
+                    .ok_or_else(|| fail("value outside its enum"))?,
+            },
+            (AttributeValueType::Float(..), v) => {
+                AttrValue::Float(attr_number(v).ok_or_else(|| fail("not a number"))?)
+            }
+            (AttributeValueType::Int(..) | AttributeValueType::Hex(..), v) => match *v {
+                AttributeValue::Int(i) => AttrValue::Int(i),
+                AttributeValue::Uint(u) => {
+                    AttrValue::Int(i64::try_from(u).map_err(|_| fail("beyond 64-bit range"))?)
+                }
+                _ => return Err(fail("not an integer")),
+            },
+            (AttributeValueType::String, _) => return Err(fail("not a string")),
+        };
+        out.push((name.clone(), typed));
+    }
+    Ok(out)
 }
 
 fn send_type_of(name: &str) -> SendType {
@@ -256,6 +303,7 @@ fn build_signal(
         .value_descriptions_for_signal(msg_id, &s.name)
         .map(|v| v.iter().map(|d| (d.id, d.description.clone())).collect())
         .unwrap_or_default();
+    let comment = dbc.signal_comment(msg_id, &s.name).map(str::to_string);
     Ok(SignalDef {
         name: s.name.clone(),
         start_bit: start,
@@ -269,8 +317,7 @@ fn build_signal(
         unit: s.unit.clone(),
         receivers: s.receivers.clone(),
         value_table,
-        raw_min,
-        raw_max,
+        comment,
     })
 }
 
@@ -312,6 +359,11 @@ fn build_e2e(
         return Err("the CRC must be one whole unsigned byte".into());
     }
     Ok(Some(E2eDef {
+        layout: E2eLayout {
+            data_id,
+            counter: counter.layout(),
+            crc: crc.layout(),
+        },
         data_id,
         counter: SignalHandle {
             msg: handle.0,

@@ -63,6 +63,56 @@ fn bad_files_get_errors_that_say_where() {
 }
 
 #[test]
+fn network_attributes_and_event_messages_come_through() {
+    let codec = load(concat!(
+        "BO_ 1 Cyc: 8 A\n SG_ S : 0|8@1+ (1,0) [0|0] \"\" B\n",
+        "BO_ 2 Evt: 8 A\n SG_ T : 0|40@1+ (1,0) [0|0] \"us\" B\n\n",
+        "CM_ BO_ 2 \"Sent on request.\";\n",
+        "CM_ SG_ 2 T \"Simulated time.\";\n",
+        "BA_DEF_ \"StepLength\" INT 1 100000;\n",
+        "BA_DEF_ \"Ratio\" FLOAT 0 10;\n",
+        "BA_DEF_ \"Mode\" ENUM \"Off\",\"On\";\n",
+        "BA_DEF_ \"Unset\" STRING ;\n",
+        "BA_DEF_ BO_ \"GenMsgCycleTime\" INT 0 65535;\n",
+        "BA_DEF_ BO_ \"GenMsgSendType\" ENUM \"Cyclic\",\"Spontaneous\";\n",
+        "BA_DEF_DEF_ \"Ratio\" 2.5;\n",
+        "BA_DEF_DEF_ \"Mode\" 0;\n",
+        "BA_DEF_DEF_ \"GenMsgCycleTime\" 0;\n",
+        "BA_ \"StepLength\" 1000;\n",
+        "BA_ \"Mode\" 1;\n",
+        "BA_ \"GenMsgCycleTime\" BO_ 1 10;\n",
+        "BA_ \"GenMsgSendType\" BO_ 1 0;\n",
+        "BA_ \"GenMsgCycleTime\" BO_ 2 0;\n",
+        "BA_ \"GenMsgSendType\" BO_ 2 1;\n",
+    ))
+    .unwrap();
+    use dct_signals::{AttrValue, SendType};
+    assert_eq!(
+        codec.network_attributes(),
+        [
+            ("StepLength".to_string(), AttrValue::Int(1000)),
+            ("Ratio".to_string(), AttrValue::Float(2.5)),
+            ("Mode".to_string(), AttrValue::Str("On".into())),
+        ]
+    );
+    assert_eq!(codec.network_attribute("Unset"), None);
+    let cyc = codec.message("Cyc").unwrap().def();
+    assert_eq!(
+        (cyc.cycle_time_ms, &cyc.send_type),
+        (Some(10), &SendType::Cyclic)
+    );
+    let evt = codec.message("Evt").unwrap();
+    let d = evt.def();
+    // Cycle time 0 means none.
+    assert_eq!(d.cycle_time_ms, None);
+    assert_eq!(d.send_type, SendType::Other("Spontaneous".into()));
+    assert_eq!(d.comment.as_deref(), Some("Sent on request."));
+    let t = codec.signal_def(evt.signal("T").unwrap()).unwrap();
+    assert_eq!(t.comment.as_deref(), Some("Simulated time."));
+    assert_eq!(t.max, (1u64 << 40) as f64 - 1.0);
+}
+
+#[test]
 fn missing_file_is_an_io_error() {
     let err = Codec::from_path("/nonexistent/dir/x.dbc").unwrap_err();
     assert!(matches!(err, LoadError::Io { .. }), "{err}");
