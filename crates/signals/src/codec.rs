@@ -28,6 +28,11 @@ impl SignalHandle {
     pub fn message(self) -> MessageHandle {
         MessageHandle(self.msg)
     }
+
+    /// Position of the signal in its message, in DBC order.
+    pub fn index(self) -> usize {
+        usize::from(self.sig)
+    }
 }
 
 /// `GenMsgSendType` of a message.
