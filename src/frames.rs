@@ -12,7 +12,9 @@
 //! 4. [`BenchFrames::transmit`]: every BENCH frame due this tick, with alive counter, CRC and
 //!    the scenario's fault injection.
 //!
-//! None of these allocate; [`BenchFrames::summary`] does (call it at the end).
+//! None of these allocate; [`BenchFrames::summary`] does (call it at the end). The frames
+//! are `dct_messages`' structs, generated from the DBC; [`meaning`] maps them to and from
+//! the plant's and the TCU's quantities.
 //!
 //! # Which commands are in force
 //! - Each command message (`TCU_ClutchCmd`, `TCU_SyncCmd`, `TCU_EngineTorqueReq`) is applied
@@ -31,6 +33,8 @@
 //!   asks for it ([`BenchFrames::set_forced_safe`]).
 //! - **Live** again as soon as every TCU message is valid again (the TCU restarts itself).
 
+pub mod meaning;
+
 use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
@@ -39,18 +43,13 @@ use dct_can::{
     FaultConfig, FaultConfigError, PeerHealth, RxSupervisor, SupervisionConfig, SupervisionSummary,
     Transmitter, TxCounts,
 };
-use dct_model::driveline::{CL1, CL2, D, F};
-use dct_model::synchro::SyncState as PlantSyncState;
+use dct_messages::{BusMessage, LayerMismatch};
 use dct_model::{DriveLineInputs, DriveLineOutputs, SynchroCommand};
 use dct_scenario::DriverSample;
-use dct_signals::{Codec, Frame, MessageHandle, NODE_BENCH, NODE_TCU};
-use dct_tcu::can_tcu::messages::{
-    BusMap, Decoded, DriverReport, EngineReport, MapError, ShaftSpeeds, SyncReport, SyncState,
-    VehicleReport,
-};
+use dct_signals::{Codec, Frame, NODE_BENCH, NODE_TCU};
 use dct_tcu::{ShiftPhase, SyncCommand, TcuOutputs};
 
-pub use dct_tcu::can_tcu::messages::{BenchState, BenchStatus, StatusFaults, TcuStatus};
+pub use meaning::{BenchState, BenchStatus, StatusFaults, TcuStatus};
 
 /// What the bench does when the TCU's frames stop (serde; unknown fields rejected).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -77,7 +76,7 @@ impl Default for FallbackConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum FramesError {
     #[error("the DBC does not fit the bench: {0}")]
-    Map(#[from] MapError),
+    Layer(#[from] LayerMismatch),
     #[error("fault injection: {0}")]
     Fault(#[from] FaultConfigError),
     #[error("bench fallback: {0}")]
@@ -234,7 +233,6 @@ const SEEN_ALL: u8 = SEEN_CLUTCH | SEEN_SYNC | SEEN_TORQUE;
 /// The bench's end of the bus (see the module documentation).
 pub struct BenchFrames {
     codec: Arc<Codec>,
-    map: BusMap,
     tx: Transmitter,
     rx: RxSupervisor,
     health: Arc<PeerHealth>,
@@ -260,7 +258,7 @@ impl BenchFrames {
         faults: FaultConfig,
         supervision: SupervisionConfig,
     ) -> Result<Self, FramesError> {
-        let map = BusMap::new(&codec)?;
+        dct_messages::check_codec(&codec)?;
         let tx = Transmitter::new(codec.clone(), NODE_BENCH, &faults)?;
         let rx = RxSupervisor::new(codec.clone(), NODE_TCU, supervision);
         let health = rx.health();
@@ -269,7 +267,6 @@ impl BenchFrames {
             hold_us: (fallback.hold_ms * 1000.0) as u64,
             fallback,
             codec,
-            map,
             tx,
             rx,
             health,
@@ -339,7 +336,7 @@ impl BenchFrames {
             self.rx_counts.stale += 1;
             return;
         }
-        match self.apply(accepted.msg, frame.data()) {
+        match self.apply(frame) {
             Some(true) => {
                 self.rx_counts.applied += 1;
                 if self.seen & SEEN_ALL != 0 && self.fallback_counts.first_command_s.is_none() {
@@ -353,41 +350,49 @@ impl BenchFrames {
 
     /// Applies a TCU frame: `Some(true)` applied, `Some(false)` invalid, `None` not a TCU
     /// message.
-    fn apply(&mut self, msg: MessageHandle, data: &[u8]) -> Option<bool> {
-        fn take<T>(d: Decoded<T>, clamped: &mut u64) -> Option<T> {
-            *clamped += u64::from(d.clamped);
-            (!d.invalid).then_some(d.value)
-        }
-        let (c, m) = (&*self.codec, &self.map);
-        let clamped = &mut self.rx_counts.values_clamped;
-        if msg == m.clutch_cmd.msg {
-            let Some(f) = take(m.clutch_cmd.read(c, data), clamped) else {
-                return Some(false);
-            };
-            self.held.clutch_force_cmd_n = f;
-            self.seen |= SEEN_CLUTCH;
-        } else if msg == m.sync_cmd.msg {
-            let Some(s) = take(m.sync_cmd.read(c, data), clamped) else {
-                return Some(false);
-            };
-            self.held.synchro = s.map(|s| SynchroCommand {
-                target_gear: s.target_gear,
-                fork_force_n: s.fork_force_n,
-            });
-            self.seen |= SEEN_SYNC;
-        } else if msg == m.torque_req.msg {
-            let Some(t) = take(m.torque_req.read(c, data), clamped) else {
-                return Some(false);
-            };
-            self.held.torque_reduction_nm = t;
-            self.seen |= SEEN_TORQUE;
-        } else if msg == m.tcu_status.msg {
-            let Some(s) = take(m.tcu_status.read(c, data), clamped) else {
-                return Some(false);
-            };
-            self.status = Some(s);
-        } else {
+    fn apply(&mut self, frame: &Frame) -> Option<bool> {
+        let Ok(decoded) = BusMessage::decode(frame) else {
+            return Some(false);
+        };
+        use BusMessage as M;
+        if !matches!(
+            decoded.value,
+            M::TcuClutchCmd(_) | M::TcuSyncCmd(_) | M::TcuEngineTorqueReq(_) | M::TcuStatus(_)
+        ) {
             return None;
+        }
+        let Some(msg) = decoded.usable(&mut self.rx_counts.values_clamped) else {
+            return Some(false);
+        };
+        match msg {
+            M::TcuClutchCmd(m) => {
+                self.held.clutch_force_cmd_n = [m.clutch1_force_target_n, m.clutch2_force_target_n];
+                self.seen |= SEEN_CLUTCH;
+            }
+            M::TcuSyncCmd(m) => {
+                self.held.synchro = [
+                    SynchroCommand {
+                        target_gear: m.sync_odd_target_gear.number(),
+                        fork_force_n: m.sync_odd_fork_force_n,
+                    },
+                    SynchroCommand {
+                        target_gear: m.sync_even_target_gear.number(),
+                        fork_force_n: m.sync_even_fork_force_n,
+                    },
+                ];
+                self.seen |= SEEN_SYNC;
+            }
+            M::TcuEngineTorqueReq(m) => {
+                // The reduction is in force only while the intervention is active.
+                self.held.torque_reduction_nm = if m.torque_intervention_active {
+                    m.torque_reduction_req_nm
+                } else {
+                    0.0
+                };
+                self.seen |= SEEN_TORQUE;
+            }
+            M::TcuStatus(m) => self.status = Some(TcuStatus::from(&m)),
+            _ => return None,
         }
         Some(true)
     }
@@ -450,44 +455,11 @@ impl BenchFrames {
         status: &BenchStatus,
         emit: impl FnMut(Frame),
     ) {
-        let (c, m) = (&*self.codec, &self.map);
         self.tx.tick(
             now_us,
-            |msg, p| {
-                if msg == m.clutch_fb.msg {
-                    m.clutch_fb
-                        .write(c, p, &plant.clutch.map(|k| k.clamp_force_n));
-                } else if msg == m.trans_speeds.msg {
-                    let s = ShaftSpeeds {
-                        input_rad_s: [plant.speed_rad_s[CL1], plant.speed_rad_s[CL2]],
-                        output_rad_s: plant.speed_rad_s[D],
-                    };
-                    m.trans_speeds.write(c, p, &s);
-                } else if msg == m.sync_fb.msg {
-                    m.sync_fb.write(c, p, &plant.synchro.map(sync_report));
-                } else if msg == m.engine.msg {
-                    let e = EngineReport {
-                        speed_rad_s: plant.speed_rad_s[F],
-                        torque_nm: plant.engine_mean_torque_nm,
-                        pedal: driver.pedal,
-                    };
-                    m.engine.write(c, p, &e);
-                } else if msg == m.driver.msg {
-                    let d = DriverReport {
-                        lever: driver.lever,
-                        paddle_up: driver.paddle_up,
-                        paddle_down: driver.paddle_down,
-                        brake: driver.brake,
-                    };
-                    m.driver.write(c, p, &d);
-                } else if msg == m.vehicle.msg {
-                    let v = VehicleReport {
-                        speed_m_s: plant.vehicle_speed_m_s,
-                        oil_temperature_c: plant.oil_temperature_c,
-                    };
-                    m.vehicle.write(c, p, &v);
-                } else if msg == m.bench_status.msg {
-                    m.bench_status.write(c, p, status);
+            |_, p| {
+                if let Some(m) = meaning::bench_message(p.frame(), plant, driver, status) {
+                    m.fill(p);
                 }
             },
             emit,
@@ -504,25 +476,5 @@ impl BenchFrames {
             source_at_end: self.source,
             last_tcu_status: self.status,
         }
-    }
-}
-
-/// The plant's synchroniser as `BENCH_SyncFb` reports it. The DBC has no "releasing"
-/// state: a sleeve on its way out reads Neutral (its fork position shows where it is), and
-/// a refused command reads Fault.
-fn sync_report(s: dct_model::driveline::SynchroTick) -> SyncReport {
-    let state = if s.command_rejected {
-        SyncState::Fault
-    } else {
-        match s.state {
-            PlantSyncState::Neutral | PlantSyncState::Releasing => SyncState::Neutral,
-            PlantSyncState::Synchronising => SyncState::Synchronising,
-            PlantSyncState::Engaged => SyncState::Engaged,
-        }
-    };
-    SyncReport {
-        fork_position_mm: s.fork_position_mm,
-        state,
-        engaged_gear: s.engaged_gear,
     }
 }

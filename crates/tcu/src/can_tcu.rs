@@ -25,7 +25,7 @@
 //!   faults cleared, phase Neutral, then launch or drive-away in the gear that suits the
 //!   vehicle speed) and the link is Ok again. Any failure meanwhile goes back to Lost.
 
-pub mod messages;
+mod frames;
 pub mod node;
 
 use std::sync::Arc;
@@ -36,11 +36,11 @@ use dct_can::{
     FaultConfig, FaultConfigError, FaultKind, FaultSpec, PeerHealth, RxSupervisor,
     SupervisionConfig, SupervisionSummary, Transmitter, TxCounts,
 };
-use dct_signals::{Codec, Frame, MessageHandle, NODE_BENCH, NODE_TCU};
+use dct_messages::{BenchStatus, LayerMismatch, TcuStatus};
+use dct_signals::{Codec, Frame, NODE_BENCH, NODE_TCU};
 
 use crate::config::TcuConfig;
-use crate::controller::{faults, shaft_of, ShiftPhase, SyncFeedback, Tcu, TcuInputs, TcuOutputs};
-use messages::{BenchStatus, BusMap, Decoded, MapError, StatusFaults, SyncState, TcuStatus};
+use crate::controller::{faults, shaft_of, ShiftPhase, Tcu, TcuInputs, TcuOutputs};
 
 /// Settings of the CAN wrapper (serde; unknown fields rejected).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -72,7 +72,7 @@ impl Default for CanTcuConfig {
 #[derive(Debug, thiserror::Error)]
 pub enum CanTcuError {
     #[error("the DBC does not fit the TCU: {0}")]
-    Map(#[from] MapError),
+    Layer(#[from] LayerMismatch),
     #[error("fault injection on the TCU's frames: {0}")]
     Fault(#[from] FaultConfigError),
     #[error("CAN TCU config: {0}")]
@@ -146,13 +146,13 @@ pub fn silent_from(codec: &Codec, start_s: f64) -> FaultConfig {
     }
 }
 
-/// BENCH messages the logic needs before it may step (all but `BENCH_Status`).
+/// BENCH messages the logic needs before it may step: all of [`frames::BENCH_MESSAGES`]
+/// but `BENCH_Status`.
 const REQUIRED: u8 = 0b0011_1111;
 
 /// The reference TCU on the bus.
 pub struct CanTcu {
     codec: Arc<Codec>,
-    map: BusMap,
     logic: Tcu,
     tx: Transmitter,
     rx: RxSupervisor,
@@ -162,8 +162,10 @@ pub struct CanTcu {
     inputs: TcuInputs,
     out: TcuOutputs,
     prev_target_gear: u8,
-    status_faults: StatusFaults,
-    /// Bit per BENCH message (order of [`CanTcu::bench_bit`]) received valid at least once.
+    /// The fault flags of `TCU_Status` (its gear and phase come from `out` when sent).
+    status_flags: TcuStatus,
+    /// Bit per BENCH message (order of [`frames::BENCH_MESSAGES`]) received valid at
+    /// least once.
     seen: u8,
     link: BenchLink,
     healthy_since_us: u64,
@@ -189,13 +191,12 @@ impl CanTcu {
                 cfg.recovery_ms
             )));
         }
-        let map = BusMap::new(&codec)?;
+        dct_messages::check_codec(&codec)?;
         let tx = Transmitter::new(codec.clone(), NODE_TCU, &cfg.faults)?;
         let rx = RxSupervisor::new(codec.clone(), NODE_BENCH, cfg.supervision.clone());
         let health = rx.health();
         Ok(Self {
             codec,
-            map,
             logic: Tcu::new(tcu),
             tx,
             rx,
@@ -205,7 +206,7 @@ impl CanTcu {
             inputs: TcuInputs::default(),
             out: TcuOutputs::default(),
             prev_target_gear: 0,
-            status_faults: StatusFaults::default(),
+            status_flags: TcuStatus::default(),
             seen: 0,
             link: BenchLink::Waiting,
             healthy_since_us: 0,
@@ -238,12 +239,7 @@ impl CanTcu {
 
     /// The status the next `TCU_Status` frame carries.
     pub fn status(&self) -> TcuStatus {
-        TcuStatus {
-            current_gear: self.out.current_gear,
-            target_gear: self.out.target_gear,
-            phase: self.out.phase,
-            faults: self.status_faults,
-        }
+        frames::status(&self.out, &self.status_flags)
     }
 
     pub fn link(&self) -> BenchLink {
@@ -281,22 +277,6 @@ impl CanTcu {
         }
     }
 
-    fn bench_bit(&self, msg: MessageHandle) -> Option<u8> {
-        let m = &self.map;
-        [
-            m.clutch_fb.msg,
-            m.trans_speeds.msg,
-            m.sync_fb.msg,
-            m.engine.msg,
-            m.driver.msg,
-            m.vehicle.msg,
-            m.bench_status.msg,
-        ]
-        .iter()
-        .position(|&h| h == msg)
-        .map(|i| 1 << i)
-    }
-
     /// One received frame at TCU time `now_us`. Never fails: what is refused is counted.
     pub fn on_rx(&mut self, now_us: u64, frame: &Frame) {
         let accepted = match self.rx.on_frame(now_us, frame) {
@@ -306,7 +286,7 @@ impl CanTcu {
                 return;
             }
         };
-        let Some(bit) = self.bench_bit(accepted.msg) else {
+        let Some(bit) = frames::bench_bit(frame) else {
             // A valid frame of a message the bench does not send (another TCU, an echo).
             return;
         };
@@ -314,68 +294,13 @@ impl CanTcu {
             self.counts.frames_stale += 1;
             return;
         }
-        if self.apply(accepted.msg, frame.data()) {
+        let clamped = &mut self.counts.values_clamped;
+        if frames::apply(frame, &mut self.inputs, &mut self.bench_status, clamped) {
             self.seen |= bit;
             self.counts.frames_applied += 1;
         } else {
             self.counts.frames_invalid += 1;
         }
-    }
-
-    /// Applies a frame's values to the inputs; `false` for an invalid frame (not applied).
-    fn apply(&mut self, msg: MessageHandle, data: &[u8]) -> bool {
-        fn take<T>(d: Decoded<T>, clamped: &mut u64) -> Option<T> {
-            *clamped += u64::from(d.clamped);
-            (!d.invalid).then_some(d.value)
-        }
-        let (c, m, clamped) = (&*self.codec, &self.map, &mut self.counts.values_clamped);
-        let i = &mut self.inputs;
-        if msg == m.clutch_fb.msg {
-            let Some(f) = take(m.clutch_fb.read(c, data), clamped) else {
-                return false;
-            };
-            i.clutch_force_n = f;
-        } else if msg == m.trans_speeds.msg {
-            let Some(s) = take(m.trans_speeds.read(c, data), clamped) else {
-                return false;
-            };
-            i.input_shaft_speed_rad_s = s.input_rad_s;
-            i.output_speed_rad_s = s.output_rad_s;
-        } else if msg == m.sync_fb.msg {
-            let Some(r) = take(m.sync_fb.read(c, data), clamped) else {
-                return false;
-            };
-            i.sync = r.map(|s| SyncFeedback {
-                engaged_gear: s.engaged_gear,
-                synchronising: s.state == SyncState::Synchronising,
-            });
-        } else if msg == m.engine.msg {
-            let Some(e) = take(m.engine.read(c, data), clamped) else {
-                return false;
-            };
-            i.engine_speed_rad_s = e.speed_rad_s;
-            i.engine_torque_nm = e.torque_nm;
-            i.pedal = e.pedal;
-        } else if msg == m.driver.msg {
-            let Some(d) = take(m.driver.read(c, data), clamped) else {
-                return false;
-            };
-            i.lever = d.lever;
-            i.paddle_up = d.paddle_up;
-            i.paddle_down = d.paddle_down;
-            i.brake = d.brake;
-        } else if msg == m.vehicle.msg {
-            let Some(v) = take(m.vehicle.read(c, data), clamped) else {
-                return false;
-            };
-            i.vehicle_speed_m_s = v.speed_m_s;
-        } else if msg == m.bench_status.msg {
-            let Some(s) = take(m.bench_status.read(c, data), clamped) else {
-                return false;
-            };
-            self.bench_status = Some(s);
-        }
-        true
     }
 
     /// One call at TCU time `now_us`: supervision, link state, a logic step when one is
@@ -398,25 +323,12 @@ impl CanTcu {
             let behind = (now_us - next) / self.cycle_us;
             self.next_step_us = Some(next + (behind + 1) * self.cycle_us);
         }
-        let (c, m) = (&*self.codec, &self.map);
-        let out = &self.out;
-        let status = TcuStatus {
-            current_gear: out.current_gear,
-            target_gear: out.target_gear,
-            phase: out.phase,
-            faults: self.status_faults,
-        };
+        let (out, flags) = (&self.out, &self.status_flags);
         self.tx.tick(
             now_us,
-            |msg, p| {
-                if msg == m.clutch_cmd.msg {
-                    m.clutch_cmd.write(c, p, &out.clutch_force_cmd_n);
-                } else if msg == m.sync_cmd.msg {
-                    m.sync_cmd.write(c, p, &out.sync);
-                } else if msg == m.torque_req.msg {
-                    m.torque_req.write(c, p, out.torque_reduction_nm);
-                } else if msg == m.tcu_status.msg {
-                    m.tcu_status.write(c, p, &status);
+            |_, p| {
+                if let Some(msg) = frames::tcu_message(p.frame(), out, flags) {
+                    msg.fill(p);
                 }
             },
             emit,
@@ -485,32 +397,32 @@ impl CanTcu {
         let now = self.out.faults;
         let new = now & !before;
         let shaft = shaft_of(self.prev_target_gear);
-        let f = &mut self.status_faults;
+        let f = &mut self.status_flags;
         if new & faults::PRESELECT_TIMEOUT != 0 {
             if shaft == 0 {
-                f.sync_odd = true;
+                f.tcu_fault_sync_odd = true;
             } else {
-                f.sync_even = true;
+                f.tcu_fault_sync_even = true;
             }
         }
         if new & faults::INERTIA_TIMEOUT != 0 {
             if shaft == 0 {
-                f.clutch1 = true;
+                f.tcu_fault_clutch1 = true;
             } else {
-                f.clutch2 = true;
+                f.tcu_fault_clutch2 = true;
             }
         }
         if now & faults::PRESELECT_TIMEOUT == 0 {
-            f.sync_odd = false;
-            f.sync_even = false;
+            f.tcu_fault_sync_odd = false;
+            f.tcu_fault_sync_even = false;
         }
         if now & faults::INERTIA_TIMEOUT == 0 {
-            f.clutch1 = false;
-            f.clutch2 = false;
+            f.tcu_fault_clutch1 = false;
+            f.tcu_fault_clutch2 = false;
         }
-        f.sensor = now & faults::INPUT_IMPLAUSIBLE != 0;
-        f.bus_rx = now & faults::BENCH_SILENT != 0;
-        f.internal = now & faults::REVERSE_UNAVAILABLE != 0;
+        f.tcu_fault_sensor = now & faults::INPUT_IMPLAUSIBLE != 0;
+        f.tcu_fault_bus_rx = now & faults::BENCH_SILENT != 0;
+        f.tcu_fault_internal = now & faults::REVERSE_UNAVAILABLE != 0;
     }
 }
 

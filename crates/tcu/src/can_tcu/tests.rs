@@ -1,10 +1,11 @@
 //! The CAN wrapper against a scripted bench: start-up, stale and invalid frames, loss of the
 //! bench's frames (timeout and E2E), safe state and recovery.
 
-use super::messages::*;
 use super::*;
-use crate::controller::{DriverLever, SyncCommand};
+use crate::controller::DriverLever;
 use dct_can::{FaultKind, FaultSpec};
+use dct_messages::meaning::{rpm_from_rad_s, RAD_S_PER_RPM};
+use dct_messages::*;
 
 fn calibration() -> TcuConfig {
     let text = include_str!("../../../../bench-configs/tcu_reference.toml");
@@ -17,69 +18,81 @@ fn codec() -> Arc<Codec> {
 
 /// A bench that sends constant values: 1st gear engaged and locked, engine at 1800 rpm.
 struct ScriptedBench {
-    codec: Arc<Codec>,
-    map: BusMap,
     tx: Transmitter,
+    values: BenchValues,
+}
+
+/// What the scripted bench sends.
+struct BenchValues {
     engine_rpm: f64,
+    /// What `BENCH_SyncFb` reports for the odd shaft.
+    odd_state: SyncState,
 }
 
 impl ScriptedBench {
     fn new(codec: Arc<Codec>, faults: &FaultConfig) -> Self {
         Self {
-            map: BusMap::new(&codec).unwrap(),
-            tx: Transmitter::new(codec.clone(), NODE_BENCH, faults).unwrap(),
-            codec,
-            engine_rpm: 1800.0,
+            tx: Transmitter::new(codec, NODE_BENCH, faults).unwrap(),
+            values: BenchValues {
+                engine_rpm: 1800.0,
+                odd_state: SyncState::Engaged,
+            },
         }
     }
 
     fn tick(&mut self, now_us: u64, out: &mut Vec<Frame>) {
-        let (c, m) = (&*self.codec, &self.map);
-        let w = self.engine_rpm * RAD_S_PER_RPM;
+        let values = &self.values;
         self.tx.tick(
             now_us,
-            |msg, p| {
-                if msg == m.clutch_fb.msg {
-                    m.clutch_fb.write(c, p, &[10_000.0, 0.0]);
-                } else if msg == m.trans_speeds.msg {
-                    let s = ShaftSpeeds {
-                        input_rad_s: [w, 0.0],
-                        output_rad_s: w / 3.50869,
-                    };
-                    m.trans_speeds.write(c, p, &s);
-                } else if msg == m.sync_fb.msg {
-                    let engaged = SyncReport {
-                        fork_position_mm: 8.0,
-                        state: SyncState::Engaged,
-                        engaged_gear: 1,
-                    };
-                    m.sync_fb.write(c, p, &[engaged, SyncReport::default()]);
-                } else if msg == m.engine.msg {
-                    let e = EngineReport {
-                        speed_rad_s: w,
-                        torque_nm: 100.0,
-                        pedal: 0.3,
-                    };
-                    m.engine.write(c, p, &e);
-                } else if msg == m.driver.msg {
-                    m.driver.write(c, p, &DriverReport::default());
-                } else if msg == m.vehicle.msg {
-                    let v = VehicleReport {
-                        speed_m_s: 5.0,
-                        oil_temperature_c: 80.0,
-                    };
-                    m.vehicle.write(c, p, &v);
-                } else if msg == m.bench_status.msg {
-                    let s = BenchStatus {
-                        sim_time_s: now_us as f64 * 1e-6,
-                        deadline_misses: 0,
-                        state: BenchState::Running,
-                    };
-                    m.bench_status.write(c, p, &s);
+            |_, p| {
+                if let Some(m) = values.message(p.frame(), now_us) {
+                    m.fill(p);
                 }
             },
             |f| out.push(f),
         );
+    }
+}
+
+impl BenchValues {
+    fn message(&self, frame: &Frame, now_us: u64) -> Option<BusMessage> {
+        let rpm = self.engine_rpm;
+        Some(match frame.id {
+            BenchClutchFb::ID => BusMessage::BenchClutchFb(BenchClutchFb {
+                clutch1_force_actual_n: 10_000.0,
+                clutch2_force_actual_n: 0.0,
+            }),
+            BenchTransSpeeds::ID => BusMessage::BenchTransSpeeds(BenchTransSpeeds {
+                input_shaft_odd_speed_rpm: rpm,
+                input_shaft_even_speed_rpm: 0.0,
+                output_shaft_speed_rpm: rpm / 3.50869,
+            }),
+            BenchSyncFb::ID => BusMessage::BenchSyncFb(BenchSyncFb {
+                fork_pos_odd_mm: 8.0,
+                sync_state_odd: self.odd_state,
+                engaged_gear_odd: Gear::Gear1,
+                ..BenchSyncFb::default()
+            }),
+            BenchEngine::ID => BusMessage::BenchEngine(BenchEngine {
+                engine_speed_rpm: rpm,
+                engine_torque_actual_nm: 100.0,
+                pedal_position_pct: 30.0,
+            }),
+            BenchDriver::ID => BusMessage::BenchDriver(BenchDriver {
+                selector_lever: SelectorLever::D,
+                ..BenchDriver::default()
+            }),
+            BenchVehicle::ID => BusMessage::BenchVehicle(BenchVehicle {
+                vehicle_speed_km_h: 18.0,
+                oil_temperature_degc: 80.0,
+            }),
+            BenchStatus::ID => BusMessage::BenchStatus(BenchStatus {
+                bench_state: BenchState::Running,
+                sim_time_s: now_us as f64 * 1e-6,
+                deadline_misses: 0.0,
+            }),
+            _ => return None,
+        })
     }
 }
 
@@ -107,12 +120,11 @@ fn run(
     sent
 }
 
-fn decode_status(tcu: &CanTcu, frames: &[Frame]) -> Option<TcuStatus> {
-    let map = BusMap::new(tcu.codec()).unwrap();
+fn decode_status(frames: &[Frame]) -> Option<TcuStatus> {
     frames
         .iter()
-        .filter(|f| tcu.codec().decode(f).ok().map(|r| r.msg) == Some(map.tcu_status.msg))
-        .map(|f| map.tcu_status.read(tcu.codec(), f.data()).value)
+        .filter_map(|f| TcuStatus::decode(f).ok())
+        .map(|d| d.value)
         .next_back()
 }
 
@@ -162,16 +174,20 @@ fn silent_bench_gives_safe_state_and_recovery_restarts() {
     assert_eq!(out.clutch_force_cmd_n, [0.0, 0.0]);
     assert!(out.sync.iter().all(|s| s.target_gear == 0));
     assert_eq!(out.torque_reduction_nm, 0.0);
-    let status = decode_status(&tcu, &sent).expect("the TCU keeps sending its status");
-    assert!(status.faults.bus_rx);
-    assert_eq!(status.phase, ShiftPhase::Safe);
+    let status = decode_status(&sent).expect("the TCU keeps sending its status");
+    assert!(status.tcu_fault_bus_rx);
+    assert_eq!(ShiftPhase::from(status.tcu_shift_phase), ShiftPhase::Safe);
     // What goes on the bus is the safe command, too.
-    let map = BusMap::new(&codec).unwrap();
     let cmd = sent
         .iter()
         .rev()
-        .find(|f| codec.decode(f).ok().map(|r| r.msg) == Some(map.clutch_cmd.msg))
-        .map(|f| map.clutch_cmd.read(&codec, f.data()).value)
+        .find_map(|f| TcuClutchCmd::decode(f).ok())
+        .map(|d| {
+            [
+                d.value.clutch1_force_target_n,
+                d.value.clutch2_force_target_n,
+            ]
+        })
         .expect("clutch command sent");
     assert_eq!(cmd, [0.0, 0.0]);
 
@@ -196,8 +212,8 @@ fn silent_bench_gives_safe_state_and_recovery_restarts() {
     assert_eq!(tcu.link(), BenchLink::Ok);
     assert_ne!(tcu.outputs().phase, ShiftPhase::Safe);
     assert_eq!(tcu.outputs().faults & faults::BENCH_SILENT, 0);
-    let status = decode_status(&tcu, &sent).unwrap();
-    assert!(!status.faults.bus_rx);
+    let status = decode_status(&sent).unwrap();
+    assert!(!status.tcu_fault_bus_rx);
     let c = tcu.counts();
     assert_eq!((c.lost_events, c.recoveries), (1, 1));
     assert!(
@@ -223,7 +239,7 @@ fn crc_corruption_on_one_message_is_noticed_and_never_applied() {
     run(&mut bench, &mut tcu, 0, 300_000, |_| true);
     assert_eq!(tcu.link(), BenchLink::Ok);
     // Inside the window the speeds change, but their frames are corrupt.
-    bench.engine_rpm = 3000.0;
+    bench.values.engine_rpm = 3000.0;
     run(&mut bench, &mut tcu, 300_000, 330_000, |_| true);
     assert!(tcu.health().is_corrupt());
     assert_eq!(tcu.link(), BenchLink::Lost);
@@ -231,7 +247,7 @@ fn crc_corruption_on_one_message_is_noticed_and_never_applied() {
     assert!(
         (w - 1800.0 * RAD_S_PER_RPM).abs() < 0.1,
         "the corrupt frames' 3000 rpm must not be applied, got {} rpm",
-        w / RAD_S_PER_RPM
+        rpm_from_rad_s(w)
     );
     let s = tcu.summary();
     let ts = s
@@ -251,33 +267,24 @@ fn crc_corruption_on_one_message_is_noticed_and_never_applied() {
 #[test]
 fn repeated_and_invalid_frames_are_not_applied() {
     let codec = codec();
-    let map = BusMap::new(&codec).unwrap();
     let mut tcu = CanTcu::new(codec.clone(), calibration(), CanTcuConfig::default()).unwrap();
     let mut bench = ScriptedBench::new(codec.clone(), &FaultConfig::default());
     run(&mut bench, &mut tcu, 0, 100_000, |_| true);
 
     // A driver frame with lever M, then the same counter again with lever R: stale.
-    let mut p = codec.payload(map.driver.msg);
-    let manual = DriverReport {
-        lever: DriverLever::Manual,
-        ..DriverReport::default()
+    let driver = |lever| BenchDriver {
+        selector_lever: lever,
+        ..BenchDriver::default()
     };
-    map.driver.write(&codec, &mut p, &manual);
     let counter = 5;
-    tcu.on_rx(100_000, &codec.seal(&p, counter));
-    let mut p = codec.payload(map.driver.msg);
-    let reverse = DriverReport {
-        lever: DriverLever::Reverse,
-        ..DriverReport::default()
-    };
-    map.driver.write(&codec, &mut p, &reverse);
-    tcu.on_rx(100_100, &codec.seal(&p, counter));
+    tcu.on_rx(100_000, &driver(SelectorLever::M).encode(counter));
+    tcu.on_rx(100_100, &driver(SelectorLever::R).encode(counter));
     assert_eq!(tcu.inputs().lever, DriverLever::Manual);
     assert_eq!(tcu.counts().frames_stale, 1);
 
     // A valid CRC around a lever value the table does not name (7).
-    let mut p = codec.payload(map.driver.msg);
-    map.driver.write(&codec, &mut p, &reverse);
+    let mut p = codec.payload(codec.message(BenchDriver::NAME).unwrap().handle());
+    driver(SelectorLever::R).fill(&mut p);
     let lever = codec
         .message("BENCH_Driver")
         .unwrap()
@@ -289,12 +296,39 @@ fn repeated_and_invalid_frames_are_not_applied() {
     assert_eq!(tcu.counts().frames_invalid, 1);
 
     // A frame of the TCU's own messages (an echo) changes nothing.
-    let mut p = codec.payload(map.sync_cmd.msg);
-    map.sync_cmd
-        .write(&codec, &mut p, &[SyncCommand::default(); 2]);
     let before = *tcu.inputs();
-    tcu.on_rx(100_300, &codec.seal(&p, 0));
+    tcu.on_rx(100_300, &TcuSyncCmd::default().encode(0));
     assert_eq!(*tcu.inputs(), before);
+}
+
+#[test]
+fn a_releasing_synchroniser_is_understood() {
+    let codec = codec();
+    let mut tcu = CanTcu::new(codec.clone(), calibration(), CanTcuConfig::default()).unwrap();
+    let mut bench = ScriptedBench::new(codec, &FaultConfig::default());
+    bench.values.odd_state = SyncState::Releasing;
+    run(&mut bench, &mut tcu, 0, 100_000, |_| true);
+    assert_eq!(tcu.counts().frames_invalid, 0, "Releasing is in the table");
+    assert!(tcu.seen & 0b100 != 0, "BENCH_SyncFb applied");
+    assert!(!tcu.inputs().sync[0].synchronising);
+    assert_eq!(tcu.inputs().sync[0].engaged_gear, 1);
+    bench.values.odd_state = SyncState::Synchronising;
+    run(&mut bench, &mut tcu, 100_000, 150_000, |_| true);
+    assert!(tcu.inputs().sync[0].synchronising);
+}
+
+#[test]
+fn a_dbc_that_does_not_match_the_built_frames_is_refused() {
+    let text = dct_signals::DEFAULT_DBC.replace(
+        "SG_ EngineSpeed : 16|16@1+ (0.25,0) [0|10000] \"rpm\"",
+        "SG_ EngineSpeed : 16|16@1+ (0.25,0) [0|10000] \"rad/s\"",
+    );
+    assert_ne!(text, dct_signals::DEFAULT_DBC, "the test edits the DBC");
+    let codec = Arc::new(Codec::from_dbc_str(&text).expect("still a valid DBC"));
+    let err = CanTcu::new(codec, calibration(), CanTcuConfig::default())
+        .err()
+        .expect("refused");
+    assert!(err.to_string().contains("EngineSpeed: unit"), "{err}");
 }
 
 #[test]
