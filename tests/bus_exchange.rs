@@ -23,37 +23,8 @@ use dct_tcu::can_tcu::node::{run_node, NodeOptions};
 use dct_tcu::can_tcu::{silent_from, BenchLink, CanTcu, CanTcuConfig};
 use dct_tcu::{ShiftPhase, Tcu, TcuConfig, TcuOutputs};
 
-/// Counts the allocations of the threads that ask for it (the hot-path test below).
-struct Counting;
-static ALLOCATIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-
-thread_local! {
-    static WATCHED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count_allocation() {
-    if WATCHED.with(|w| w.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator unchanged; only counts calls.
-unsafe impl std::alloc::GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: std::alloc::Layout) -> *mut u8 {
-        count_allocation();
-        unsafe { std::alloc::System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: std::alloc::Layout) {
-        unsafe { std::alloc::System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: std::alloc::Layout, new_size: usize) -> *mut u8 {
-        count_allocation();
-        unsafe { std::alloc::System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: dct_testkit::CountingAlloc = dct_testkit::CountingAlloc;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -552,18 +523,15 @@ fn the_exchange_allocates_nothing_per_tick() {
     while x.t_s() < 0.5 {
         x.tick();
     }
-    WATCHED.with(|w| w.set(true));
-    // The counter works on this thread.
-    drop(std::hint::black_box(vec![0u8; 16]));
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    assert!(before > 0, "the counting allocator sees this thread");
     // Launch end and the whole 1-2 shift: every path of on_rx, commands, transmit, tick.
-    let mut gear = 0;
-    while x.t_s() < 2.6 {
-        gear = x.tick().tcu.map_or(0, |s| s.current_gear);
-    }
-    let allocations = ALLOCATIONS.load(Ordering::Relaxed) - before;
-    WATCHED.with(|w| w.set(false));
+    // (`allocations_during` first checks that the counter sees this thread.)
+    let (allocations, gear) = dct_testkit::allocations_during(|| {
+        let mut gear = 0;
+        while x.t_s() < 2.6 {
+            gear = x.tick().tcu.map_or(0, |s| s.current_gear);
+        }
+        gear
+    });
     assert_eq!(gear, 2, "the window covers the 1-2 shift");
     assert_eq!(
         allocations, 0,

@@ -187,3 +187,67 @@ pub fn bench_message(
     };
     Some(m)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dct_tcu::DriverLever;
+
+    fn sent(frame_of: (u32, bool), plant: &DriveLineOutputs, d: &DriverSample) -> BusMessage {
+        let frame = Frame {
+            id: frame_of.0,
+            extended: frame_of.1,
+            ..Frame::default()
+        };
+        let status = BenchStatus {
+            sim_time_s: 1.5,
+            deadline_misses: u64::MAX,
+            state: BenchState::Running,
+        };
+        let m = bench_message(&frame, plant, d, &status).expect("a BENCH message");
+        BusMessage::decode(&m.encode(1)).expect("decodes").value
+    }
+
+    #[test]
+    fn a_releasing_or_refused_synchroniser_is_reported_as_such() {
+        let mut plant = DriveLineOutputs::default();
+        plant.synchro[0].state = PlantSyncState::Releasing;
+        plant.synchro[0].engaged_gear = 3;
+        plant.synchro[1].state = PlantSyncState::Engaged;
+        plant.synchro[1].command_rejected = true;
+        let key = (msg::BenchSyncFb::ID, msg::BenchSyncFb::EXTENDED);
+        let BusMessage::BenchSyncFb(fb) = sent(key, &plant, &DriverSample::default()) else {
+            panic!("not BENCH_SyncFb");
+        };
+        assert_eq!(fb.sync_state_odd, SyncState::Releasing);
+        assert_eq!(fb.engaged_gear_odd, Gear::Gear3);
+        assert_eq!(fb.sync_state_even, SyncState::Fault);
+    }
+
+    #[test]
+    fn the_driver_and_the_status_go_out_in_the_dbc_units() {
+        let d = DriverSample {
+            pedal: 0.25,
+            brake: 0.5,
+            lever: DriverLever::Manual,
+            paddle_up: true,
+            paddle_down: false,
+        };
+        let plant = DriveLineOutputs::default();
+        let key = (msg::BenchDriver::ID, msg::BenchDriver::EXTENDED);
+        let BusMessage::BenchDriver(m) = sent(key, &plant, &d) else {
+            panic!("not BENCH_Driver");
+        };
+        assert_eq!(m.selector_lever, dct_messages::SelectorLever::M);
+        assert!(m.paddle_up && !m.paddle_down && m.brake_switch);
+        assert_eq!(m.brake_pressure_bar, 60.0);
+        let key = (msg::BenchStatus::ID, msg::BenchStatus::EXTENDED);
+        let BusMessage::BenchStatus(s) = sent(key, &plant, &d) else {
+            panic!("not BENCH_Status");
+        };
+        // Saturated at the signal's maximum, not clamped and flagged.
+        assert_eq!(s.deadline_misses, 65535.0);
+        assert_eq!((s.bench_state, s.sim_time_s), (BenchState::Running, 1.5));
+        assert!(bench_message(&Frame::default(), &plant, &d, &BenchStatus::default()).is_none());
+    }
+}

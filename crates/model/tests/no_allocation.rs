@@ -1,44 +1,12 @@
 //! `step` allocates nothing: a counting global allocator watches a whole run-up's worth of ticks.
 
 use dct_model::*;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicU64, Ordering};
-
-struct Counting;
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    // Only the test's own thread counts: the harness's threads may allocate meanwhile.
-    static WATCHED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if WATCHED.with(|w| w.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-    }
-}
-
-// SAFETY: forwards to the system allocator unchanged; only counts calls.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: dct_testkit::CountingAlloc = dct_testkit::CountingAlloc;
 
 #[test]
 fn step_allocates_nothing() {
-    WATCHED.with(|w| w.set(true));
+    dct_testkit::start_counting();
     let p: DriveLineParams = toml::from_str(include_str!("../../../bench-configs/dct_paper.toml"))
         .expect("config parses");
     let init = InitialState {
@@ -51,8 +19,9 @@ fn step_allocates_nothing() {
         &toml::from_str(include_str!("../../../bench-configs/rig_fig3.toml")).expect("rig parses"),
     );
     // The counter works: building allocates.
-    assert!(ALLOCATIONS.load(Ordering::Relaxed) > 0);
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    let building = dct_testkit::stop_counting();
+    assert!(building > 0);
+    dct_testkit::start_counting();
     let mut inputs = DriveLineInputs {
         pedal: 1.0,
         ..Default::default()
@@ -74,8 +43,8 @@ fn step_allocates_nothing() {
         d.step(&inputs, 1e-4);
         rig.step(1e-4);
     }
-    let after = ALLOCATIONS.load(Ordering::Relaxed);
-    assert_eq!(after - before, 0, "step allocated {} times", after - before);
+    let allocations = dct_testkit::stop_counting();
+    assert_eq!(allocations, 0, "step allocated {allocations} times");
     assert!(
         d.outputs().synchro[1].engaged_gear == 2,
         "the run exercised the synchroniser"
