@@ -58,7 +58,8 @@ struct Cli {
     /// Write the run report (JSON) here.
     #[arg(long)]
     report: Option<PathBuf>,
-    /// Another DBC instead of the embedded dbc/dct_bench.dbc.
+    /// Another DBC instead of the embedded dbc/dct_bench.dbc. It must describe the frames
+    /// this binary was built for (checked at start; each difference is named).
     #[arg(long)]
     dbc: Option<PathBuf>,
     /// Control cycle of the logic, µs of TCU time.

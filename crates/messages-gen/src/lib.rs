@@ -105,6 +105,9 @@ mod tests {
             "BO_ 1 M: 8 A\n SG_ G : 0|2@1+ (1,0) [0|3] \"\" B\nVAL_ 1 G 0 \"A\" 9 \"Nine\" ;\n";
         let e = gen(wide).unwrap_err().to_string();
         assert!(e.contains("Nine") && e.contains("2 bits"), "{e}");
+        let attrs = "BA_DEF_ \"Step_Length\" INT 0 9;\nBA_DEF_ \"StepLength\" INT 0 9;\nBA_ \"Step_Length\" 1;\nBA_ \"StepLength\" 2;\n";
+        let e = gen(attrs).unwrap_err().to_string();
+        assert!(e.contains("STEP_LENGTH") && e.contains("taken"), "{e}");
         let reserved = "BO_ 1 Message: 8 A\n";
         assert!(gen(reserved).unwrap_err().to_string().contains("taken"));
         assert!(matches!(gen("not a dbc"), Err(GenError::Load(_))));

@@ -139,6 +139,15 @@ impl<'c> Plan<'c> {
                 fields: Vec::new(),
             });
         }
+        let mut network = HashSet::new();
+        for (name, _) in codec.network_attributes() {
+            if !network.insert(const_name(name)) {
+                return Err(GenError::Name(format!(
+                    "network attribute {name}: its constant {} is taken",
+                    const_name(name)
+                )));
+            }
+        }
         let tables = plan_tables(&mut messages, &mut type_names)?;
         for msg in &mut messages {
             msg.fields = fields(msg.def, &tables)?;
