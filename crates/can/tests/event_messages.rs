@@ -1,7 +1,7 @@
 //! Messages without a cycle time (`GenMsgCycleTime` 0 or absent, `GenMsgSendType` not
 //! Cyclic) are sent on events: the transmit schedule leaves them out, `Transmitter::send`
-//! sends them with counter and CRC, and receive supervision checks their E2E fields but
-//! never times them out.
+//! sends them with counter and CRC, and receive supervision leaves them to their protocol:
+//! it checks their CRC but neither times them out nor counts them as foreign.
 
 use std::sync::Arc;
 
@@ -64,6 +64,7 @@ fn event_messages_are_sent_on_request_and_never_time_out() {
     let time = codec.message_ref(step).unwrap().signal("Time").unwrap();
     let mut sent: Vec<(u64, Frame)> = Vec::new();
     let mut last_time_us = None;
+    let mut steps = 0;
     for k in 0..20_000u64 {
         let now_us = k * 100;
         tx.tick(now_us, |_, _| {}, |f| sent.push((now_us, f)));
@@ -79,17 +80,30 @@ fn event_messages_are_sent_on_request_and_never_time_out() {
             let a = rx.on_frame(t, &f).expect("valid frame");
             assert_ne!(a.counter, Some(CounterStatus::Repeated));
             if a.msg == step {
+                steps += 1;
+            }
+            if a.msg == step {
                 last_time_us = Some(codec.get(f.data(), time));
             }
         }
         rx.poll(now_us);
         assert!(rx.health().is_healthy(), "at {now_us} µs");
     }
-    let steps = rx.counts(step).unwrap();
-    assert_eq!((steps.received, steps.timeouts), (8, 0));
+    assert_eq!(steps, 8);
+    assert_eq!(rx.counts(step).unwrap().timeouts, 0);
     assert_eq!(rx.counts(state).unwrap().received, 200);
     assert_eq!(last_time_us, Some(1_750_000.0));
     let s = rx.summary();
-    let step_summary = s.messages.iter().find(|m| m.message == "SIM_Step").unwrap();
-    assert_eq!(step_summary.timeout_ms, None);
+    assert_eq!(s.foreign, 0);
+    let names: Vec<_> = s.messages.iter().map(|m| m.message.as_str()).collect();
+    assert_eq!(
+        names,
+        ["SIM_State"],
+        "only the cyclic message is supervised"
+    );
+    // A damaged step frame is still refused.
+    let mut bad = Frame::default();
+    tx.send(0, step, |_, _| {}, |f| bad = f);
+    bad.data[3] ^= 1;
+    assert!(rx.on_frame(2_000_000, &bad).is_err());
 }
