@@ -29,11 +29,16 @@
 //! `--retries` times (default 2). The statistics are given over the uncontended pairs and
 //! over every run.
 
+mod contention;
+mod paired_stats;
+
 use anyhow::Context;
+use contention::{loadavg, process_cpu_s, wait_for_quiet, Sampler};
 use dct_bench::{realtime, replay};
 use dct_can::{spawn_flood_on, FloodConfig};
 use dct_rt::RtShared;
 use dct_scenario::Scenario;
+use paired_stats::{hodges_lehmann, median, range, sign_test_p, wilcoxon_p};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -134,124 +139,6 @@ impl Row {
     }
 }
 
-/// SCHED_FIFO / SCHED_RR threads of other user-space processes, as "comm[pid] FIFO prio".
-/// Kernel threads (empty cmdline: migration, irq threads) are the machine's and left out.
-fn foreign_rt_threads() -> Vec<String> {
-    let me = std::process::id().to_string();
-    let mut found = Vec::new();
-    let Ok(procs) = std::fs::read_dir("/proc") else {
-        return found;
-    };
-    for p in procs.flatten() {
-        let pid = p.file_name().to_string_lossy().into_owned();
-        if pid == me || !pid.bytes().all(|b| b.is_ascii_digit()) {
-            continue;
-        }
-        let user_space = std::fs::read(p.path().join("cmdline")).is_ok_and(|c| !c.is_empty());
-        if !user_space {
-            continue;
-        }
-        let Ok(tasks) = std::fs::read_dir(p.path().join("task")) else {
-            continue;
-        };
-        for t in tasks.flatten() {
-            let Ok(stat) = std::fs::read_to_string(t.path().join("stat")) else {
-                continue;
-            };
-            let Some((head, rest)) = stat.rsplit_once(')') else {
-                continue;
-            };
-            let comm = head.split_once('(').map_or("?", |(_, c)| c);
-            // After ')': field 3 (state) is index 0; rt_priority is field 40, policy 41.
-            let f: Vec<&str> = rest.split_whitespace().collect();
-            let policy = match f.get(38).and_then(|v| v.parse::<u32>().ok()) {
-                Some(1) => "FIFO",
-                Some(2) => "RR",
-                _ => continue,
-            };
-            let prio = f.get(37).copied().unwrap_or("?");
-            let entry = format!("{comm}[{pid}] {policy} {prio}");
-            if !found.contains(&entry) {
-                found.push(entry);
-            }
-        }
-    }
-    found
-}
-
-/// Samples [`foreign_rt_threads`] every 100 ms until stopped; gives back all it saw.
-struct Sampler {
-    stop: Arc<std::sync::atomic::AtomicBool>,
-    thread: std::thread::JoinHandle<Vec<String>>,
-}
-
-impl Sampler {
-    fn start() -> std::io::Result<Self> {
-        let stop = Arc::new(std::sync::atomic::AtomicBool::new(false));
-        let stop_in = stop.clone();
-        let thread = std::thread::Builder::new()
-            .name("rt-sampler".into())
-            .spawn(move || {
-                let mut seen: Vec<String> = Vec::new();
-                loop {
-                    for e in foreign_rt_threads() {
-                        // The same thread seen again: keep one entry per process and policy.
-                        if !seen.contains(&e) {
-                            seen.push(e);
-                        }
-                    }
-                    if stop_in.load(Ordering::Relaxed) {
-                        return seen;
-                    }
-                    std::thread::sleep(std::time::Duration::from_millis(100));
-                }
-            })?;
-        Ok(Self { stop, thread })
-    }
-
-    fn stop(self) -> Vec<String> {
-        self.stop.store(true, Ordering::Relaxed);
-        self.thread.join().unwrap_or_default()
-    }
-}
-
-/// Waits up to `max_s` for no other process to have real-time threads; the last ones seen.
-fn wait_for_quiet(max_s: f64) -> Vec<String> {
-    let t0 = std::time::Instant::now();
-    loop {
-        let now = foreign_rt_threads();
-        if now.is_empty() || t0.elapsed().as_secs_f64() >= max_s {
-            return now;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(500));
-    }
-}
-
-/// The 1-minute load average.
-fn loadavg() -> f64 {
-    std::fs::read_to_string("/proc/loadavg")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse().ok())
-        .unwrap_or(f64::NAN)
-}
-
-/// User + system CPU time of this process, s (/proc/self/stat, clock ticks of 1/100 s: the
-/// USER_HZ of every Linux ABI in use).
-fn process_cpu_s() -> f64 {
-    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
-        return f64::NAN;
-    };
-    // Fields after the command name, which is in parentheses and may hold spaces.
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    // utime and stime are fields 14 and 15 of the whole line, 12 and 13 after ')'.
-    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok());
-    match (tick(11), tick(12)) {
-        (Some(u), Some(s)) => (u + s) / 100.0,
-        _ => f64::NAN,
-    }
-}
-
 fn one_run(
     a: &Args,
     scenario: &Scenario,
@@ -341,114 +228,6 @@ fn one_run(
         contenders,
         attempt,
     })
-}
-
-fn median(v: &[f64]) -> f64 {
-    let mut v = v.to_vec();
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-    }
-}
-
-/// Exact two-sided Wilcoxon signed-rank test of "the paired differences are centred on 0"
-/// (zeros dropped, ties given their mean rank): the share of the 2^n sign patterns whose
-/// rank sum of positive differences lies at least as far from its mean as the observed one.
-fn wilcoxon_p(diffs: &[f64]) -> f64 {
-    let d: Vec<f64> = diffs
-        .iter()
-        .copied()
-        .filter(|d| *d != 0.0)
-        .take(20)
-        .collect();
-    let n = d.len();
-    if n == 0 {
-        return 1.0;
-    }
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|&i, &j| d[i].abs().total_cmp(&d[j].abs()));
-    let mut rank = vec![0.0; n];
-    let mut i = 0;
-    while i < n {
-        let mut j = i;
-        while j + 1 < n && d[order[j + 1]].abs() == d[order[i]].abs() {
-            j += 1;
-        }
-        for k in i..=j {
-            rank[order[k]] = (i + j) as f64 / 2.0 + 1.0;
-        }
-        i = j + 1;
-    }
-    let mean = rank.iter().sum::<f64>() / 2.0;
-    let w = |mask: u32| -> f64 {
-        (0..n)
-            .filter(|k| mask & (1 << k) != 0)
-            .map(|k| rank[k])
-            .sum()
-    };
-    let observed = (0..n)
-        .filter(|&k| d[k] > 0.0)
-        .fold(0u32, |m, k| m | (1 << k));
-    let dev = (w(observed) - mean).abs();
-    let total = 1u32 << n;
-    let hits = (0..total)
-        .filter(|&m| (w(m) - mean).abs() >= dev - 1e-9)
-        .count();
-    hits as f64 / f64::from(total)
-}
-
-/// Hodges-Lehmann estimate of the centre of `d` (the median of the Walsh averages) and its
-/// exact 95 % confidence interval from the Wilcoxon signed-rank distribution (no ties).
-fn hodges_lehmann(d: &[f64]) -> (f64, f64, f64) {
-    let n = d.len();
-    let mut walsh = Vec::with_capacity(n * (n + 1) / 2);
-    for i in 0..n {
-        for j in i..n {
-            walsh.push((d[i] + d[j]) / 2.0);
-        }
-    }
-    walsh.sort_by(f64::total_cmp);
-    let centre = median(&walsh);
-    // Null distribution of W+ over ranks 1..n: counts[w] = subsets of {1..n} summing to w.
-    let max_w = n * (n + 1) / 2;
-    let mut counts = vec![0f64; max_w + 1];
-    counts[0] = 1.0;
-    for r in 1..=n {
-        for w in (r..=max_w).rev() {
-            counts[w] += counts[w - r];
-        }
-    }
-    let total = 2f64.powi(n as i32);
-    // Largest c with P(W+ <= c) <= 2.5 %: the interval is walsh[c] ..= walsh[N - 1 - c].
-    let mut cum = 0.0;
-    let mut c = None;
-    for (w, k) in counts.iter().enumerate() {
-        cum += k;
-        if cum / total <= 0.025 {
-            c = Some(w);
-        } else {
-            break;
-        }
-    }
-    match c {
-        Some(c) if c < walsh.len() / 2 => (centre, walsh[c], walsh[walsh.len() - 1 - c]),
-        _ => (centre, f64::NEG_INFINITY, f64::INFINITY),
-    }
-}
-
-/// Exact two-sided sign test: P(at least this lopsided a split of n fair coin flips).
-fn sign_test_p(above: usize, n: usize) -> f64 {
-    if n == 0 {
-        return 1.0;
-    }
-    let k = above.min(n - above);
-    let choose = |n: usize, k: usize| -> f64 {
-        (0..k).fold(1.0, |c, i| c * (n - i) as f64 / (i + 1) as f64)
-    };
-    let tail: f64 = (0..=k).map(|i| choose(n, i)).sum::<f64>() / 2f64.powi(n as i32);
-    (2.0 * tail).min(1.0)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -622,12 +401,6 @@ fn main() -> anyhow::Result<()> {
     Ok(())
 }
 
-fn range(v: &[f64]) -> (f64, f64) {
-    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    (lo, hi)
-}
-
 /// Medians and ranges of the misses with and without the flood; for paired rows (same
 /// length, pairwise neighbours in time) also the paired differences and their test.
 fn compare(what: &str, plain: &[&Row], flooded: &[&Row]) {
@@ -678,36 +451,4 @@ fn compare(what: &str, plain: &[&Row], flooded: &[&Row]) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn exact_tests_match_hand_counts() {
-        // n = 5, all positive: only the all-positive and all-negative patterns are as far out.
-        assert!((wilcoxon_p(&[169.0, 87.0, 104.0, 12.0, 1021.0]) - 2.0 / 32.0).abs() < 1e-12);
-        // Ranks 1..5, the rank-2 one negative: W+ = 13, |W - 7.5| >= 5.5 for W in
-        // {0, 1, 2, 13, 14, 15}: 6 of 32 patterns.
-        assert!((wilcoxon_p(&[1.0, -2.0, 3.0, 4.0, 5.0]) - 6.0 / 32.0).abs() < 1e-12);
-        assert!((sign_test_p(4, 5) - 12.0 / 32.0).abs() < 1e-12);
-        assert!((sign_test_p(5, 5) - 2.0 / 32.0).abs() < 1e-12);
-        assert_eq!(sign_test_p(3, 6), 1.0);
-        assert_eq!(median(&[3.0, 1.0, 2.0, 10.0]), 2.5);
-        // n = 12: the exact two-sided 5 % critical value of W+ is 13, so the interval runs
-        // from the 14th to the 65th of the 78 Walsh averages.
-        let d: Vec<f64> = (1..=12).map(f64::from).collect();
-        let mut walsh: Vec<f64> = Vec::new();
-        for i in 0..12 {
-            for j in i..12 {
-                walsh.push((d[i] + d[j]) / 2.0);
-            }
-        }
-        walsh.sort_by(f64::total_cmp);
-        let (centre, lo, hi) = hodges_lehmann(&d);
-        assert_eq!((centre, lo, hi), (6.5, walsh[13], walsh[64]));
-        // Too few pairs for a 95 % interval: unbounded.
-        assert_eq!(
-            hodges_lehmann(&[1.0, 2.0, 3.0, 4.0, 5.0]).1,
-            f64::NEG_INFINITY
-        );
-    }
-}
+mod tests;

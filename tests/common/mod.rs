@@ -1,0 +1,35 @@
+//! Helpers shared by the bus tests: the repo root, shipped scenarios, the plant and the codec.
+#![allow(dead_code)]
+
+use dct_model::DriveLine;
+use dct_scenario::{PlantSpec, Scenario};
+use dct_signals::Codec;
+use dct_tcu::TcuConfig;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn scenario(name: &str) -> Scenario {
+    let path = root().join("bench-configs/scenarios").join(name);
+    Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+pub fn driveline(s: &Scenario) -> (DriveLine, TcuConfig) {
+    let PlantSpec::DriveLine {
+        params,
+        initial,
+        tcu,
+        ..
+    } = &s.plant
+    else {
+        panic!("{} is not a driveline scenario", s.name);
+    };
+    (DriveLine::new(params, initial), (**tcu).clone())
+}
+
+pub fn codec() -> Arc<Codec> {
+    Arc::new(Codec::embedded().expect("embedded DBC"))
+}
