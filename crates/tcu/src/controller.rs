@@ -138,6 +138,14 @@ pub struct Tcu {
 
 const RPM: f64 = PI / 30.0;
 
+/// Every speed and the pedal are finite numbers (a NaN or an infinity is a sensor fault).
+fn inputs_plausible(i: &TcuInputs) -> bool {
+    i.engine_speed_rad_s.is_finite()
+        && i.input_shaft_speed_rad_s.iter().all(|w| w.is_finite())
+        && i.vehicle_speed_m_s.is_finite()
+        && i.pedal.is_finite()
+}
+
 impl Tcu {
     pub fn new(cfg: TcuConfig) -> Tcu {
         Tcu {
@@ -195,22 +203,61 @@ impl Tcu {
     /// One control step.
     pub fn step(&mut self, i: &TcuInputs) -> &TcuOutputs {
         let now = i.time_s;
-        let paddle_up = i.paddle_up && !self.paddle_up_before;
-        let paddle_down = i.paddle_down && !self.paddle_down_before;
-        self.paddle_up_before = i.paddle_up;
-        self.paddle_down_before = i.paddle_down;
-        let valid = i.engine_speed_rad_s.is_finite()
-            && i.input_shaft_speed_rad_s.iter().all(|w| w.is_finite())
-            && i.vehicle_speed_m_s.is_finite()
-            && i.pedal.is_finite();
+        let (paddle_up, paddle_down) = self.paddle_edges(i);
+        let valid = inputs_plausible(i);
         if !valid {
             self.faults |= faults::INPUT_IMPLAUSIBLE;
         }
-        let mut out = TcuOutputs {
-            faults: self.faults,
-            ..TcuOutputs::default()
+        self.filter_engine_acceleration(i, valid);
+        if self.phase == ShiftPhase::Safe || !valid {
+            self.out = self.safe_outputs();
+            return &self.out;
+        }
+        let pedal = i.pedal.clamp(0.0, 1.0);
+        self.follow_lever(i, now);
+        let mut out = self.holding_outputs();
+        match self.phase {
+            ShiftPhase::Neutral => {
+                out.sync[1 - shaft_of(self.gear)].target_gear = 0;
+            }
+            ShiftPhase::Safe => {}
+            ShiftPhase::Launch => self.launch(i, pedal, now, &mut out),
+            ShiftPhase::Running => self.running(i, pedal, (paddle_up, paddle_down), now, &mut out),
+            ShiftPhase::Preselect => self.preselect(i, pedal, now, &mut out),
+            ShiftPhase::Crossing => self.crossing(i, now, &mut out),
+            ShiftPhase::Inertia => self.inertia(i, now, &mut out),
+        }
+        out.phase = self.phase;
+        out.current_gear = self.gear;
+        out.target_gear = if matches!(
+            self.phase,
+            ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia
+        ) {
+            self.next_gear
+        } else {
+            self.gear
         };
-        if let (Some((t0, rpm0)), true) = (self.last_engine, valid) {
+        out.faults = self.faults;
+        self.out = out;
+        &self.out
+    }
+
+    /// Rising edges of the paddles since the last step.
+    fn paddle_edges(&mut self, i: &TcuInputs) -> (bool, bool) {
+        let up = i.paddle_up && !self.paddle_up_before;
+        let down = i.paddle_down && !self.paddle_down_before;
+        self.paddle_up_before = i.paddle_up;
+        self.paddle_down_before = i.paddle_down;
+        (up, down)
+    }
+
+    /// The engine's acceleration (rpm/s), first-order filtered; implausible inputs are skipped.
+    fn filter_engine_acceleration(&mut self, i: &TcuInputs, valid: bool) {
+        if !valid {
+            return;
+        }
+        let now = i.time_s;
+        if let Some((t0, rpm0)) = self.last_engine {
             let dt = now - t0;
             if dt > 0.0 {
                 let rate = (i.engine_speed_rad_s / RPM - rpm0) / dt;
@@ -218,27 +265,26 @@ impl Tcu {
                     * (dt / self.cfg.acceleration_filter_s).min(1.0);
             }
         }
-        if valid {
-            self.last_engine = Some((now, i.engine_speed_rad_s / RPM));
-        }
-        let fork = self.cfg.fork_force_n;
-        let pedal = if i.pedal.is_finite() {
-            i.pedal.clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
+        self.last_engine = Some((now, i.engine_speed_rad_s / RPM));
+    }
 
-        if self.phase == ShiftPhase::Safe || !valid {
-            out.phase = ShiftPhase::Safe;
-            out.current_gear = self.gear;
-            out.target_gear = self.gear;
-            out.sync = [SyncCommand {
+    /// Safe state: clutches open, both forks to neutral, no torque request.
+    fn safe_outputs(&self) -> TcuOutputs {
+        TcuOutputs {
+            faults: self.faults,
+            phase: ShiftPhase::Safe,
+            current_gear: self.gear,
+            target_gear: self.gear,
+            sync: [SyncCommand {
                 target_gear: 0,
-                fork_force_n: fork,
-            }; 2];
-            self.out = out;
-            return &self.out;
+                fork_force_n: self.cfg.fork_force_n,
+            }; 2],
+            ..TcuOutputs::default()
         }
+    }
+
+    /// P, N and R take the box to neutral (R is not available); D and M launch from neutral.
+    fn follow_lever(&mut self, i: &TcuInputs, now: f64) {
         match i.lever {
             DriverLever::Park | DriverLever::Neutral | DriverLever::Reverse => {
                 if i.lever == DriverLever::Reverse {
@@ -257,159 +303,160 @@ impl Tcu {
                 }
             }
         }
+    }
+
+    /// The active gear held, the other shaft as the strategy wants it, clutches open: what
+    /// every phase starts from before it changes what it uses.
+    fn holding_outputs(&self) -> TcuOutputs {
         let g = self.gear;
         let s = shaft_of(g);
-        let other = 1 - s;
-        // The active gear is held; the other shaft follows the strategy unless a shift uses it.
+        let fork = self.cfg.fork_force_n;
+        let mut out = TcuOutputs {
+            faults: self.faults,
+            ..TcuOutputs::default()
+        };
         out.sync[s] = SyncCommand {
             target_gear: g,
             fork_force_n: fork,
         };
-        out.sync[other] = SyncCommand {
+        out.sync[1 - s] = SyncCommand {
             target_gear: self.idle_shaft_gear(g),
             fork_force_n: fork,
         };
+        out
+    }
+
+    /// The next gear's fork command.
+    fn engage_next(&self, out: &mut TcuOutputs) {
+        let n = self.next_gear;
+        out.sync[shaft_of(n)] = SyncCommand {
+            target_gear: n,
+            fork_force_n: self.cfg.fork_force_n,
+        };
+    }
+
+    fn launch(&mut self, i: &TcuInputs, pedal: f64, now: f64, out: &mut TcuOutputs) {
+        let g = self.gear;
+        let s = shaft_of(g);
         let closed = self.closed();
-        match self.phase {
-            ShiftPhase::Neutral => {
-                out.sync[other].target_gear = 0;
-            }
-            ShiftPhase::Safe => {}
-            ShiftPhase::Launch => {
-                let engaged = i.sync[s].engaged_gear == g;
-                let standing = pedal <= self.cfg.pedal_released
-                    && i.vehicle_speed_m_s < self.cfg.stop_speed_m_s;
-                if !engaged || standing {
-                    self.launch_force_n = 0.0;
-                } else {
-                    let target = (self.cfg.launch_min_engine_speed_rpm
-                        + pedal
-                            * (self.cfg.launch_engine_speed_rpm
-                                - self.cfg.launch_min_engine_speed_rpm))
-                        * RPM;
-                    // Clutch torque = engine torque + a speed-error term: holds the engine at the
-                    // launch speed while the clutch slips (what a DCT launch controller does).
-                    let torque = i.engine_torque_nm.max(0.0)
-                        + self.cfg.launch_gain_n_s_rad
-                            * self.cfg.clutch_torque_per_n_nm
-                            * (i.engine_speed_rad_s - target);
-                    self.launch_force_n =
-                        (torque / self.cfg.clutch_torque_per_n_nm).clamp(0.0, closed);
-                    let slip = (i.engine_speed_rad_s - i.input_shaft_speed_rad_s[s]).abs();
-                    if slip < self.cfg.lock_slip_rad_s && i.vehicle_speed_m_s > 0.0 {
-                        self.enter(ShiftPhase::Running, now);
-                        self.launch_force_n = closed;
-                    }
-                }
-                out.clutch_force_cmd_n[s] = self.launch_force_n;
-            }
-            ShiftPhase::Running => {
-                out.clutch_force_cmd_n[s] = closed;
-                if pedal <= self.cfg.pedal_released && i.vehicle_speed_m_s < self.cfg.stop_speed_m_s
-                {
-                    // Coming to rest: open the clutch and get ready to launch in 1st.
-                    self.gear = 1;
-                    self.next_gear = 1;
-                    self.launch_force_n = 0.0;
-                    self.enter(ShiftPhase::Launch, now);
-                } else if let Some(next) = self.early_preselect(i, pedal) {
-                    self.next_gear = next;
-                    self.upshift = true;
-                    self.await_upshift_speed = true;
-                    self.enter(ShiftPhase::Preselect, now);
-                } else if let Some(next) = self.shift_request(i, pedal, paddle_up, paddle_down) {
-                    self.next_gear = next;
-                    self.upshift = next > g;
-                    self.await_upshift_speed = false;
-                    let ready = i.sync[shaft_of(next)].engaged_gear == next;
-                    self.enter(
-                        if ready {
-                            ShiftPhase::Crossing
-                        } else {
-                            ShiftPhase::Preselect
-                        },
-                        now,
-                    );
-                }
-            }
-            ShiftPhase::Preselect => {
-                out.clutch_force_cmd_n[s] = closed;
-                let n = self.next_gear;
-                out.sync[shaft_of(n)] = SyncCommand {
-                    target_gear: n,
-                    fork_force_n: fork,
-                };
-                let speed_reached = !self.await_upshift_speed
-                    || i.engine_speed_rad_s / RPM >= self.upshift_rpm(g, pedal);
-                if i.sync[shaft_of(n)].engaged_gear == n && speed_reached {
-                    self.enter(ShiftPhase::Crossing, now);
-                } else if i.sync[shaft_of(n)].engaged_gear != n
-                    && now - self.phase_start_s > self.cfg.preselect_timeout_s
-                {
-                    self.faults |= faults::PRESELECT_TIMEOUT;
-                    self.next_gear = g;
-                    self.enter(ShiftPhase::Running, now);
-                }
-            }
-            ShiftPhase::Crossing => {
-                let n = self.next_gear;
-                out.sync[shaft_of(n)] = SyncCommand {
-                    target_gear: n,
-                    fork_force_n: fork,
-                };
-                let tau = ((now - self.phase_start_s) / self.cfg.crossing_time_s).clamp(0.0, 1.0);
-                // Torque handover: the oncoming clutch takes tau of the engine torque, the
-                // off-going one is held just above the rest and is open when tau reaches 1.
-                let engine_nm = i.engine_torque_nm.max(0.0);
-                let per_n = self.cfg.clutch_torque_per_n_nm;
-                out.clutch_force_cmd_n[s] =
-                    ((1.0 - tau) * engine_nm * self.cfg.crossing_hold_margin / per_n).min(closed);
-                out.clutch_force_cmd_n[shaft_of(n)] = (tau * engine_nm / per_n).min(closed);
-                if tau >= 1.0 {
-                    self.enter(ShiftPhase::Inertia, now);
-                }
-            }
-            ShiftPhase::Inertia => {
-                let n = self.next_gear;
-                let ns = shaft_of(n);
-                out.sync[ns] = SyncCommand {
-                    target_gear: n,
-                    fork_force_n: fork,
-                };
-                out.clutch_force_cmd_n[ns] = closed;
-                if self.upshift {
-                    out.torque_reduction_nm = self.cfg.inertia_torque_reduction_nm;
-                }
-                let slip = (i.engine_speed_rad_s - i.input_shaft_speed_rad_s[ns]).abs();
-                let timed_out = now - self.phase_start_s > self.cfg.inertia_phase_timeout_s;
-                if timed_out {
-                    self.faults |= faults::INERTIA_TIMEOUT;
-                }
-                if slip < self.cfg.lock_slip_rad_s || timed_out {
-                    // The oncoming clutch's engagement has ended: the shift is complete.
-                    self.gear = n;
-                    self.enter(ShiftPhase::Running, now);
-                    let other = 1 - ns;
-                    out.sync[other] = SyncCommand {
-                        target_gear: self.idle_shaft_gear(n),
-                        fork_force_n: fork,
-                    };
-                }
+        let engaged = i.sync[s].engaged_gear == g;
+        let standing =
+            pedal <= self.cfg.pedal_released && i.vehicle_speed_m_s < self.cfg.stop_speed_m_s;
+        if !engaged || standing {
+            self.launch_force_n = 0.0;
+        } else {
+            let target = (self.cfg.launch_min_engine_speed_rpm
+                + pedal
+                    * (self.cfg.launch_engine_speed_rpm - self.cfg.launch_min_engine_speed_rpm))
+                * RPM;
+            // Clutch torque = engine torque + a speed-error term: holds the engine at the
+            // launch speed while the clutch slips (what a DCT launch controller does).
+            let torque = i.engine_torque_nm.max(0.0)
+                + self.cfg.launch_gain_n_s_rad
+                    * self.cfg.clutch_torque_per_n_nm
+                    * (i.engine_speed_rad_s - target);
+            self.launch_force_n = (torque / self.cfg.clutch_torque_per_n_nm).clamp(0.0, closed);
+            let slip = (i.engine_speed_rad_s - i.input_shaft_speed_rad_s[s]).abs();
+            if slip < self.cfg.lock_slip_rad_s && i.vehicle_speed_m_s > 0.0 {
+                self.enter(ShiftPhase::Running, now);
+                self.launch_force_n = closed;
             }
         }
-        out.phase = self.phase;
-        out.current_gear = self.gear;
-        out.target_gear = if matches!(
-            self.phase,
-            ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia
-        ) {
-            self.next_gear
-        } else {
-            self.gear
-        };
-        out.faults = self.faults;
-        self.out = out;
-        &self.out
+        out.clutch_force_cmd_n[s] = self.launch_force_n;
+    }
+
+    fn running(
+        &mut self,
+        i: &TcuInputs,
+        pedal: f64,
+        (paddle_up, paddle_down): (bool, bool),
+        now: f64,
+        out: &mut TcuOutputs,
+    ) {
+        let g = self.gear;
+        out.clutch_force_cmd_n[shaft_of(g)] = self.closed();
+        if pedal <= self.cfg.pedal_released && i.vehicle_speed_m_s < self.cfg.stop_speed_m_s {
+            // Coming to rest: open the clutch and get ready to launch in 1st.
+            self.gear = 1;
+            self.next_gear = 1;
+            self.launch_force_n = 0.0;
+            self.enter(ShiftPhase::Launch, now);
+        } else if let Some(next) = self.early_preselect(i, pedal) {
+            self.next_gear = next;
+            self.upshift = true;
+            self.await_upshift_speed = true;
+            self.enter(ShiftPhase::Preselect, now);
+        } else if let Some(next) = self.shift_request(i, pedal, paddle_up, paddle_down) {
+            self.next_gear = next;
+            self.upshift = next > g;
+            self.await_upshift_speed = false;
+            let ready = i.sync[shaft_of(next)].engaged_gear == next;
+            let phase = if ready {
+                ShiftPhase::Crossing
+            } else {
+                ShiftPhase::Preselect
+            };
+            self.enter(phase, now);
+        }
+    }
+
+    fn preselect(&mut self, i: &TcuInputs, pedal: f64, now: f64, out: &mut TcuOutputs) {
+        let g = self.gear;
+        out.clutch_force_cmd_n[shaft_of(g)] = self.closed();
+        self.engage_next(out);
+        let n = self.next_gear;
+        let engaged = i.sync[shaft_of(n)].engaged_gear == n;
+        let speed_reached =
+            !self.await_upshift_speed || i.engine_speed_rad_s / RPM >= self.upshift_rpm(g, pedal);
+        if engaged && speed_reached {
+            self.enter(ShiftPhase::Crossing, now);
+        } else if !engaged && now - self.phase_start_s > self.cfg.preselect_timeout_s {
+            self.faults |= faults::PRESELECT_TIMEOUT;
+            self.next_gear = g;
+            self.enter(ShiftPhase::Running, now);
+        }
+    }
+
+    fn crossing(&mut self, i: &TcuInputs, now: f64, out: &mut TcuOutputs) {
+        self.engage_next(out);
+        let s = shaft_of(self.gear);
+        let ns = shaft_of(self.next_gear);
+        let closed = self.closed();
+        let tau = ((now - self.phase_start_s) / self.cfg.crossing_time_s).clamp(0.0, 1.0);
+        // Torque handover: the oncoming clutch takes tau of the engine torque, the
+        // off-going one is held just above the rest and is open when tau reaches 1.
+        let engine_nm = i.engine_torque_nm.max(0.0);
+        let per_n = self.cfg.clutch_torque_per_n_nm;
+        out.clutch_force_cmd_n[s] =
+            ((1.0 - tau) * engine_nm * self.cfg.crossing_hold_margin / per_n).min(closed);
+        out.clutch_force_cmd_n[ns] = (tau * engine_nm / per_n).min(closed);
+        if tau >= 1.0 {
+            self.enter(ShiftPhase::Inertia, now);
+        }
+    }
+
+    fn inertia(&mut self, i: &TcuInputs, now: f64, out: &mut TcuOutputs) {
+        self.engage_next(out);
+        let n = self.next_gear;
+        let ns = shaft_of(n);
+        out.clutch_force_cmd_n[ns] = self.closed();
+        if self.upshift {
+            out.torque_reduction_nm = self.cfg.inertia_torque_reduction_nm;
+        }
+        let slip = (i.engine_speed_rad_s - i.input_shaft_speed_rad_s[ns]).abs();
+        let timed_out = now - self.phase_start_s > self.cfg.inertia_phase_timeout_s;
+        if timed_out {
+            self.faults |= faults::INERTIA_TIMEOUT;
+        }
+        if slip < self.cfg.lock_slip_rad_s || timed_out {
+            // The oncoming clutch's engagement has ended: the shift is complete.
+            self.gear = n;
+            self.enter(ShiftPhase::Running, now);
+            out.sync[1 - ns] = SyncCommand {
+                target_gear: self.idle_shaft_gear(n),
+                fork_force_n: self.cfg.fork_force_n,
+            };
+        }
     }
 
     /// Strategy (a), automatic mode: the next gear is pre-selected shortly before the upshift.
