@@ -48,6 +48,43 @@ pub fn shortest_timeout_us(codec: &Codec, peer: &str, config: &SupervisionConfig
         .min()
 }
 
+/// One of `peer`'s cyclic messages as its supervisor times it out.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PeerTimeout {
+    /// The DBC's name of the message, e.g. `BENCH_ClutchFb`.
+    pub message: String,
+    pub cycle_us: u64,
+    pub timeout_us: u64,
+}
+
+impl PeerTimeout {
+    /// How late (µs) a frame of this message may be before the supervisor may time it out:
+    /// the frame before it left on time, so the gap the supervisor sees is one cycle plus
+    /// the lateness, and it times out when that gap reaches the timeout.
+    pub fn tolerated_lag_us(&self) -> u64 {
+        self.timeout_us.saturating_sub(self.cycle_us)
+    }
+}
+
+/// Every cyclic message `peer` transmits with its timeout under `config`, the least
+/// tolerant (smallest [`PeerTimeout::tolerated_lag_us`]) first.
+pub fn peer_timeouts(codec: &Codec, peer: &str, config: &SupervisionConfig) -> Vec<PeerTimeout> {
+    let mut v: Vec<PeerTimeout> = codec
+        .messages()
+        .filter(|m| m.def().transmitter.as_deref() == Some(peer))
+        .filter_map(|m| {
+            let ms = m.def().cycle_time_ms?;
+            Some(PeerTimeout {
+                message: m.name().to_string(),
+                cycle_us: u64::from(ms) * 1000,
+                timeout_us: message_timeout_us(ms, config),
+            })
+        })
+        .collect();
+    v.sort_by_key(|t| (t.tolerated_lag_us(), t.timeout_us));
+    v
+}
+
 /// Counts for one supervised message.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct MessageCounts {
@@ -61,6 +98,8 @@ pub struct MessageCounts {
     /// Counter jumps (events), and the frames they imply lost.
     pub counter_skipped: u64,
     pub frames_lost: u64,
+    /// The longest time between two valid frames, µs (0 before the second frame).
+    pub max_gap_us: u64,
 }
 
 impl MessageCounts {
@@ -76,7 +115,10 @@ impl MessageCounts {
 pub struct MessageSupervision {
     pub message: String,
     pub id: u32,
+    pub cycle_ms: Option<f64>,
     pub timeout_ms: Option<f64>,
+    /// The longest gap between two valid frames, ms (0 before the second frame).
+    pub max_gap_ms: f64,
     #[serde(flatten)]
     pub counts: MessageCounts,
     pub in_timeout: bool,
@@ -101,6 +143,17 @@ impl SupervisionSummary {
     /// E2E errors over every supervised message ([`MessageCounts::e2e_errors`]).
     pub fn e2e_errors(&self) -> u64 {
         self.messages.iter().map(|m| m.counts.e2e_errors()).sum()
+    }
+
+    /// The message whose longest gap between two valid frames overran its cycle most: that
+    /// gap, ms, and the message; `None` before any message had two frames.
+    pub fn max_gap(&self) -> Option<(f64, &str)> {
+        let overrun_ms = |m: &MessageSupervision| m.max_gap_ms - m.cycle_ms.unwrap_or(0.0);
+        self.messages
+            .iter()
+            .filter(|m| m.counts.max_gap_us > 0)
+            .max_by(|a, b| overrun_ms(a).total_cmp(&overrun_ms(b)))
+            .map(|m| (m.max_gap_ms, m.message.as_str()))
     }
 }
 
@@ -163,6 +216,8 @@ struct Entry {
     event: bool,
     timeout_us: Option<u64>,
     deadline_us: Option<u64>,
+    /// When the last valid frame came, µs.
+    last_rx_us: Option<u64>,
     in_timeout: bool,
     consecutive_bad: u32,
     counter: CounterCheck,
@@ -254,6 +309,11 @@ impl RxSupervisor {
         let outcome = match result {
             Ok(rx) => {
                 entry.counts.received += 1;
+                if let Some(last) = entry.last_rx_us {
+                    let gap = now_us.saturating_sub(last);
+                    entry.counts.max_gap_us = entry.counts.max_gap_us.max(gap);
+                }
+                entry.last_rx_us = Some(now_us);
                 if let Some(t) = entry.timeout_us {
                     entry.deadline_us = Some(now_us + t);
                 }
@@ -348,7 +408,9 @@ impl RxSupervisor {
             .map(|(m, e)| MessageSupervision {
                 message: m.name().to_string(),
                 id: m.def().id,
+                cycle_ms: m.def().cycle_time_ms.map(f64::from),
                 timeout_ms: e.timeout_us.map(|t| t as f64 / 1000.0),
+                max_gap_ms: e.counts.max_gap_us as f64 / 1000.0,
                 counts: e.counts,
                 in_timeout: e.in_timeout,
             })
@@ -390,5 +452,45 @@ mod tests {
             ..cfg
         };
         assert_eq!(message_timeout_us(2, &tight), 2_000);
+    }
+
+    #[test]
+    fn peer_timeouts_put_the_least_tolerant_message_first() {
+        let codec = Codec::embedded().expect("the embedded DBC");
+        let t = peer_timeouts(&codec, "BENCH", &SupervisionConfig::default());
+        assert_eq!(t[0].message, "BENCH_ClutchFb");
+        assert_eq!((t[0].cycle_us, t[0].timeout_us), (2_000, 6_000));
+        // A frame 4 ms late leaves a 6 ms gap after an on-time one.
+        assert_eq!(t[0].tolerated_lag_us(), 4_000);
+        assert!(t.windows(2).all(|w| w[0].tolerated_lag_us() <= w[1].tolerated_lag_us()));
+        assert!(t.iter().all(|m| m.message.starts_with("BENCH_")));
+        let shortest = shortest_timeout_us(&codec, "BENCH", &SupervisionConfig::default());
+        assert_eq!(t.iter().map(|m| m.timeout_us).min(), shortest);
+    }
+
+    #[test]
+    fn the_longest_gap_between_valid_frames_is_kept() {
+        let codec = Arc::new(Codec::embedded().expect("the embedded DBC"));
+        let mut tx = crate::Transmitter::new(codec.clone(), "BENCH", &Default::default())
+            .expect("no faults");
+        let mut sup = RxSupervisor::new(codec.clone(), "BENCH", SupervisionConfig::default());
+        // Every 100 µs, but nothing from 4.1 ms to 11.5 ms: the 2 ms frame sent at 4 ms is
+        // followed by one at 11.5 ms (7.5 ms, 5.5 over its cycle), the 5 ms frame sent at 0
+        // ms too (11.5 ms, 6.5 over: the worst), the 10 ms frames by 1.5 ms only.
+        let ticks = (0..=40).chain(115..=200).map(|k| k * 100u64);
+        for now_us in ticks {
+            let mut sent = Vec::new();
+            tx.tick(now_us, |_, _| {}, |f| sent.push(f));
+            for f in sent {
+                sup.on_frame(now_us, &f).expect("a valid frame");
+            }
+        }
+        let s = sup.summary();
+        let (gap_ms, message) = s.max_gap().expect("frames came");
+        assert_eq!(message, "BENCH_TransSpeeds");
+        assert!((gap_ms - 11.5).abs() < 1e-9, "{gap_ms}");
+        let gap_of = |name: &str| s.messages.iter().find(|m| m.message == name);
+        assert_eq!(gap_of("BENCH_ClutchFb").map(|m| m.max_gap_ms), Some(7.5));
+        assert_eq!(gap_of("BENCH_SyncFb").map(|m| m.max_gap_ms), Some(11.5));
     }
 }
