@@ -131,17 +131,29 @@ fn judge(
     out: &Path,
     scenario: &Scenario,
     facts: &dct_scenario::RunFacts,
+    timeout: Option<verdicts::TcuTimeout>,
 ) -> anyhow::Result<ScenarioOutcome> {
-    if scenario.criteria.is_empty() {
-        return Ok(ScenarioOutcome::Pass);
-    }
-    let v = verdicts::write_verdicts(out, scenario, facts).context("writing the verdicts")?;
-    println!("verdicts ({}):", out.join("junit.xml").display());
-    for line in verdicts::verdict_lines(&v) {
-        println!("{line}");
-    }
-    println!("{}", verdicts::conclusion(&v));
-    Ok(ScenarioOutcome::of(&v))
+    let v = if scenario.criteria.is_empty() {
+        Vec::new()
+    } else {
+        let v = verdicts::write_verdicts(out, scenario, facts).context("writing the verdicts")?;
+        println!("verdicts ({}):", out.join("junit.xml").display());
+        for line in verdicts::verdict_lines(&v) {
+            println!("{line}");
+        }
+        println!("{}", verdicts::conclusion(&v));
+        v
+    };
+    println!(
+        "{}",
+        verdicts::closing_line(facts, &v, scenario.rate_hz, timeout)
+    );
+    Ok(if v.is_empty() && !facts.bench_faults.is_empty() {
+        // No criterion to invalidate, but the run is still the bench's artefact.
+        ScenarioOutcome::BenchFault
+    } else {
+        ScenarioOutcome::of(&v)
+    })
 }
 
 fn sim(
@@ -186,7 +198,7 @@ fn sim(
             run.driver_trace.write_csv(&out.join("driver.csv"))?;
             dct_bench::plots::driveline_plots(out, &scenario, &run).context("writing plots")?;
             print_summary(&run.summary, out);
-            judge(out, &scenario, &facts(&run.summary))
+            judge(out, &scenario, &facts(&run.summary), None)
         }
         PlantSpec::Rig { params } => {
             let (summary, rec) =
@@ -196,7 +208,7 @@ fn sim(
             rundir::write_rig_csv(&out.join("series.csv"), &rec)?;
             dct_bench::plots::rig_plots(out, params, &rec).context("writing plots")?;
             print_summary(&summary, out);
-            judge(out, &scenario, &facts(&summary))
+            judge(out, &scenario, &facts(&summary), None)
         }
     }
 }
@@ -344,7 +356,16 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     if let Some(why) = &facts.timing_relaxed {
         println!("  timing verdicts relaxed: {why}");
     }
-    judge(&r.dir, &scenario, &facts)
+    let timeout = r
+        .summary
+        .bench_faults
+        .peer_timeouts
+        .first()
+        .map(|t| verdicts::TcuTimeout {
+            timeout_ms: t.timeout_ms,
+            tolerated_lag_ms: t.tolerated_lag_ms,
+        });
+    judge(&r.dir, &scenario, &facts, timeout)
 }
 
 /// The console summary of a real-time run: timing, grants, the end state.
@@ -386,6 +407,9 @@ fn print_realtime_summary(r: &realtime::RealtimeRun) {
             None => String::new(),
         }
     );
+    for line in realtime::report::bench_state_lines(s) {
+        println!("{line}");
+    }
     if let Some(e) = &s.journal.error {
         eprintln!("warning: journal: {e}");
     }

@@ -128,6 +128,7 @@ pub fn realtime_facts(run: &RealtimeRun, timing_relaxed: Option<String>) -> RunF
         safe_state_at_s: s.watchdog.safe_state_tick.map(|k| k as f64 / s.run.rate_hz),
         bus: true,
         timing_relaxed,
+        bench_faults: s.bench_faults.episodes.clone(),
         ..facts_from_summary(&s.run)
     }
 }
@@ -193,5 +194,173 @@ pub fn conclusion(verdicts: &[Verdict]) -> String {
                 .filter(|v| v.judges == dct_scenario::Judges::Bench && v.fails_scenario())
                 .count()
         ),
+    }
+}
+
+/// The TCU's least tolerant timeout on the bench's frames, for [`closing_line`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TcuTimeout {
+    pub timeout_ms: f64,
+    /// How late (ms) a frame of that message may be: the timeout less its cycle.
+    pub tolerated_lag_ms: f64,
+}
+
+/// The run's last console line, in plain words: `PASS`, whose fault a failure is, or that
+/// this machine could not hold the rate (never PASS when the bench invalidated a verdict).
+pub fn closing_line(
+    facts: &RunFacts,
+    verdicts: &[Verdict],
+    rate_hz: f64,
+    timeout: Option<TcuTimeout>,
+) -> String {
+    let invalid = verdicts
+        .iter()
+        .filter(|v| v.outcome == Outcome::Invalid)
+        .count();
+    let rate = if rate_hz >= 1000.0 {
+        format!("{} kHz", rate_hz / 1000.0)
+    } else {
+        format!("{rate_hz} Hz")
+    };
+    let advice = "see `dct-bench doctor`; for CI use `--clock virtual`";
+    let stall = facts
+        .bench_faults
+        .iter()
+        .map(|f| f.max_lag_ms)
+        .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
+    let outcome = if verdicts.is_empty() && stall.is_some() {
+        ScenarioOutcome::BenchFault
+    } else {
+        ScenarioOutcome::of(verdicts)
+    };
+    match (outcome, stall) {
+        (ScenarioOutcome::Fail, _) => format!(
+            "FAIL: the TCU failed {} of {} criteria (see above)",
+            verdicts.iter().filter(|v| v.fails_scenario()).count(),
+            verdicts.len()
+        ),
+        (_, Some(stall_ms)) => format!(
+            "this machine could not hold {rate} (longest stall {stall_ms:.1} ms, the TCU's \
+             timeout {}); {invalid} verdicts INVALID; {advice}",
+            timeout.map_or("unknown".into(), |t| format!(
+                "{} ms: a frame may be {} ms late",
+                t.timeout_ms, t.tolerated_lag_ms
+            ))
+        ),
+        (ScenarioOutcome::BenchFault, None) => format!(
+            "this machine could not hold {rate} ({} deadline misses, over the scenario's \
+             limit); {advice}",
+            facts.deadline_misses
+        ),
+        (ScenarioOutcome::Pass, None) if verdicts.is_empty() => {
+            "done: the scenario has no criteria to judge".into()
+        }
+        (ScenarioOutcome::Pass, None) if verdicts.iter().all(|v| v.outcome == Outcome::Skipped) => {
+            "NOTHING JUDGED: no criterion applies to this run".into()
+        }
+        (ScenarioOutcome::Pass, None) => "PASS".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dct_scenario::{BenchFault, CriterionKind, CriterionSpec};
+
+    fn spec(kind: CriterionKind, limit: f64) -> CriterionSpec {
+        CriterionSpec {
+            name: format!("{kind:?}"),
+            kind,
+            limit: Some(limit),
+            phase: None,
+            sequence: None,
+            optional: false,
+        }
+    }
+
+    fn criteria() -> Vec<CriterionSpec> {
+        vec![
+            spec(CriterionKind::MinGearReached, 2.0),
+            spec(CriterionKind::MaxE2eErrors, 0.0),
+            spec(CriterionKind::MaxDeadlineMisses, 100.0),
+        ]
+    }
+
+    fn sound() -> RunFacts {
+        RunFacts {
+            phases: vec![PhaseFacts {
+                name: "running 2".into(),
+                kind: "running".into(),
+                gear: 2,
+                t0_s: 1.0,
+                t1_s: 2.0,
+                rattle_index_w: 0.1,
+            }],
+            max_gear: 2,
+            bus: true,
+            ..RunFacts::default()
+        }
+    }
+
+    const TIMEOUT: Option<TcuTimeout> = Some(TcuTimeout {
+        timeout_ms: 6.0,
+        tolerated_lag_ms: 4.0,
+    });
+
+    #[test]
+    fn the_closing_line_is_pass_only_on_a_sound_run() {
+        let f = sound();
+        let v = judge_all(&criteria(), &f);
+        assert_eq!(closing_line(&f, &v, 10_000.0, TIMEOUT), "PASS");
+
+        let mut stalled = sound();
+        stalled.bench_faults = vec![
+            BenchFault {
+                start_s: 0.5,
+                length_s: 0.01,
+                max_lag_ms: 12.34,
+                timeouts_crossed: vec!["BENCH_ClutchFb 6 ms".into()],
+            },
+            BenchFault {
+                start_s: 3.0,
+                length_s: 0.001,
+                max_lag_ms: 5.0,
+                timeouts_crossed: vec!["BENCH_ClutchFb 6 ms".into()],
+            },
+        ];
+        let v = judge_all(&criteria(), &stalled);
+        let line = closing_line(&stalled, &v, 10_000.0, TIMEOUT);
+        assert_eq!(
+            line,
+            "this machine could not hold 10 kHz (longest stall 12.3 ms, the TCU's timeout 6 \
+             ms: a frame may be 4 ms late); 2 verdicts INVALID; see `dct-bench doctor`; for CI \
+             use `--clock virtual`"
+        );
+        assert!(!line.contains("PASS"));
+        // Without criteria a stalled run is no PASS either.
+        assert!(closing_line(&stalled, &[], 10_000.0, TIMEOUT).starts_with("this machine"));
+        assert_eq!(
+            closing_line(&sound(), &[], 10_000.0, TIMEOUT),
+            "done: the scenario has no criteria to judge"
+        );
+    }
+
+    #[test]
+    fn the_closing_line_says_whose_fault_it_is() {
+        let mut f = sound();
+        f.e2e_errors = 3;
+        let v = judge_all(&criteria(), &f);
+        assert_eq!(
+            closing_line(&f, &v, 10_000.0, TIMEOUT),
+            "FAIL: the TCU failed 1 of 3 criteria (see above)"
+        );
+        let mut f = sound();
+        f.deadline_misses = 500;
+        let v = judge_all(&criteria(), &f);
+        assert_eq!(
+            closing_line(&f, &v, 1000.0, TIMEOUT),
+            "this machine could not hold 1 kHz (500 deadline misses, over the scenario's \
+             limit); see `dct-bench doctor`; for CI use `--clock virtual`"
+        );
     }
 }

@@ -11,14 +11,17 @@
 pub mod report;
 pub mod setup;
 pub mod sim_task;
+pub mod stall_watch;
 pub mod tcu_node;
 pub mod writer;
 
 pub use crate::tick_record::TickRecord;
 pub use report::{BusSection, JournalSection, RealtimeSummary, WatchdogSection};
 pub use sim_task::{
-    LiveBench, Record, SilentAfterCatchUp, SimTask, CATCH_UP_LAG_US, SILENT_GRACE_AFTER_CATCH_UP_US,
+    LiveBench, Record, SilentAfterCatchUp, SimTask, TaskEnd, CATCH_UP_LAG_US,
+    SILENT_GRACE_AFTER_CATCH_UP_US,
 };
+pub use stall_watch::{StallLog, StallWatch};
 pub use tcu_node::{builtin_tcu, builtin_tcu_silent_from, TcuNode, TcuNodeEnv, TcuPlacement};
 
 use crate::bench_side::BenchSide;
@@ -204,6 +207,7 @@ where
         prepared.setup.ticks,
         shared.clone(),
         live.clone(),
+        StallWatch::for_reference_tcu()?,
     )
     .with_peer_stop(bus.tcu_stop.clone())
     .with_time_scale(rt.time_scale);
@@ -262,7 +266,12 @@ fn gather<B: BenchSide>(
     bus: setup::RunBus,
     initial: &dct_model::DriveLineOutputs,
 ) -> anyhow::Result<(RealtimeSummary, Recording)> {
-    let (core, records_dropped, tx_refused) = task.finish();
+    let TaskEnd {
+        core,
+        records_dropped,
+        tx_refused,
+        stalls,
+    } = task.finish();
     let mut out = writer
         .join()
         .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
@@ -290,6 +299,7 @@ fn gather<B: BenchSide>(
         bus_section,
         core.bench().health().is_silent(),
         journal,
+        stalls,
     );
     Ok((summary, out.recording))
 }

@@ -61,6 +61,20 @@ pub struct RealtimeSummary {
     pub journal: JournalSection,
     /// Times the TCU's status frames went from no fault flag to some.
     pub tcu_fault_reports: u64,
+    /// The bench's own faults: where it ran later than the TCU's timeouts tolerate.
+    pub bench_faults: super::StallLog,
+    /// The TCU's frames as the bench's supervision saw them: the longest gap between two
+    /// frames of one message (the one most over its cycle), simulated ms.
+    pub peer_max_frame_gap: Option<FrameGap>,
+    /// From when (simulated s) the bench held its safe state to the end of the run.
+    pub safe_state_from_s: Option<f64>,
+}
+
+/// The longest gap between two frames of one of the peer's messages.
+#[derive(Serialize)]
+pub struct FrameGap {
+    pub message: String,
+    pub gap_ms: f64,
 }
 
 pub(super) fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String {
@@ -77,6 +91,39 @@ pub(super) fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String
             ""
         },
     )
+}
+
+/// Plain lines on what the bench did to the run: its faults (stalls past the TCU's
+/// timeouts) and the safe state it latched, each with the simulated time it began.
+pub fn bench_state_lines(s: &RealtimeSummary) -> Vec<String> {
+    let b = &s.bench_faults;
+    let mut lines = Vec::new();
+    if let Some(first) = b.episodes.first() {
+        let longest = b.episodes.iter().map(|f| f.max_lag_ms).fold(0.0, f64::max);
+        lines.push(format!(
+            "  BENCH FAULT: from {:.3} s the bench ran {:.1} ms late, past the TCU's timeouts              ({}); {} such stretch(es), the longest {longest:.1} ms{}: what the TCU did from              then on is the bench's doing, its verdicts are INVALID",
+            first.start_s,
+            first.max_lag_ms,
+            first.timeouts_crossed.join(", "),
+            b.episodes.len() as u64 + b.episodes_not_recorded,
+            match b.tolerated_lag_ms {
+                Some(t) => format!(" (tolerated: {t} ms)"),
+                None => String::new(),
+            }
+        ));
+    }
+    if let Some(t) = s.safe_state_from_s {
+        lines.push(format!(
+            "  SAFE STATE from {t:.3} s to the end of the run (clutches open, forks neutral):              nothing after it counts towards a PASS"
+        ));
+    }
+    if let Some(g) = &s.peer_max_frame_gap {
+        lines.push(format!(
+            "  the TCU's longest frame gap: {:.1} ms ({})",
+            g.gap_ms, g.message
+        ));
+    }
+    lines
 }
 
 /// A tick never returned after an abort: say so on stderr and in `hung.json` (the other
@@ -109,6 +156,7 @@ pub(super) fn report_hung(path: &Path, h: &dct_rt::hang_guard::Hung, exit_code: 
 }
 
 /// summary.json of a real-time run from what the loop, the writer and the bus reported.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn realtime_summary(
     scenario: &Scenario,
     timing: &TimingReport,
@@ -117,9 +165,16 @@ pub(super) fn realtime_summary(
     bus: BusSection,
     tcu_silent_at_end: bool,
     journal: JournalSection,
+    bench_faults: super::StallLog,
 ) -> RealtimeSummary {
     let end_s = out.ticks as f64 * scenario.tick_s();
     let final_out = out.last_outputs.unwrap_or(*initial);
+    let peer_max_frame_gap = bus.bench.as_ref().and_then(|b| {
+        b.supervision.max_gap().map(|(gap_ms, m)| FrameGap {
+            message: m.to_string(),
+            gap_ms,
+        })
+    });
     let run = RunSummary {
         scenario: scenario.name.clone(),
         duration_s: end_s,
@@ -149,5 +204,8 @@ pub(super) fn realtime_summary(
         },
         journal,
         tcu_fault_reports: out.tcu_fault_reports,
+        bench_faults,
+        peer_max_frame_gap,
+        safe_state_from_s: out.safe_state_tick.map(|k| k as f64 * scenario.tick_s()),
     }
 }

@@ -6,6 +6,7 @@
 use crate::bench_side::BenchSide;
 use crate::frames::{BenchState, BenchStatus};
 use crate::plant_core::PlantCore;
+use crate::realtime::stall_watch::{StallLog, StallWatch};
 use crate::tick_record::TickRecord;
 use crossbeam_channel::{Sender, TrySendError};
 use dct_can::{PeerHealth, SimPort};
@@ -69,6 +70,17 @@ pub struct LiveBench {
     pub safe_state: AtomicBool,
 }
 
+/// What the task hands back after the loop.
+pub struct TaskEnd<B: BenchSide> {
+    pub core: PlantCore<B>,
+    /// Records lost on the full queue to the writer.
+    pub records_dropped: u64,
+    /// Frames the tx queue refused.
+    pub tx_refused: u64,
+    /// The bench faults: ticks late past what the TCU's timeouts tolerate.
+    pub stalls: StallLog,
+}
+
 /// The sim thread's task.
 pub struct SimTask<B: BenchSide> {
     core: PlantCore<B>,
@@ -85,6 +97,10 @@ pub struct SimTask<B: BenchSide> {
     time_scale: f64,
     /// Set in the last tick: the built-in TCU stops before it could see the bench go quiet.
     peer_stop: Option<Arc<AtomicBool>>,
+    /// The bench's own lag against the TCU's timeouts: its bench faults.
+    stall: StallWatch,
+    /// Simulated s per tick (the loop's).
+    tick_s: f64,
 }
 
 impl<B: BenchSide> SimTask<B> {
@@ -95,6 +111,7 @@ impl<B: BenchSide> SimTask<B> {
         ticks: u64,
         shared: Arc<RtShared>,
         live: Arc<LiveBench>,
+        stall: StallWatch,
     ) -> Self {
         let health = core.bench().health();
         SimTask {
@@ -110,6 +127,8 @@ impl<B: BenchSide> SimTask<B> {
             silent_hold: SilentAfterCatchUp::default(),
             time_scale: 1.0,
             peer_stop: None,
+            stall,
+            tick_s: 0.0,
         }
     }
 
@@ -137,9 +156,14 @@ impl<B: BenchSide> SimTask<B> {
     }
 
     /// Closes the record queue (the writer then finishes) and gives back the parts.
-    pub fn finish(mut self) -> (PlantCore<B>, u64, u64) {
+    pub fn finish(mut self) -> TaskEnd<B> {
         self.records = None;
-        (self.core, self.records_dropped, self.tx_refused)
+        TaskEnd {
+            core: self.core,
+            records_dropped: self.records_dropped,
+            tx_refused: self.tx_refused,
+            stalls: self.stall.finish(self.tick_s),
+        }
     }
 }
 
@@ -181,6 +205,8 @@ impl<B: BenchSide> TickTask for SimTask<B> {
         self.push(Record::Tick(record));
         let now_us = ctx.sim_time_ns / 1000;
         let lag_us = ctx.lag_ns as f64 / self.time_scale / 1e3;
+        self.stall.observe(k, lag_us);
+        self.tick_s = ctx.dt_s;
         let silent = self
             .silent_hold
             .update(now_us, lag_us, self.health.is_silent());

@@ -462,7 +462,9 @@ mod tests {
         assert_eq!((t[0].cycle_us, t[0].timeout_us), (2_000, 6_000));
         // A frame 4 ms late leaves a 6 ms gap after an on-time one.
         assert_eq!(t[0].tolerated_lag_us(), 4_000);
-        assert!(t.windows(2).all(|w| w[0].tolerated_lag_us() <= w[1].tolerated_lag_us()));
+        assert!(t
+            .windows(2)
+            .all(|w| w[0].tolerated_lag_us() <= w[1].tolerated_lag_us()));
         assert!(t.iter().all(|m| m.message.starts_with("BENCH_")));
         let shortest = shortest_timeout_us(&codec, "BENCH", &SupervisionConfig::default());
         assert_eq!(t.iter().map(|m| m.timeout_us).min(), shortest);

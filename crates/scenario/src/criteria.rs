@@ -169,7 +169,21 @@ impl CriterionSpec {
             Judges::Tcu => f.valid_until_s(),
             Judges::Bench => None,
         };
-        let m = self.measure(f, valid_until);
+        // Evidence ends where the bench latched its safe state: what the TCU did with its
+        // clutches open and forks in neutral is no evidence for a PASS.
+        let safe_from = match (self.judges(), self.kind) {
+            (Judges::Tcu, k) if k != CriterionKind::SafeState => f.safe_state_at_s,
+            _ => None,
+        };
+        let evidence_until = match (valid_until, safe_from) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        };
+        let mut m = self.measure(f, valid_until, evidence_until);
+        if let (Some(t), Some(_)) = (safe_from, m.passed) {
+            m.detail
+                .push_str(&format!(" (before the safe state at {t:.3} s)"));
+        }
         let stands = m.stands;
         let mut v = Verdict {
             name: self.name.clone(),
@@ -267,12 +281,14 @@ impl CriterionSpec {
         }
     }
 
-    fn measure(&self, f: &RunFacts, valid_until: Option<f64>) -> Measured {
+    /// `valid_until`: the first bench fault; `until`: the end of the evidence (that fault or
+    /// the safe state, whichever came first).
+    fn measure(&self, f: &RunFacts, valid_until: Option<f64>, until: Option<f64>) -> Measured {
         let per_shift = |value: fn(&ShiftFacts) -> f64| {
             worst(
                 f.shifts
                     .iter()
-                    .filter(|s| s.completed && sound(s.t_end_s, valid_until))
+                    .filter(|s| s.completed && sound(s.t_end_s, until))
                     .map(|s| {
                         (
                             value(s),
@@ -299,7 +315,7 @@ impl CriterionSpec {
                     f.phases
                         .iter()
                         .filter(|p| self.phase.as_ref().is_none_or(|k| &p.kind == k))
-                        .filter(|p| sound(p.t1_s, valid_until))
+                        .filter(|p| sound(p.t1_s, until))
                         .map(|p| (p.rattle_index_w, format!("phase `{}`", p.name))),
                 ),
                 "rattle index [W]",
@@ -329,9 +345,9 @@ impl CriterionSpec {
                 let gear = f
                     .phases
                     .iter()
-                    .filter(|p| sound(p.t0_s, valid_until))
+                    .filter(|p| sound(p.t0_s, until))
                     .map(|p| p.gear)
-                    .chain(valid_until.is_none().then_some(f.max_gear))
+                    .chain(until.is_none().then_some(f.max_gear))
                     .max()
                     .unwrap_or(0);
                 Measured {
@@ -342,7 +358,7 @@ impl CriterionSpec {
                 }
             }
             CriterionKind::SafeState => self.safe_state(f, valid_until),
-            CriterionKind::ShiftSequence => self.shift_sequence(f, valid_until),
+            CriterionKind::ShiftSequence => self.shift_sequence(f, valid_until, until),
         }
     }
 
@@ -371,12 +387,17 @@ impl CriterionSpec {
         }
     }
 
-    fn shift_sequence(&self, f: &RunFacts, valid_until: Option<f64>) -> Measured {
+    fn shift_sequence(
+        &self,
+        f: &RunFacts,
+        valid_until: Option<f64>,
+        until: Option<f64>,
+    ) -> Measured {
         let expected = self.sequence.clone().unwrap_or_default();
         let observed: Vec<String> = f
             .shifts
             .iter()
-            .filter(|s| sound(s.t_start_s, valid_until))
+            .filter(|s| sound(s.t_start_s, until))
             .map(ShiftFacts::label)
             .collect();
         let show = |v: &[String]| {

@@ -360,3 +360,37 @@ fn bad_specs_are_refused() {
     assert_eq!(at(&s), "criteria[2].sequence");
     assert!(sequence(&["1-2", "2-1"]).validate("c").is_ok());
 }
+
+#[test]
+fn nothing_after_a_latched_safe_state_counts_towards_a_pass() {
+    // Safe state at 2.0 s: the 2-3 shift (3.5 s) and the phases after it are no evidence.
+    let mut f = facts();
+    f.entered_safe_state = true;
+    f.safe_state_at_s = Some(2.0);
+    let v = spec(CriterionKind::MaxShiftTimeS, 0.8).judge(&f);
+    assert_eq!(v.outcome, Outcome::Pass, "{v:?}");
+    assert!(v.detail.contains("shift 1-2") && v.detail.contains("safe state at 2.000 s"));
+    // Gear 3 was reached after it: not reached as far as the criterion is concerned.
+    assert_eq!(
+        outcome(&spec(CriterionKind::MinGearReached, 3.0), &f),
+        Outcome::Fail
+    );
+    assert_eq!(
+        outcome(&spec(CriterionKind::MinGearReached, 2.0), &f),
+        Outcome::Pass
+    );
+    // The sequence must be complete before the safe state (no prefix rule, unlike a bench
+    // fault: the safe state here is no bench artefact).
+    assert_eq!(outcome(&sequence(&["1-2", "2-3"]), &f), Outcome::Fail);
+    assert_eq!(outcome(&sequence(&["1-2"]), &f), Outcome::Pass);
+    // Phases only after it: nothing to judge, which fails unless optional.
+    let mut late = spec(CriterionKind::MaxRattleIndexW, 1.0);
+    late.phase = Some("running".into());
+    f.safe_state_at_s = Some(0.5);
+    assert_eq!(outcome(&late, &f), Outcome::NotJudged);
+    // The safe-state criterion itself is judged on the entry.
+    assert_eq!(
+        outcome(&spec(CriterionKind::SafeState, 1.0), &f),
+        Outcome::Pass
+    );
+}

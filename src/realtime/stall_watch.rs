@@ -1,0 +1,240 @@
+//! Bench faults of a real-time run: stretches where the sim thread ran so late that the
+//! TCU may have timed out the bench's frames. A tick that starts `lag` late sends its frames
+//! `lag` late; after an on-time frame the TCU then sees a gap of one cycle plus the lag, and
+//! times the message out when that gap reaches its timeout. So a message of cycle `c` and
+//! timeout `T` is lost once the lag reaches `T - c` (4 ms for the 2 ms `BENCH_ClutchFb` with
+//! 3 cycles of timeout). From the first such tick on, what the TCU did is the bench's doing.
+//!
+//! [`StallWatch`] runs on the sim thread: it never allocates (a bounded list, preallocated;
+//! episodes past it are counted) and keeps ticks and lags only; [`StallLog::bench_faults`]
+//! names the timeouts crossed after the run.
+
+use dct_can::PeerTimeout;
+use dct_scenario::BenchFault;
+use serde::Serialize;
+
+/// Episodes kept per run; later ones are counted in [`StallLog::episodes_not_recorded`]
+/// (the first one is what invalidates verdicts).
+pub const MAX_STALL_EPISODES: usize = 256;
+
+/// One stretch of ticks whose lag reached the threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StallEpisode {
+    pub start_tick: u64,
+    /// Ticks in a row at or over the threshold.
+    pub ticks: u64,
+    /// The largest lag in it, simulated µs.
+    pub max_lag_us: f64,
+}
+
+/// The sim thread's watch on its own lag.
+#[derive(Debug)]
+pub struct StallWatch {
+    timeouts: Vec<PeerTimeout>,
+    /// The smallest tolerated lag, simulated µs; infinite when the peer supervises nothing.
+    threshold_us: f64,
+    episodes: Vec<StallEpisode>,
+    open: Option<StallEpisode>,
+    not_recorded: u64,
+    max_lag_us: f64,
+}
+
+impl StallWatch {
+    /// Watches for lags the peer's supervision (`timeouts`, from [`dct_can::peer_timeouts`])
+    /// cannot tolerate.
+    pub fn new(timeouts: Vec<PeerTimeout>) -> Self {
+        let threshold_us = timeouts
+            .iter()
+            .map(|t| t.tolerated_lag_us() as f64)
+            .fold(f64::INFINITY, f64::min);
+        StallWatch {
+            timeouts,
+            threshold_us,
+            episodes: Vec::with_capacity(MAX_STALL_EPISODES),
+            open: None,
+            not_recorded: 0,
+            max_lag_us: 0.0,
+        }
+    }
+
+    /// The reference TCU's supervision of the bench's frames (the embedded DBC's cycle
+    /// times, its `timeout_cycles`): also what an external TCU is assumed to do.
+    pub fn for_reference_tcu() -> anyhow::Result<Self> {
+        let codec = dct_signals::Codec::embedded()?;
+        let sup = dct_tcu::can_tcu::CanTcuConfig::default().supervision;
+        Ok(Self::new(dct_can::peer_timeouts(
+            &codec,
+            dct_signals::NODE_BENCH,
+            &sup,
+        )))
+    }
+
+    /// The tick `tick` started `lag_us` (simulated µs) late. Never allocates.
+    pub fn observe(&mut self, tick: u64, lag_us: f64) {
+        self.max_lag_us = self.max_lag_us.max(lag_us);
+        if lag_us >= self.threshold_us {
+            let e = self.open.get_or_insert(StallEpisode {
+                start_tick: tick,
+                ticks: 0,
+                max_lag_us: 0.0,
+            });
+            e.ticks += 1;
+            e.max_lag_us = e.max_lag_us.max(lag_us);
+        } else if let Some(e) = self.open.take() {
+            self.close(e);
+        }
+    }
+
+    fn close(&mut self, e: StallEpisode) {
+        if self.episodes.len() < self.episodes.capacity() {
+            self.episodes.push(e);
+        } else {
+            self.not_recorded += 1;
+        }
+    }
+
+    /// Closes an open episode and gives the run's log (`tick_s`: simulated s per tick).
+    pub fn finish(mut self, tick_s: f64) -> StallLog {
+        if let Some(e) = self.open.take() {
+            self.close(e);
+        }
+        StallLog {
+            tolerated_lag_ms: self
+                .threshold_us
+                .is_finite()
+                .then_some(self.threshold_us / 1e3),
+            max_lag_ms: self.max_lag_us / 1e3,
+            peer_timeouts: self.timeouts.iter().map(TimeoutEntry::from).collect(),
+            episodes: self
+                .episodes
+                .iter()
+                .map(|e| fault_of(e, &self.timeouts, tick_s))
+                .collect(),
+            episodes_not_recorded: self.not_recorded,
+        }
+    }
+}
+
+/// A supervised message of the peer, for summary.json.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TimeoutEntry {
+    pub message: String,
+    pub cycle_ms: f64,
+    pub timeout_ms: f64,
+    pub tolerated_lag_ms: f64,
+}
+
+impl From<&PeerTimeout> for TimeoutEntry {
+    fn from(t: &PeerTimeout) -> Self {
+        TimeoutEntry {
+            message: t.message.clone(),
+            cycle_ms: t.cycle_us as f64 / 1e3,
+            timeout_ms: t.timeout_us as f64 / 1e3,
+            tolerated_lag_ms: t.tolerated_lag_us() as f64 / 1e3,
+        }
+    }
+}
+
+fn fault_of(e: &StallEpisode, timeouts: &[PeerTimeout], tick_s: f64) -> BenchFault {
+    BenchFault {
+        start_s: e.start_tick as f64 * tick_s,
+        length_s: e.ticks as f64 * tick_s,
+        max_lag_ms: e.max_lag_us / 1e3,
+        timeouts_crossed: timeouts
+            .iter()
+            .filter(|t| e.max_lag_us >= t.tolerated_lag_us() as f64)
+            .map(|t| format!("{} {} ms", t.message, t.timeout_us as f64 / 1e3))
+            .collect(),
+    }
+}
+
+/// The `bench_faults` section of summary.json.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StallLog {
+    /// The smallest lag (simulated ms) one of the TCU's timeouts cannot tolerate; `None`:
+    /// the TCU supervises none of the bench's frames.
+    pub tolerated_lag_ms: Option<f64>,
+    /// The largest lag of any tick, simulated ms.
+    pub max_lag_ms: f64,
+    pub peer_timeouts: Vec<TimeoutEntry>,
+    /// In time order.
+    pub episodes: Vec<BenchFault>,
+    /// Episodes after the first [`MAX_STALL_EPISODES`].
+    pub episodes_not_recorded: u64,
+}
+
+impl StallLog {
+    /// The shortest TCU timeout, ms, and the cycle of its message.
+    pub fn shortest_timeout_ms(&self) -> Option<(f64, f64)> {
+        self.peer_timeouts
+            .first()
+            .map(|t| (t.timeout_ms, t.cycle_ms))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn watch() -> StallWatch {
+        StallWatch::for_reference_tcu().expect("embedded DBC")
+    }
+
+    #[test]
+    fn a_lag_under_the_tolerance_is_no_fault_one_at_it_is() {
+        let mut w = watch();
+        // 2 ms frames with a 6 ms timeout: 4 ms late is the limit.
+        for k in 0..100 {
+            w.observe(k, if k == 50 { 3_999.0 } else { 10.0 });
+        }
+        let log = w.finish(1e-4);
+        assert_eq!(log.tolerated_lag_ms, Some(4.0));
+        assert!(log.episodes.is_empty(), "{log:?}");
+        assert!((log.max_lag_ms - 3.999).abs() < 1e-12);
+
+        let mut w = watch();
+        for (k, lag) in [
+            (10, 100.0),
+            (11, 4_000.0),
+            (12, 9_000.0),
+            (13, 4_100.0),
+            (14, 50.0),
+        ] {
+            w.observe(k, lag);
+        }
+        w.observe(20, 12_000.0); // open at the end of the run
+        let log = w.finish(1e-4);
+        assert_eq!(log.episodes.len(), 2);
+        let f = &log.episodes[0];
+        assert!((f.start_s - 11e-4).abs() < 1e-12 && (f.length_s - 3e-4).abs() < 1e-12);
+        assert_eq!(f.max_lag_ms, 9.0);
+        // 9 ms late crosses the 2 ms and 5 ms messages' timeouts (4 and 10 ms tolerated:
+        // only the first), and more at 12 ms.
+        assert_eq!(f.timeouts_crossed, vec!["BENCH_ClutchFb 6 ms".to_string()]);
+        assert!(log.episodes[1].timeouts_crossed.len() >= 2);
+        assert!(log.episodes[1]
+            .timeouts_crossed
+            .contains(&"BENCH_TransSpeeds 15 ms".to_string()));
+    }
+
+    #[test]
+    fn episodes_past_the_bound_are_counted_not_stored() {
+        let mut w = watch();
+        let n = MAX_STALL_EPISODES as u64 + 5;
+        for i in 0..n {
+            w.observe(2 * i, 5_000.0);
+            w.observe(2 * i + 1, 0.0);
+        }
+        let log = w.finish(1e-4);
+        assert_eq!(log.episodes.len(), MAX_STALL_EPISODES);
+        assert_eq!(log.episodes_not_recorded, 5);
+    }
+
+    #[test]
+    fn a_peer_that_supervises_nothing_is_never_faulted() {
+        let mut w = StallWatch::new(vec![]);
+        w.observe(0, 1e9);
+        let log = w.finish(1e-4);
+        assert!(log.episodes.is_empty() && log.tolerated_lag_ms.is_none());
+    }
+}
