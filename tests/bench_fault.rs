@@ -12,8 +12,7 @@ use dct_bench::verdicts;
 use dct_can::{LinkConfig, VirtualBus};
 use dct_rt::{ManualClock, RtConfig, RtShared, TickContext, TickLoop, TickOutcome, TickTask};
 use dct_scenario::{
-    judge_all, CriterionKind, CriterionSpec, Judges, Outcome, RunFacts, Scenario,
-    ScenarioOutcome,
+    judge_all, CriterionKind, CriterionSpec, Judges, Outcome, RunFacts, Scenario, ScenarioOutcome,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -49,8 +48,11 @@ fn run_with_lag(lag_us: u64) -> StallLog {
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/runup_a.toml"),
     )
     .expect("runup_a");
-    let core = PlantCore::new(&scenario, bench_frames_for(&scenario).expect("bench frames"))
-        .expect("plant");
+    let core = PlantCore::new(
+        &scenario,
+        bench_frames_for(&scenario).expect("bench frames"),
+    )
+    .expect("plant");
     let clock = ManualClock::new(0);
     let bus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
     let node = bus.node(4096);
