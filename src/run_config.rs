@@ -3,7 +3,7 @@
 
 use crate::replay::ReplayError;
 use dct_rt::RtConfig;
-use dct_scenario::{DriverProfile, PlantSpec, Scenario, TcuKind};
+use dct_scenario::{DriverProfile, PlantSpec, Scenario, TcuClock, TcuKind};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -24,6 +24,9 @@ pub struct RunSetup {
     /// Every N-th tick went into series.csv.
     pub series_every: usize,
     pub bench_version: String,
+    /// Whose time the run ran on (wall: the executive; virtual: the step protocol).
+    #[serde(default)]
+    pub clock: TcuClock,
 }
 
 /// `config.json` of a real-time run: everything replay needs to re-create the plant.
@@ -67,6 +70,8 @@ enum PlantRecord {
         tcu: Box<dct_tcu::TcuConfig>,
         tcu_kind: TcuKind,
         interface: Option<String>,
+        #[serde(default)]
+        clock: TcuClock,
     },
     Rig {
         params: Box<dct_model::RigParams>,
@@ -98,12 +103,14 @@ impl RecordedConfig {
                 tcu,
                 tcu_kind,
                 interface,
+                clock,
             } => PlantSpec::DriveLine {
                 params,
                 initial,
                 tcu,
                 tcu_kind,
                 interface,
+                clock,
             },
             PlantRecord::Rig { params } => PlantSpec::Rig { params },
         };

@@ -187,6 +187,7 @@ fn a_journal_with_dropped_records_is_refused() {
         tcu_cycle_ms: 1.0,
         series_every: 1,
         bench_version: "test".into(),
+        clock: dct_scenario::TcuClock::Wall,
     };
     let config =
         RecordedConfig::from_json(&RecordedConfig::to_json(&scenario, &rt, &setup).unwrap())
@@ -212,6 +213,7 @@ fn the_recorded_config_reads_back_to_the_same_json() {
         tcu_cycle_ms: 1.0,
         series_every: 10,
         bench_version: "test".into(),
+        clock: dct_scenario::TcuClock::Wall,
     };
     let json = RecordedConfig::to_json(&scenario, &rt, &setup).unwrap();
     let back = RecordedConfig::from_json(&json).unwrap();

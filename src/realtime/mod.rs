@@ -178,7 +178,7 @@ where
         None => None,
     };
     let machine_check = machine_check(rt, opts);
-    let prepared = setup::prepare_run_dir(scenario, rt, opts, &tcu)?;
+    let prepared = setup::prepare_run_dir(scenario, rt, opts, &tcu, dct_scenario::TcuClock::Wall)?;
     let dir = prepared.dir.clone();
     let scenario = &prepared.recorded.scenario;
     let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;

@@ -31,6 +31,7 @@ pub fn prepare_run_dir(
     rt: &RtConfig,
     opts: &RealtimeOptions,
     tcu: &TcuPlacement,
+    clock: dct_scenario::TcuClock,
 ) -> anyhow::Result<PreparedRun> {
     let dir = opts.out.clone();
     std::fs::create_dir_all(&dir)
@@ -51,6 +52,7 @@ pub fn prepare_run_dir(
         tcu_cycle_ms: opts.tcu_cycle_ms,
         series_every: opts.series_every.max(1),
         bench_version: env!("CARGO_PKG_VERSION").to_string(),
+        clock,
     };
     let json = RecordedConfig::to_json(scenario, rt, &setup).map_err(anyhow::Error::msg)?;
     let recorded = RecordedConfig::from_json(&json)

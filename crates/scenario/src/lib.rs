@@ -19,6 +19,6 @@ pub use driver::{Driver, DriverProfile, DriverSample};
 pub use facts::{BenchFault, PhaseFacts, RunFacts, ShiftFacts};
 pub use faults::ScenarioFaults;
 pub use load::{load_toml, ConfigError, FileSources, Sources};
-pub use scenario::{PlantSpec, Scenario, TcuKind};
+pub use scenario::{PlantSpec, Scenario, TcuClock, TcuKind};
 pub use speed_trace::SpeedTrace;
 pub use verdict::{Judges, Outcome, ScenarioOutcome, Verdict};

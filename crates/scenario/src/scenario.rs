@@ -19,6 +19,18 @@ pub enum TcuKind {
     External,
 }
 
+/// Who keeps the run's time (`[tcu] clock`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TcuClock {
+    /// Real time: the executive paces ticks on the wall clock, the TCU runs on its own.
+    #[default]
+    Wall,
+    /// Virtual time: the bench is the time master and the TCU steps when told
+    /// (docs/bus.md, "Virtual time").
+    Virtual,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TcuSection {
@@ -29,6 +41,9 @@ pub struct TcuSection {
     /// CAN interface of an external TCU.
     #[serde(default)]
     pub interface: Option<String>,
+    /// `"wall"` (default) or `"virtual"`: what `dct-bench run` uses without `--clock`.
+    #[serde(default)]
+    pub clock: TcuClock,
 }
 
 /// The scenario file as written.
@@ -75,6 +90,8 @@ pub enum PlantSpec {
         tcu: Box<TcuConfig>,
         tcu_kind: TcuKind,
         interface: Option<String>,
+        /// `[tcu] clock`.
+        clock: TcuClock,
     },
     Rig {
         params: Box<RigParams>,
@@ -237,6 +254,7 @@ impl Scenario {
                     tcu: Box::new(tcu),
                     tcu_kind: section.kind,
                     interface: section.interface,
+                    clock: section.clock,
                 }
             }
         };

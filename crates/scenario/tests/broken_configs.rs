@@ -103,3 +103,32 @@ fn broken_scenario_keys() {
     let m = Scenario::load(&p).unwrap_err().to_string();
     assert!(m.contains("missing.toml: cannot read"), "{m}");
 }
+
+#[test]
+fn an_unknown_tcu_clock_is_refused_with_file_key_and_line() {
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["dct_paper.toml", "tcu_reference.toml"] {
+        std::fs::copy(configs().join(f), dir.path().join(f)).unwrap();
+    }
+    std::fs::create_dir(dir.path().join("scenarios")).unwrap();
+    let scen = std::fs::read_to_string(configs().join("scenarios/runup_a.toml")).unwrap();
+    let spath = dir.path().join("scenarios/runup_a.toml");
+    let load = |clock: &str| {
+        let text = scen.replace("[tcu]\n", &format!("[tcu]\nclock = \"{clock}\"\n"));
+        std::fs::write(&spath, text).unwrap();
+        Scenario::load(&spath)
+    };
+    let ok = load("virtual").expect("clock = virtual loads");
+    assert!(matches!(
+        ok.plant,
+        dct_scenario::PlantSpec::DriveLine {
+            clock: dct_scenario::TcuClock::Virtual,
+            ..
+        }
+    ));
+    let m = load("simulated").map(|_| ()).unwrap_err().to_string();
+    assert!(
+        m.contains("runup_a.toml") && m.contains("clock") && m.contains("line"),
+        "{m}"
+    );
+}
