@@ -42,3 +42,5 @@ pub mod summary;
 pub mod tick_record;
 /// Acceptance criteria judged on a run: verdicts.json and junit.xml.
 pub mod verdicts;
+/// Virtual-time runs: the bench as time master of the step protocol (`run --clock virtual`).
+pub mod virtual_time;

@@ -3,7 +3,7 @@ use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
 use dct_bench::{lockstep, realtime, replay, rundir, verdicts};
 use dct_rt::RtShared;
-use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, ScenarioOutcome, TcuKind};
+use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, ScenarioOutcome, TcuClock, TcuKind};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -17,6 +17,9 @@ const EXIT_CODES: &str = "Exit codes:
   3  run: a tick hung after a watchdog abort (hung.json written)
   4  no TCU criterion failed but the bench is at fault (verdicts INVALID: the bench fell
      silent longer than the TCU's timeouts, or deadline criteria failed)
+  5  run --clock virtual: the TCU did not answer a step within --step-timeout-s, or broke the
+     step protocol (wrong step, corrupt TCU_StepDone, frame count); step.json names the step,
+     every report is written and no verdict is PASS
   101  a bug in dct-bench (a panic, with its backtrace under RUST_BACKTRACE=1): please report it";
 
 /// Exit code of a user or setup error.
@@ -91,6 +94,15 @@ enum Command {
         /// `dct-bench doctor --restore`). Recorded in timing.json `tuning`.
         #[arg(long)]
         tune: bool,
+        /// Whose time: `wall` (real time on the executive) or `virtual` (the bench is the
+        /// time master, the TCU steps on BENCH_TimeSync; docs/bus.md). Default: the
+        /// scenario's `[tcu] clock`, else wall.
+        #[arg(long, value_parser = ["wall", "virtual"])]
+        clock: Option<String>,
+        /// Virtual time: wall seconds to wait for one TCU_StepDone before the run stops
+        /// with exit code 5.
+        #[arg(long, default_value_t = 10.0)]
+        step_timeout_s: f64,
     },
     /// Check this machine for real-time runs: one row per check (the figure, what the bench
     /// needs, the fix), a 5 s probe on the executive, and a verdict line. Exits 0 when the
@@ -136,11 +148,7 @@ fn judge(
         return Ok(ScenarioOutcome::Pass);
     }
     let v = verdicts::write_verdicts(out, scenario, facts).context("writing the verdicts")?;
-    println!("verdicts ({}):", out.join("junit.xml").display());
-    for line in verdicts::verdict_lines(&v) {
-        println!("{line}");
-    }
-    println!("{}", verdicts::conclusion(&v));
+    verdicts::print_verdicts(out, &v);
     Ok(ScenarioOutcome::of(&v))
 }
 
@@ -257,6 +265,8 @@ struct RunArgs {
     opts: realtime::RealtimeOptions,
     iface: Option<String>,
     relax_timing: bool,
+    clock: Option<String>,
+    step_timeout_s: f64,
 }
 
 /// The run directory (given, or runs/<scenario>-<UTC time>) and the scenario file (given,
@@ -293,6 +303,7 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     let PlantSpec::DriveLine {
         tcu_kind,
         interface,
+        clock,
         ..
     } = &scenario.plant
     else {
@@ -309,6 +320,22 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
         .clone()
         .unwrap_or_else(realtime::bench_rt_defaults);
     let rt = realtime::rt_config_for(&scenario, base, &opts);
+    let shared = RtShared::new();
+    shared
+        .install_signal_handlers()
+        .context("cannot install the Ctrl-C / SIGTERM handlers")?;
+    let virtual_clock = match args.clock.as_deref() {
+        Some(c) => c == "virtual",
+        None => *clock == TcuClock::Virtual,
+    };
+    if virtual_clock {
+        let (f, t) = (&faults, args.step_timeout_s);
+        let end = dct_bench::virtual_time::cli::run(&scenario, &rt, opts, iface, f, t, shared)?;
+        if end.protocol_error {
+            std::process::exit(dct_bench::virtual_time::cli::EXIT_STEP_PROTOCOL);
+        }
+        return Ok(end.outcome);
+    }
     let tcu = match iface {
         Some(i) => {
             if faults.tcu_silent_from_s.is_some() {
@@ -329,10 +356,6 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     let bench_faults = faults.bench_config();
     let make_bench =
         move |_: &Scenario| dct_bench::bench_side::bench_frames_with(bench_faults.clone());
-    let shared = RtShared::new();
-    shared
-        .install_signal_handlers()
-        .context("cannot install the Ctrl-C / SIGTERM handlers")?;
     let r = realtime::run(&scenario, &rt, &opts, tcu, make_bench, shared)?;
     print_realtime_summary(&r);
     println!("run directory: {}", r.dir.display());
@@ -517,6 +540,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
             quiet,
             relax_timing,
             tune,
+            clock,
+            step_timeout_s,
         } => {
             if series_every == 0 {
                 bail!("--series-every must be at least 1");
@@ -526,6 +551,8 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
                 out,
                 iface,
                 relax_timing,
+                clock,
+                step_timeout_s,
                 opts: realtime::RealtimeOptions {
                     duration_s,
                     time_scale,

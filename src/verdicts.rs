@@ -58,6 +58,21 @@ pub fn write_verdicts(
     facts: &RunFacts,
 ) -> anyhow::Result<Vec<Verdict>> {
     let verdicts = judge_all(&scenario.criteria, facts);
+    write_judged(dir, scenario, &verdicts)?;
+    Ok(verdicts)
+}
+
+/// A run that stopped before its end (a step-protocol error): no verdict may PASS on what
+/// was never run; each passed one becomes NOT JUDGED with `why`. Failures stand.
+pub fn cut_short(verdicts: &mut [Verdict], why: &str) {
+    for v in verdicts.iter_mut().filter(|v| v.outcome == Outcome::Pass) {
+        v.outcome = Outcome::NotJudged;
+        v.reason = Some(format!("the run stopped before its end: {why}"));
+    }
+}
+
+/// Writes `verdicts.json` and (when there are verdicts) `junit.xml`.
+pub fn write_judged(dir: &Path, scenario: &Scenario, verdicts: &[Verdict]) -> anyhow::Result<()> {
     crate::rundir::write_json(&dir.join("verdicts.json"), &verdicts)?;
     if !verdicts.is_empty() {
         let cases: Vec<JunitCase> = verdicts
@@ -71,7 +86,16 @@ pub fn write_verdicts(
             .collect();
         write_junit(&dir.join("junit.xml"), &scenario.name, &cases)?;
     }
-    Ok(verdicts)
+    Ok(())
+}
+
+/// The verdicts and the conclusion on the console.
+pub fn print_verdicts(dir: &Path, verdicts: &[Verdict]) {
+    println!("verdicts ({}):", dir.join("junit.xml").display());
+    for line in verdict_lines(verdicts) {
+        println!("{line}");
+    }
+    println!("{}", conclusion(verdicts));
 }
 
 /// How a verdict shows in JUnit: a failure only when the TCU failed (or a required
@@ -112,15 +136,26 @@ fn junit_outcome(v: &Verdict) -> JunitOutcome {
 /// bench fallback's). `timing_relaxed`: why deadline verdicts do not
 /// bind (a VM), if they do not.
 pub fn realtime_facts(run: &RealtimeRun, timing_relaxed: Option<String>) -> RunFacts {
-    let s = &run.summary;
+    bus_run_facts(&run.summary, run.timing.deadline_misses, timing_relaxed)
+}
+
+/// [`realtime_facts`] from a bus run's summary: a real-time run's (its deadline misses from
+/// the timing report) or a virtual-time run's (none: deadlines do not apply, `timing_relaxed`
+/// says so; the step protocol's counter errors count as E2E errors).
+pub fn bus_run_facts(
+    s: &crate::realtime::RealtimeSummary,
+    deadline_misses: u64,
+    timing_relaxed: Option<String>,
+) -> RunFacts {
     let bench = s.bus.bench.as_ref();
-    let e2e_errors = bench.map_or(0, |b| b.supervision.e2e_errors());
+    let step_counter_errors = s.step.as_ref().map_or(0, |r| r.counter_errors);
+    let e2e_errors = bench.map_or(0, |b| b.supervision.e2e_errors()) + step_counter_errors;
     // The built-in TCU's own count of what it refused; an external TCU only tells through
     // its status flags.
     let builtin_noticed = s.bus.tcu.as_ref().map(|t| t.tcu.supervision.e2e_errors());
     let fallback_safe = bench.map_or(0, |b| b.fallback.safe_events);
     RunFacts {
-        deadline_misses: run.timing.deadline_misses,
+        deadline_misses,
         e2e_errors,
         tcu_detected_faults: builtin_noticed.unwrap_or(s.tcu_fault_reports),
         entered_safe_state: s.watchdog.safe_state_tick.is_some() || fallback_safe > 0,

@@ -19,7 +19,9 @@ pub use report::{BusSection, JournalSection, RealtimeSummary, WatchdogSection};
 pub use sim_task::{
     LiveBench, Record, SilentAfterCatchUp, SimTask, CATCH_UP_LAG_US, SILENT_GRACE_AFTER_CATCH_UP_US,
 };
-pub use tcu_node::{builtin_tcu, builtin_tcu_silent_from, TcuNode, TcuNodeEnv, TcuPlacement};
+pub use tcu_node::{
+    builtin_can_tcu, builtin_tcu, builtin_tcu_silent_from, TcuNode, TcuNodeEnv, TcuPlacement,
+};
 
 use crate::bench_side::BenchSide;
 use crate::plant_core::PlantCore;
@@ -68,7 +70,7 @@ pub fn bus_priority(rt: &RtConfig) -> u8 {
 
 /// Gives the calling thread SCHED_FIFO `priority` (nothing for 0); threads it spawns
 /// inherit it. A refusal is a warning (from dct-rt), not an error.
-fn fifo_for_this_thread(priority: u8) {
+pub(crate) fn fifo_for_this_thread(priority: u8) {
     if priority > 0 {
         let cfg = RtConfig {
             sched_fifo_priority: priority,
@@ -178,7 +180,11 @@ where
         None => None,
     };
     let machine_check = machine_check(rt, opts);
-    let prepared = setup::prepare_run_dir(scenario, rt, opts, &tcu, dct_scenario::TcuClock::Wall)?;
+    let iface = match &tcu {
+        TcuPlacement::Virtual(_) => None,
+        TcuPlacement::Interface(i) => Some(i.as_str()),
+    };
+    let prepared = setup::prepare_run_dir(scenario, rt, opts, iface, dct_scenario::TcuClock::Wall)?;
     let dir = prepared.dir.clone();
     let scenario = &prepared.recorded.scenario;
     let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;
@@ -352,6 +358,24 @@ fn run_loop<B: BenchSide>(
     )
 }
 
+/// series.csv and (when asked) the cheap plots: speeds, relative motion, rattle map (from
+/// the decimated series; the scalograms need the full-rate series and are left to `sim`).
+pub(crate) fn write_series_and_plots(
+    dir: &Path,
+    scenario: &Scenario,
+    summary: &RealtimeSummary,
+    recording: &Recording,
+    with_plots: bool,
+) -> anyhow::Result<()> {
+    crate::rundir::write_series_csv(&dir.join("series.csv"), recording, 1).context("series.csv")?;
+    if with_plots {
+        if let Err(e) = crate::plots::time_plots(dir, scenario, &summary.run, recording) {
+            tracing::warn!("plots not written: {e:#}");
+        }
+    }
+    Ok(())
+}
+
 /// summary.json, the timing reports, series.csv and (when asked) the plots.
 fn write_reports(
     dir: &Path,
@@ -369,15 +393,7 @@ fn write_reports(
     if let Err(e) = dct_report::timing_plot::timing_png(&dir.join(dct_rt::TIMING_PNG), timing) {
         tracing::warn!("timing.png not written: {e}");
     }
-    crate::rundir::write_series_csv(&dir.join("series.csv"), recording, 1).context("series.csv")?;
-    if with_plots {
-        // The cheap plots, from the (decimated) series: speeds, relative motion, rattle
-        // map. The scalograms need the full-rate series and are left to `sim`.
-        if let Err(e) = crate::plots::time_plots(dir, scenario, &summary.run, recording) {
-            tracing::warn!("plots not written: {e:#}");
-        }
-    }
-    Ok(())
+    write_series_and_plots(dir, scenario, summary, recording, with_plots)
 }
 
 /// What a run hands back (everything is also in the run directory).

@@ -61,6 +61,9 @@ pub struct RealtimeSummary {
     pub journal: JournalSection,
     /// Times the TCU's status frames went from no fault flag to some.
     pub tcu_fault_reports: u64,
+    /// Virtual-time runs: the step report (it replaces the timing reports).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step: Option<crate::virtual_time::StepReport>,
 }
 
 pub(super) fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String {
@@ -118,23 +121,7 @@ pub(super) fn realtime_summary(
     tcu_silent_at_end: bool,
     journal: JournalSection,
 ) -> RealtimeSummary {
-    let end_s = out.ticks as f64 * scenario.tick_s();
-    let final_out = out.last_outputs.unwrap_or(*initial);
-    let run = RunSummary {
-        scenario: scenario.name.clone(),
-        duration_s: end_s,
-        wall_s: timing.wall_duration_s,
-        rate_hz: scenario.rate_hz,
-        meshes: std::mem::take(&mut out.meshes),
-        phases: std::mem::take(&mut out.phases),
-        shifts: std::mem::take(&mut out.shifts),
-        final_gear: out.last_tcu.current_gear,
-        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
-        energy: EnergySummary::between(&initial.energy, &final_out.energy),
-        stats_window_s: None,
-        driver: None,
-        modes: crate::summary::scenario_modes(scenario),
-    };
+    let run = run_summary(scenario, timing.wall_duration_s, out, initial);
     RealtimeSummary {
         run,
         time_scale: timing.time_scale,
@@ -149,5 +136,32 @@ pub(super) fn realtime_summary(
         },
         journal,
         tcu_fault_reports: out.tcu_fault_reports,
+        step: None,
+    }
+}
+
+/// `sim`'s fields of a bus run's summary, from what the writer gathered.
+pub(crate) fn run_summary(
+    scenario: &Scenario,
+    wall_s: f64,
+    out: &mut WriterOutput,
+    initial: &DriveLineOutputs,
+) -> RunSummary {
+    let end_s = out.ticks as f64 * scenario.tick_s();
+    let final_out = out.last_outputs.unwrap_or(*initial);
+    RunSummary {
+        scenario: scenario.name.clone(),
+        duration_s: end_s,
+        wall_s,
+        rate_hz: scenario.rate_hz,
+        meshes: std::mem::take(&mut out.meshes),
+        phases: std::mem::take(&mut out.phases),
+        shifts: std::mem::take(&mut out.shifts),
+        final_gear: out.last_tcu.current_gear,
+        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
+        energy: EnergySummary::between(&initial.energy, &final_out.energy),
+        stats_window_s: None,
+        driver: None,
+        modes: crate::summary::scenario_modes(scenario),
     }
 }

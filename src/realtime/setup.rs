@@ -30,7 +30,7 @@ pub fn prepare_run_dir(
     scenario: &Scenario,
     rt: &RtConfig,
     opts: &RealtimeOptions,
-    tcu: &TcuPlacement,
+    iface: Option<&str>,
     clock: dct_scenario::TcuClock,
 ) -> anyhow::Result<PreparedRun> {
     let dir = opts.out.clone();
@@ -41,14 +41,10 @@ pub fn prepare_run_dir(
         anyhow::bail!("--duration-s must be a positive number of seconds, got {duration_s}");
     }
     let ticks = (duration_s * scenario.rate_hz).round().max(1.0) as u64;
-    let (iface, builtin) = match tcu {
-        TcuPlacement::Virtual(_) => (None, true),
-        TcuPlacement::Interface(i) => (Some(i.clone()), false),
-    };
     let setup = RunSetup {
         ticks,
-        iface,
-        builtin_tcu: builtin,
+        iface: iface.map(str::to_string),
+        builtin_tcu: iface.is_none(),
         tcu_cycle_ms: opts.tcu_cycle_ms,
         series_every: opts.series_every.max(1),
         bench_version: env!("CARGO_PKG_VERSION").to_string(),

@@ -44,6 +44,25 @@ pub fn builtin_tcu_silent_from(
     silent_from_s: Option<f64>,
 ) -> anyhow::Result<TcuNode> {
     use dct_tcu::can_tcu::node::{run_node_on, NodeOptions};
+    let can_tcu = builtin_can_tcu(scenario, cycle_ms, silent_from_s)?;
+    Ok(Box::new(move |env: TcuNodeEnv| {
+        let opts = NodeOptions {
+            time_scale: env.time_scale,
+            duration_s: None,
+            link: LinkConfig::default(),
+        };
+        let report = run_node_on(env.clock, env.bus, can_tcu, &opts, None, &env.stop)?;
+        Ok(Some(report))
+    }))
+}
+
+/// The built-in TCU's logic behind its frames, before it is put on a bus: the scenario's
+/// calibration, a `cycle_ms` cycle, silent from `silent_from_s` of TCU time on.
+pub fn builtin_can_tcu(
+    scenario: &Scenario,
+    cycle_ms: f64,
+    silent_from_s: Option<f64>,
+) -> anyhow::Result<dct_tcu::can_tcu::CanTcu> {
     use dct_tcu::can_tcu::{silent_from, CanTcu, CanTcuConfig};
     let dct_scenario::PlantSpec::DriveLine { tcu, .. } = &scenario.plant else {
         anyhow::bail!("{}: not a driveline scenario", scenario.name);
@@ -59,14 +78,5 @@ pub fn builtin_tcu_silent_from(
             .unwrap_or_default(),
         ..CanTcuConfig::default()
     };
-    let can_tcu = CanTcu::new(codec, (**tcu).clone(), cfg).context("the built-in TCU")?;
-    Ok(Box::new(move |env: TcuNodeEnv| {
-        let opts = NodeOptions {
-            time_scale: env.time_scale,
-            duration_s: None,
-            link: LinkConfig::default(),
-        };
-        let report = run_node_on(env.clock, env.bus, can_tcu, &opts, None, &env.stop)?;
-        Ok(Some(report))
-    }))
+    CanTcu::new(codec, (**tcu).clone(), cfg).context("the built-in TCU")
 }

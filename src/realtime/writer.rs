@@ -157,7 +157,7 @@ impl Writer {
 }
 
 /// Starts the writer thread.
-pub(super) fn start_writer(
+pub(crate) fn start_writer(
     dir: &Path,
     scenario: &Scenario,
     initial: &DriveLineOutputs,

@@ -1,0 +1,223 @@
+//! Virtual-time runs (`dct-bench run --clock virtual`): software in the loop as FMI masters
+//! and VEOS do it. The bench is the time master: it computes a step of simulated time, tells
+//! the TCU with `BENCH_TimeSync`, and waits for `TCU_StepDone` before the next. No wall clock
+//! on the simulation path, so a run is bit-for-bit repeatable and as fast as both sides
+//! allow. docs/bus.md, "Virtual time", is the protocol.
+//!
+//! - [`protocol`]: the two frames, encoded and decoded;
+//! - [`master`]: the bench's step loop over the bus it owns;
+//! - [`sil_tcu`]: the built-in TCU's side, for the in-process run;
+//! - [`errors`], [`report`]: what can go wrong, and the step report;
+//! - [`finish`]: summary.json, step.json and the rest once the loop has ended.
+
+pub mod cli;
+pub mod errors;
+pub mod finish;
+pub mod master;
+pub mod protocol;
+pub mod report;
+pub mod sil_tcu;
+
+pub use errors::StepError;
+pub use report::StepReport;
+
+use crate::bench_side::BenchSide;
+use crate::plant_core::PlantCore;
+use crate::realtime::{setup, writer, RealtimeOptions, RealtimeSummary, CANDUMP_FILE};
+use anyhow::Context;
+use dct_can::{Bus, VirtualBus, VirtualNode};
+use dct_rt::{RtConfig, RtShared, StopReason};
+use dct_scenario::{Scenario, TcuClock};
+use dct_tcu::can_tcu::node::NodeReport;
+use master::{Master, SimLog};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+/// Default wall time the bench waits for one TCU_StepDone (and the TCU for a TimeSync).
+pub const DEFAULT_STEP_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// A TCU side on the in-process virtual bus: given its node, it speaks the protocol until
+/// the final TimeSync; its report goes to summary.json's `bus.tcu`.
+pub type SilPeer = Box<dyn FnOnce(VirtualNode) -> Result<Option<NodeReport>, String> + Send>;
+
+/// Where the TCU of a virtual-time run is.
+pub enum VirtualTcu {
+    /// In process, on its own node of the virtual bus (the built-in TCU, or a test's peer).
+    InProcess(SilPeer),
+    /// On a CAN interface (`dct-tcu --clock virtual` or a TCU of its own).
+    Interface(String),
+}
+
+/// The built-in TCU under the step protocol (`bench_timeout`: how long it waits for the
+/// bench's next TimeSync).
+pub fn builtin_peer(tcu: dct_tcu::can_tcu::CanTcu, bench_timeout: Duration) -> SilPeer {
+    Box::new(move |node: VirtualNode| sil_tcu::run_sil_tcu(&node, tcu, bench_timeout).map(Some))
+}
+
+/// How a virtual-time run is made: the real-time run's options (output, duration, series,
+/// plots; the clock and privileges are not used) and the wall timeout of a step.
+pub struct VirtualOptions {
+    pub base: RealtimeOptions,
+    pub step_timeout: Duration,
+}
+
+/// What a virtual-time run hands back (everything is also in the run directory).
+pub struct VirtualRun {
+    pub dir: PathBuf,
+    pub summary: RealtimeSummary,
+    /// Why the run stopped before its end on the protocol (also in step.json).
+    pub error: Option<StepError>,
+}
+
+/// Runs `scenario` in virtual time against `tcu` and writes the run directory. Stops at the
+/// end, on `shared.request_stop()` (Ctrl-C), on the silent-TCU abort policy, or on a
+/// protocol error; writes every report in each case.
+pub fn run<B, F>(
+    scenario: &Scenario,
+    rt: &RtConfig,
+    opts: &VirtualOptions,
+    tcu: VirtualTcu,
+    make_bench: F,
+    shared: Arc<RtShared>,
+) -> anyhow::Result<VirtualRun>
+where
+    B: BenchSide,
+    F: Fn(&Scenario) -> Result<B, String>,
+{
+    let iface = match &tcu {
+        VirtualTcu::InProcess(_) => None,
+        VirtualTcu::Interface(i) => Some(i.clone()),
+    };
+    let prepared = setup::prepare_run_dir(
+        scenario,
+        rt,
+        &opts.base,
+        iface.as_deref(),
+        TcuClock::Virtual,
+    )?;
+    let dir = prepared.dir.clone();
+    let scenario = &prepared.recorded.scenario;
+    let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;
+    let core = PlantCore::new(scenario, bench).map_err(anyhow::Error::msg)?;
+    let initial = *core.outputs();
+    let (bus, peer) = open_bus(tcu)?;
+    let (rec_tx, rec_rx) = crossbeam_channel::bounded(crate::realtime::RECORD_QUEUE);
+    let writer = writer::start_writer(
+        &dir,
+        scenario,
+        &initial,
+        prepared.setup.series_every,
+        rec_rx,
+        0,
+        core.mesh_equivalent_masses_kg(),
+    )?;
+    let log_path = dir.join(CANDUMP_FILE);
+    let log = std::fs::File::create(&log_path)
+        .with_context(|| format!("cannot create {}", log_path.display()))?;
+    let log = SimLog::new(Box::new(log), bus.name());
+    let started = Instant::now();
+    let mut master = Master::new(
+        core,
+        bus.as_ref(),
+        rec_tx,
+        log,
+        prepared.setup.ticks,
+        scenario.tick_s(),
+        opts.step_timeout,
+        rt.watchdog.silent_tcu.policy,
+    )
+    .map_err(anyhow::Error::msg)?;
+    let (stop_reason, error) = drive(&mut master, &shared);
+    let wall = started.elapsed();
+    let done = finish::Ended {
+        stop_reason,
+        error,
+        wall,
+        peer: join_peer(peer, opts.step_timeout),
+    };
+    finish::finish(&dir, scenario, &opts.base, master, writer, &initial, done)
+}
+
+/// The in-process virtual bus with the peer's thread on its own node, or the interface.
+fn open_bus(
+    tcu: VirtualTcu,
+) -> anyhow::Result<(
+    Box<dyn Bus>,
+    Option<JoinHandle<Result<Option<NodeReport>, String>>>,
+)> {
+    match tcu {
+        VirtualTcu::InProcess(peer) => {
+            // Timestamps of the virtual bus are not used: the log is stamped in simulated time.
+            let vbus = VirtualBus::with_clock("vbus0", Arc::new(dct_can::ManualClock::new(0)));
+            let buffer = dct_can::virtual_bus::DEFAULT_NODE_BUFFER;
+            let (tcu_node, bench_node) = (vbus.node(buffer), vbus.node(buffer));
+            let t = std::thread::Builder::new()
+                .name("dct-sil-tcu".into())
+                .spawn(move || peer(tcu_node))
+                .context("cannot start the TCU thread")?;
+            Ok((Box::new(bench_node), Some(t)))
+        }
+        VirtualTcu::Interface(iface) => {
+            let bus = dct_can::SocketCanBus::open(&iface)
+                .with_context(|| format!("cannot open CAN interface {iface}"))?;
+            Ok((Box::new(bus), None))
+        }
+    }
+}
+
+/// The handshake and every step; the final TimeSync in every case (the TCU then ends).
+fn drive<B: BenchSide>(
+    master: &mut Master<'_, B>,
+    shared: &RtShared,
+) -> (StopReason, Option<StepError>) {
+    let steps = master.steps();
+    let mut k = 0;
+    let mut stop = StopReason::Completed;
+    let mut result = master.handshake();
+    while result.is_ok() && k < steps {
+        if shared.stop_requested() {
+            stop = StopReason::Stopped;
+            break;
+        }
+        result = master.step(k);
+        k += 1;
+        if master.aborted {
+            stop = StopReason::Aborted(dct_rt::Condition::SilentTcu);
+            break;
+        }
+    }
+    // The TCU may be gone (a bus error): its absence is already the error reported.
+    let _ = master.finish(k);
+    match result {
+        Ok(()) => (stop, None),
+        Err(e) => (StopReason::Stopped, Some(e)),
+    }
+}
+
+/// Waits for the in-process TCU's thread, at most `timeout` (a peer that never returns is
+/// left behind and reported, the run does not hang on it).
+fn join_peer(
+    peer: Option<JoinHandle<Result<Option<NodeReport>, String>>>,
+    timeout: Duration,
+) -> (Option<NodeReport>, Option<String>) {
+    let Some(t) = peer else {
+        return (None, None);
+    };
+    let started = Instant::now();
+    while !t.is_finished() {
+        if started.elapsed() >= timeout {
+            return (
+                None,
+                Some("the TCU thread did not end after the final TimeSync".into()),
+            );
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    match t.join() {
+        Ok(Ok(r)) => (r, None),
+        Ok(Err(e)) => (None, Some(format!("TCU node failed: {e}"))),
+        Err(_) => (None, Some("TCU thread panicked".into())),
+    }
+}
