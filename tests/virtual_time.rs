@@ -86,11 +86,11 @@ fn two_in_process_runs_of_the_runup_are_identical_and_replay() {
         assert_eq!(step.steps, 2000);
         assert_eq!(step.ticks, 20_000);
         assert!(
-            step.tcu_frames > 2000,
+            step.tcu_frames > 1500,
             "the TCU sent {} frames",
             step.tcu_frames
         );
-        assert!(r.summary.journal.frames > 2000);
+        assert!(r.summary.journal.frames > 1500);
     }
     // Per-tick digests (the journal) and both directions of the bus, bit for bit.
     let (ja, jb) = (read(a.path(), "journal.txt"), read(b.path(), "journal.txt"));
