@@ -97,7 +97,7 @@ impl<'a, B: BenchSide> Master<'a, B> {
     ) -> Result<Self, String> {
         let tick_us = core.now_us(1);
         let step_us = protocol::STEP_US;
-        if tick_us == 0 || step_us % tick_us != 0 {
+        if tick_us == 0 || !step_us.is_multiple_of(tick_us) {
             return Err(format!(
                 "virtual time needs the step ({step_us} us, the DBC's SilStepTimeUs) to be a whole number of ticks ({tick_us} us)"
             ));

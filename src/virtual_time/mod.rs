@@ -42,6 +42,9 @@ pub const DEFAULT_STEP_TIMEOUT: Duration = Duration::from_secs(10);
 /// the final TimeSync; its report goes to summary.json's `bus.tcu`.
 pub type SilPeer = Box<dyn FnOnce(VirtualNode) -> Result<Option<NodeReport>, String> + Send>;
 
+/// The in-process TCU's thread.
+type PeerThread = JoinHandle<Result<Option<NodeReport>, String>>;
+
 /// Where the TCU of a virtual-time run is.
 pub enum VirtualTcu {
     /// In process, on its own node of the virtual bus (the built-in TCU, or a test's peer).
@@ -141,12 +144,7 @@ where
 }
 
 /// The in-process virtual bus with the peer's thread on its own node, or the interface.
-fn open_bus(
-    tcu: VirtualTcu,
-) -> anyhow::Result<(
-    Box<dyn Bus>,
-    Option<JoinHandle<Result<Option<NodeReport>, String>>>,
-)> {
+fn open_bus(tcu: VirtualTcu) -> anyhow::Result<(Box<dyn Bus>, Option<PeerThread>)> {
     match tcu {
         VirtualTcu::InProcess(peer) => {
             // Timestamps of the virtual bus are not used: the log is stamped in simulated time.
@@ -198,10 +196,7 @@ fn drive<B: BenchSide>(
 
 /// Waits for the in-process TCU's thread, at most `timeout` (a peer that never returns is
 /// left behind and reported, the run does not hang on it).
-fn join_peer(
-    peer: Option<JoinHandle<Result<Option<NodeReport>, String>>>,
-    timeout: Duration,
-) -> (Option<NodeReport>, Option<String>) {
+fn join_peer(peer: Option<PeerThread>, timeout: Duration) -> (Option<NodeReport>, Option<String>) {
     let Some(t) = peer else {
         return (None, None);
     };
