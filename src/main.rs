@@ -54,7 +54,8 @@ enum Command {
     /// Exits 0 when every verdict passed, 1 when the TCU failed a criterion, 4 when no TCU
     /// criterion failed but the bench is at fault (verdicts INVALID because the bench fell
     /// silent longer than the TCU's timeouts, or deadline criteria failed), 3 when a tick hung
-    /// after a watchdog abort (hung.json written), 2 on a setup error.
+    /// after a watchdog abort (hung.json written), 2 on a setup error, 5 when in virtual time
+    /// (`--clock virtual`) the TCU did not answer a step or broke the step protocol.
     Run {
         /// Scenario file; none: the embedded default (the paper's run-up, strategy a).
         scenario: Option<PathBuf>,
