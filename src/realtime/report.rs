@@ -68,6 +68,9 @@ pub struct RealtimeSummary {
     pub peer_max_frame_gap: Option<FrameGap>,
     /// From when (simulated s) the bench held its safe state to the end of the run.
     pub safe_state_from_s: Option<f64>,
+    /// Virtual-time runs: the step report (it replaces the timing reports).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step: Option<crate::virtual_time::StepReport>,
 }
 
 /// The longest gap between two frames of one of the peer's messages.
@@ -75,6 +78,16 @@ pub struct RealtimeSummary {
 pub struct FrameGap {
     pub message: String,
     pub gap_ms: f64,
+}
+
+/// The TCU message most over its cycle in the bench's supervision, and its longest gap.
+pub(crate) fn peer_max_frame_gap(bus: &BusSection) -> Option<FrameGap> {
+    bus.bench.as_ref().and_then(|b| {
+        b.supervision.max_gap().map(|(gap_ms, m)| FrameGap {
+            message: m.to_string(),
+            gap_ms,
+        })
+    })
 }
 
 pub(super) fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String {
@@ -167,29 +180,8 @@ pub(super) fn realtime_summary(
     journal: JournalSection,
     bench_faults: super::StallLog,
 ) -> RealtimeSummary {
-    let end_s = out.ticks as f64 * scenario.tick_s();
-    let final_out = out.last_outputs.unwrap_or(*initial);
-    let peer_max_frame_gap = bus.bench.as_ref().and_then(|b| {
-        b.supervision.max_gap().map(|(gap_ms, m)| FrameGap {
-            message: m.to_string(),
-            gap_ms,
-        })
-    });
-    let run = RunSummary {
-        scenario: scenario.name.clone(),
-        duration_s: end_s,
-        wall_s: timing.wall_duration_s,
-        rate_hz: scenario.rate_hz,
-        meshes: std::mem::take(&mut out.meshes),
-        phases: std::mem::take(&mut out.phases),
-        shifts: std::mem::take(&mut out.shifts),
-        final_gear: out.last_tcu.current_gear,
-        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
-        energy: EnergySummary::between(&initial.energy, &final_out.energy),
-        stats_window_s: None,
-        driver: None,
-        modes: crate::summary::scenario_modes(scenario),
-    };
+    let peer_max_frame_gap = peer_max_frame_gap(&bus);
+    let run = run_summary(scenario, timing.wall_duration_s, out, initial);
     RealtimeSummary {
         run,
         time_scale: timing.time_scale,
@@ -207,5 +199,32 @@ pub(super) fn realtime_summary(
         bench_faults,
         peer_max_frame_gap,
         safe_state_from_s: out.safe_state_tick.map(|k| k as f64 * scenario.tick_s()),
+        step: None,
+    }
+}
+
+/// `sim`'s fields of a bus run's summary, from what the writer gathered.
+pub(crate) fn run_summary(
+    scenario: &Scenario,
+    wall_s: f64,
+    out: &mut WriterOutput,
+    initial: &DriveLineOutputs,
+) -> RunSummary {
+    let end_s = out.ticks as f64 * scenario.tick_s();
+    let final_out = out.last_outputs.unwrap_or(*initial);
+    RunSummary {
+        scenario: scenario.name.clone(),
+        duration_s: end_s,
+        wall_s,
+        rate_hz: scenario.rate_hz,
+        meshes: std::mem::take(&mut out.meshes),
+        phases: std::mem::take(&mut out.phases),
+        shifts: std::mem::take(&mut out.shifts),
+        final_gear: out.last_tcu.current_gear,
+        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
+        energy: EnergySummary::between(&initial.energy, &final_out.energy),
+        stats_window_s: None,
+        driver: None,
+        modes: crate::summary::scenario_modes(scenario),
     }
 }

@@ -164,6 +164,18 @@ pub struct StallLog {
 }
 
 impl StallLog {
+    /// No episode and no lag: a virtual-time run, where the bench is the time master and so
+    /// never late for the TCU.
+    pub fn none() -> StallLog {
+        StallLog {
+            tolerated_lag_ms: None,
+            max_lag_ms: 0.0,
+            peer_timeouts: Vec::new(),
+            episodes: Vec::new(),
+            episodes_not_recorded: 0,
+        }
+    }
+
     /// The shortest TCU timeout, ms, and the cycle of its message.
     pub fn shortest_timeout_ms(&self) -> Option<(f64, f64)> {
         self.peer_timeouts
