@@ -6,8 +6,9 @@
 //! ```
 //! The logic is `dct_tcu::can_tcu`; this file only parses arguments, opens the interface
 //! and reports. Tests run the same node in process on a virtual bus
-//! (`dct_tcu::can_tcu::node::run_node`). Exit status: 0 after a clean stop (duration
-//! reached, SIGINT or SIGTERM), 2 for a bad argument, config or interface.
+//! (`dct_tcu::can_tcu::node::run_node`). With `--clock virtual` the bench steps the TCU in
+//! simulated time (`dct_tcu::can_tcu::sil_node`, docs/sil-client.md). Exit status: see
+//! [`EXIT_CODES`].
 
 #![forbid(unsafe_code)]
 
@@ -22,9 +23,27 @@ use clap::{Parser, ValueEnum};
 
 use dct_can::{Bus, FaultConfig, SocketCanBus};
 use dct_signals::Codec;
+use dct_sil::SilConfig;
 use dct_tcu::can_tcu::node::{run_node, NodeOptions};
+use dct_tcu::can_tcu::sil_node::{run_sil_node, SilOutcome};
 use dct_tcu::can_tcu::{silent_from, CanTcu, CanTcuConfig};
 use dct_tcu::{ShiftStrategy, TcuConfig};
+
+const EXIT_CODES: &str = "Exit status:
+  0  clean end: duration reached, SIGINT or SIGTERM; with --clock virtual the bench's final step
+  1  internal error (report not written, signal handler)
+  2  bad argument, config or interface
+  3  --clock virtual: the bench is gone (no BENCH_TimeSync within --bench-timeout-s, or the
+     interface went away); what the TCU last saw is printed
+  4  --clock virtual: the bench broke the step protocol (corrupt or out-of-sequence TimeSync)";
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum ClockMode {
+    /// The (scaled) wall clock: the TCU runs on its own, like a real ECU.
+    Wall,
+    /// Stepped by the bench (BENCH_TimeSync / TCU_StepDone): simulated time only.
+    Virtual,
+}
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 enum Strategy {
@@ -36,11 +55,22 @@ enum Strategy {
 
 /// The reference TCU on a CAN interface, speaking dbc/dct_bench.dbc.
 #[derive(Parser, Debug)]
-#[command(version)]
+#[command(version, after_help = EXIT_CODES)]
 struct Cli {
-    /// SocketCAN interface (e.g. vcan0, can0); it must exist and be up.
+    /// SocketCAN interface (e.g. vcan0, can0); it must exist and be up. With --clock
+    /// virtual also `unix:NAME` (a host-only datagram pair, docs/sil-client.md).
     #[arg(long)]
     iface: String,
+    /// Where the TCU's time comes from.
+    #[arg(long, value_enum, default_value_t = ClockMode::Wall)]
+    clock: ClockMode,
+    /// --clock virtual: no BENCH_TimeSync for this long (wall s) after a step: the bench
+    /// is gone.
+    #[arg(long, default_value_t = 10.0)]
+    bench_timeout_s: f64,
+    /// --clock virtual: the same before the first step (the bench may start later), wall s.
+    #[arg(long, default_value_t = 60.0)]
+    startup_timeout_s: f64,
     /// TCU calibration.
     #[arg(long, default_value = "bench-configs/tcu_reference.toml")]
     config: PathBuf,
@@ -98,7 +128,10 @@ fn load_tcu(path: &Path, strategy: Option<Strategy>) -> Result<TcuConfig, Failur
     Ok(cfg)
 }
 
-fn open_iface(iface: &str) -> Result<Arc<dyn Bus>, Failure> {
+fn open_iface(iface: &str, clock: ClockMode) -> Result<Arc<dyn Bus>, Failure> {
+    if clock == ClockMode::Virtual && iface.starts_with(dct_sil::unix_bus::PREFIX) {
+        return dct_sil::open_iface(iface).map_err(|e| usage(e.to_string()));
+    }
     SocketCanBus::open(iface)
         .map(|b| Arc::new(b) as Arc<dyn Bus>)
         .map_err(|e| {
@@ -112,6 +145,13 @@ fn open_iface(iface: &str) -> Result<Arc<dyn Bus>, Failure> {
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
+    if cli.clock == ClockMode::Virtual && (cli.time_scale != 1.0 || cli.duration_s.is_some()) {
+        return Err(usage(
+            "--time-scale and --duration-s apply to --clock wall only: in virtual time the \
+             bench sets the pace and ends the run"
+                .into(),
+        ));
+    }
     if !(cli.time_scale.is_finite() && cli.time_scale >= 1e-3) {
         return Err(usage(format!(
             "--time-scale must be a number >= 0.001, got {}",
@@ -146,7 +186,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         },
     )
     .map_err(|e| usage(e.to_string()))?;
-    let bus = open_iface(&cli.iface)?;
+    let bus = open_iface(&cli.iface, cli.clock)?;
     let log: Option<Box<dyn Write + Send>> = match &cli.candump {
         Some(p) => {
             let f = File::create(p)
@@ -161,6 +201,9 @@ fn run(cli: Cli) -> Result<(), Failure> {
             code: 1,
             message: format!("cannot install the signal handler: {e}"),
         })?;
+    }
+    if cli.clock == ClockMode::Virtual {
+        return run_virtual(&cli, bus, tcu, log, &stop);
     }
     let opts = NodeOptions {
         time_scale: cli.time_scale,
@@ -183,17 +226,64 @@ fn run(cli: Cli) -> Result<(), Failure> {
         t.counts.frames_rejected,
         t.counts.lost_events,
     );
-    if let Some(p) = &cli.report {
-        let text = serde_json::to_string_pretty(&report).map_err(|e| Failure {
-            code: 1,
-            message: format!("report: {e}"),
-        })?;
-        std::fs::write(p, text).map_err(|e| Failure {
-            code: 1,
-            message: format!("cannot write {}: {e}", p.display()),
-        })?;
-    }
-    Ok(())
+    write_report(cli.report.as_deref(), &report)
+}
+
+fn write_report(path: Option<&Path>, report: &impl serde::Serialize) -> Result<(), Failure> {
+    let Some(p) = path else { return Ok(()) };
+    let text = serde_json::to_string_pretty(report).map_err(|e| Failure {
+        code: 1,
+        message: format!("report: {e}"),
+    })?;
+    std::fs::write(p, text).map_err(|e| Failure {
+        code: 1,
+        message: format!("cannot write {}: {e}", p.display()),
+    })
+}
+
+/// `--clock virtual`: the node stepped by the bench; the report is written however it ends.
+fn run_virtual(
+    cli: &Cli,
+    bus: Arc<dyn Bus>,
+    tcu: CanTcu,
+    log: Option<Box<dyn Write + Send>>,
+    stop: &AtomicBool,
+) -> Result<(), Failure> {
+    let config = SilConfig {
+        bench_timeout_wall_s: cli.bench_timeout_s,
+        startup_timeout_wall_s: cli.startup_timeout_s,
+        ..SilConfig::default()
+    };
+    config.validate().map_err(usage)?;
+    tracing::info!(iface = %cli.iface, "dct-tcu running in virtual time");
+    let report = run_sil_node(bus, tcu, &config, log, stop);
+    let t = &report.tcu;
+    println!(
+        "dct-tcu: {} steps, {:.3} s simulated time in {:.3} s wall on {}; ended: {:?}; \
+         link {:?}, phase {} in gear {}; {} bench frames applied, {} refused, {} sent",
+        report.sil.steps,
+        report.tcu_time_s,
+        report.wall_s,
+        report.iface,
+        report.outcome,
+        t.link,
+        t.final_phase.name(),
+        t.final_gear,
+        t.counts.frames_applied,
+        t.counts.frames_rejected,
+        report.sil.frames_sent,
+    );
+    write_report(cli.report.as_deref(), &report)?;
+    let code = match report.outcome {
+        SilOutcome::Final | SilOutcome::Stopped => return Ok(()),
+        SilOutcome::BenchGone => 3,
+        SilOutcome::ProtocolError => 4,
+        SilOutcome::Failed => 1,
+    };
+    Err(Failure {
+        code,
+        message: report.error.unwrap_or_default(),
+    })
 }
 
 fn main() -> ExitCode {

@@ -303,7 +303,11 @@ impl SilClient {
                 seen: self.seen(),
             });
         }
-        let now_us = self.unwrap_time(k, sync.sil_time_us as u32)?;
+        // The final TimeSync may repeat the last step's end time: only steps must advance.
+        let now_us = match (sync.sil_final, self.now_us) {
+            (true, Some(last)) => self.unwrap_time(k, sync.sil_time_us as u32).unwrap_or(last),
+            _ => self.unwrap_time(k, sync.sil_time_us as u32)?,
+        };
         self.synced = true;
         self.next_k = k.wrapping_add(1);
         self.last_step = Some(k);

@@ -27,6 +27,7 @@
 
 mod frames;
 pub mod node;
+pub mod sil_node;
 
 use std::sync::Arc;
 

@@ -412,3 +412,5 @@ fn the_node_runs_on_a_hand_driven_clock() {
         "the node's waits moved the clock"
     );
 }
+
+mod sil;
