@@ -1,19 +1,22 @@
 # A C TCU on dct-sil's C API: plain cc, the static library and the header.
-#   make                        builds libdct_sil_c.a with cargo, then ./tcu
-#   make LIB=/path/libdct_sil_c.a   uses a library built elsewhere (no cargo)
+#   make                                 cargo builds libdct_sil_c.a, then cc builds ./tcu
+#   make tcu LIB=/path/libdct_sil_c.a    a library built elsewhere, no cargo
 ROOT ?= ../..
 LIB ?= $(ROOT)/target/debug/libdct_sil_c.a
+OUT ?= tcu
 CFLAGS ?= -O2 -std=c11 -Wall -Wextra -Werror
 # What a Rust static library needs from the C library (cargo rustc -- --print native-static-libs).
 LDLIBS ?= -lgcc_s -lutil -lrt -lpthread -lm -ldl -lc
 
-tcu: tcu.c $(ROOT)/include/dct_sil.h $(LIB)
-	$(CC) $(CFLAGS) -I$(ROOT)/include -o $@ tcu.c $(LIB) $(LDLIBS)
+all: lib tcu
 
-$(ROOT)/target/debug/libdct_sil_c.a:
+lib:
 	cd $(ROOT) && cargo build -p dct-sil-c
 
-clean:
-	rm -f tcu
+tcu: tcu.c $(ROOT)/include/dct_sil.h $(LIB)
+	$(CC) $(CFLAGS) -I$(ROOT)/include -o $(OUT) tcu.c $(LIB) $(LDLIBS)
 
-.PHONY: clean
+clean:
+	rm -f $(OUT)
+
+.PHONY: all lib tcu clean

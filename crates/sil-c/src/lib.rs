@@ -13,8 +13,8 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::Arc;
 
 use dct_can::Bus;
-use dct_sil::{SilClient, SilConfig, SilError, StepEvent};
 use dct_signals::Frame;
+use dct_sil::{SilClient, SilConfig, SilError, StepEvent};
 
 use registry::{lock, Entry};
 

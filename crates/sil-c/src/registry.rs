@@ -4,8 +4,8 @@
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
-use dct_sil::SilClient;
 use dct_signals::Frame;
+use dct_sil::SilClient;
 
 /// One open client and what the C side reads from it.
 pub struct Entry {

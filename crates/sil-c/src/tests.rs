@@ -103,8 +103,16 @@ fn null_pointers_and_bad_handles_are_error_codes() {
     assert_eq!(dct_sil_seal(ptr::null_mut(), 0), DCT_SIL_E_NULL);
     assert_eq!(dct_sil_last_error(h, ptr::null_mut(), 0), 0);
     // Out of order and malformed input.
-    assert_eq!(dct_sil_send(h, &frame), DCT_SIL_E_USAGE, "send before a step");
-    assert!(last_error(h).contains("outside a step"), "{}", last_error(h));
+    assert_eq!(
+        dct_sil_send(h, &frame),
+        DCT_SIL_E_USAGE,
+        "send before a step"
+    );
+    assert!(
+        last_error(h).contains("outside a step"),
+        "{}",
+        last_error(h)
+    );
     frame.len = 9;
     assert_eq!(dct_sil_seal(&mut frame, 0), DCT_SIL_E_FRAME);
     assert_eq!(dct_sil_close(h), 0);
@@ -130,5 +138,9 @@ fn a_silent_bench_is_bench_gone_with_the_message() {
 fn open_refuses_a_missing_interface() {
     let name = std::ffi::CString::new("dct-no-such-can9").unwrap();
     assert_eq!(dct_sil_open(name.as_ptr(), 100), DCT_SIL_E_OPEN);
-    assert!(last_error(0).contains("dct-no-such-can9"), "{}", last_error(0));
+    assert!(
+        last_error(0).contains("dct-no-such-can9"),
+        "{}",
+        last_error(0)
+    );
 }
