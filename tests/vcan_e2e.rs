@@ -390,3 +390,95 @@ fn vcan_full_runup_a_and_b_reach_4th_and_rattle_as_in_lockstep() {
         );
     }
 }
+
+/// `dct-bench run --clock virtual` against `dct-tcu --clock virtual` over vcan0: stepped in
+/// simulated time, the 1-2 shift as in the lockstep run, both processes end on the bench's
+/// final step. Needs the bench side of virtual time (`dct-bench run --clock virtual`).
+#[test]
+#[ignore = "needs vcan: run by scripts/test-all in the VM"]
+fn vcan_virtual_time_bench_and_dct_tcu_shift_to_2nd() {
+    if !vcan_available() {
+        return;
+    }
+    let d = tempfile::tempdir().expect("temp dir");
+    let sc = runup(d.path(), "a", 3.0, 2);
+    let tcu = Command::new(env!("CARGO_BIN_EXE_dct-tcu"))
+        .args(["--iface", IFACE, "--strategy", "a", "--clock", "virtual"])
+        .arg("--config")
+        .arg(configs().join("tcu_reference.toml"))
+        .arg("--report")
+        .arg(d.path().join("tcu.json"))
+        .spawn()
+        .expect("dct-tcu starts");
+    let out = d.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_dct-bench"))
+        .arg("run")
+        .arg(&sc)
+        .args(["--iface", IFACE, "--clock", "virtual"])
+        .args(["--no-rt", "--no-plots", "--quiet"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("dct-bench starts");
+    let tcu_status = tcu.wait_with_output().expect("dct-tcu ends").status;
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    eprintln!("{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
+    let junit = std::fs::read_to_string(out.join("junit.xml")).expect("junit.xml");
+    assert!(!junit.contains("<failure"), "{junit}");
+    assert_eq!(o.status.code(), Some(0), "{stdout}");
+    assert!(tcu_status.success(), "dct-tcu ends 0 on the final step");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("tcu.json")).expect("tcu.json"),
+    )
+    .expect("tcu.json parses");
+    assert_eq!(report["outcome"], "final", "{report}");
+    assert_eq!(report["tcu"]["counts"]["lost_events"], 0, "{report}");
+    assert!(report["tcu"]["final_gear"].as_u64() >= Some(2), "{report}");
+}
+
+/// The C example TCU (examples/c-tcu, built with make) as its own process against
+/// `dct-bench run --clock virtual` over vcan0: it answers every step and ends 0 on the final
+/// one. It commands the clutches only, so the bench's criteria are not judged here.
+#[test]
+#[ignore = "needs vcan: run by scripts/test-all in the VM"]
+fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
+    if !vcan_available() {
+        return;
+    }
+    let d = tempfile::tempdir().expect("temp dir");
+    let exe = d.path().join("c-tcu");
+    let made = Command::new("make")
+        .arg("-C")
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/c-tcu"))
+        .arg(format!("OUT={}", exe.display()))
+        .status()
+        .expect("make runs");
+    assert!(made.success(), "make of examples/c-tcu");
+    let sc = runup(d.path(), "a", 0.5, 1);
+    let tcu = Command::new(&exe)
+        .args([IFACE, "20000"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("the C TCU starts");
+    let out = d.path().join("out");
+    let o = Command::new(env!("CARGO_BIN_EXE_dct-bench"))
+        .arg("run")
+        .arg(&sc)
+        .args(["--iface", IFACE, "--clock", "virtual"])
+        .args(["--no-rt", "--no-plots", "--quiet"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .expect("dct-bench starts");
+    let t = tcu.wait_with_output().expect("the C TCU ends");
+    let tcu_out = String::from_utf8_lossy(&t.stdout);
+    eprintln!("{}\n{tcu_out}", String::from_utf8_lossy(&o.stdout));
+    assert!(t.status.success(), "{tcu_out}");
+    let steps: u64 = tcu_out
+        .split("c-tcu: ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!((495..=505).contains(&steps), "0.5 s of 1 ms steps: {tcu_out}");
+}
