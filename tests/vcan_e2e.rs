@@ -480,5 +480,8 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
         .and_then(|r| r.split(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
-    assert!((495..=505).contains(&steps), "0.5 s of 1 ms steps: {tcu_out}");
+    assert!(
+        (495..=505).contains(&steps),
+        "0.5 s of 1 ms steps: {tcu_out}"
+    );
 }

@@ -1,5 +1,8 @@
 //! The exported functions: pointer checks and copies only; the work is in the crate root.
 #![allow(unsafe_code)]
+// These are called from C, where `unsafe fn` means nothing: the pointer contract is the
+// header's, and every pointer is checked for NULL before the one commented access.
+#![allow(clippy::not_unsafe_ptr_arg_deref)]
 
 use super::*;
 

@@ -219,7 +219,7 @@ impl SilClient {
         }
         if frame.fd && !self.bus.fd_capable() {
             return Err(SilError::BadFrame {
-                frame: *frame,
+                frame: Box::new(*frame),
                 what: format!("{} is not CAN FD capable", self.bus.name()),
             });
         }
@@ -285,7 +285,7 @@ impl SilClient {
         let decoded =
             BenchTimeSync::decode(&frame).map_err(|source| SilError::TimeSyncCorrupt {
                 source,
-                frame,
+                frame: Box::new(frame),
                 seen: self.seen(),
             })?;
         if let (Some(prev), Some(c)) = (self.timesync_counter, decoded.counter) {

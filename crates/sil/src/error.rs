@@ -93,7 +93,7 @@ pub enum SilError {
     TimeSyncCorrupt {
         #[source]
         source: DecodeError,
-        frame: Frame,
+        frame: Box<Frame>,
         seen: Seen,
     },
     /// A `BENCH_TimeSync` for a step other than the next one (lost, repeated or a run
@@ -116,7 +116,7 @@ pub enum SilError {
     Usage { what: String, seen: Seen },
     /// The frame cannot be sent (length, CAN FD on a classic bus).
     #[error("frame {frame} cannot be sent: {what}", frame = CandumpFrame(.frame))]
-    BadFrame { frame: Frame, what: String },
+    BadFrame { frame: Box<Frame>, what: String },
 }
 
 impl SilError {

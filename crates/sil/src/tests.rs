@@ -4,7 +4,7 @@ use std::sync::Arc;
 use std::thread;
 use std::time::Duration;
 
-use dct_can::{Bus, VirtualBus};
+use dct_can::VirtualBus;
 use dct_messages::{StepDoneKind, TcuStepDone};
 use dct_signals::Frame;
 
