@@ -411,15 +411,7 @@ fn vcan_virtual_time_bench_and_dct_tcu_shift_to_2nd() {
         .spawn()
         .expect("dct-tcu starts");
     let out = d.path().join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_dct-bench"))
-        .arg("run")
-        .arg(&sc)
-        .args(["--iface", IFACE, "--clock", "virtual"])
-        .args(["--no-rt", "--no-plots", "--quiet"])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .expect("dct-bench starts");
+    let o = bench_virtual(&sc, &out);
     let tcu_status = tcu.wait_with_output().expect("dct-tcu ends").status;
     let stdout = String::from_utf8_lossy(&o.stdout);
     eprintln!("{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
@@ -461,15 +453,7 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
         .spawn()
         .expect("the C TCU starts");
     let out = d.path().join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_dct-bench"))
-        .arg("run")
-        .arg(&sc)
-        .args(["--iface", IFACE, "--clock", "virtual"])
-        .args(["--no-rt", "--no-plots", "--quiet"])
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .expect("dct-bench starts");
+    let o = bench_virtual(&sc, &out);
     let t = tcu.wait_with_output().expect("the C TCU ends");
     let tcu_out = String::from_utf8_lossy(&t.stdout);
     eprintln!("{}\n{tcu_out}", String::from_utf8_lossy(&o.stdout));
@@ -484,4 +468,17 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
         (495..=505).contains(&steps),
         "0.5 s of 1 ms steps: {tcu_out}"
     );
+}
+
+/// `dct-bench run SCENARIO --clock virtual` over vcan0 into `out`.
+fn bench_virtual(sc: &Path, out: &Path) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_dct-bench"))
+        .arg("run")
+        .arg(sc)
+        .args(["--iface", IFACE, "--clock", "virtual"])
+        .args(["--no-rt", "--no-plots", "--quiet"])
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("dct-bench starts")
 }
