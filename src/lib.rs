@@ -26,6 +26,8 @@ pub mod phase_tracker;
 pub mod plant_core;
 /// The run's PNG plots.
 pub mod plots;
+/// Shaft-speed oscillation and shift quality: filters, band RMS, jerk, VDV, shuffle.
+pub mod quality;
 /// Real-time runs: the sim-thread task on the executive, the built-in TCU on the virtual bus.
 pub mod realtime;
 /// What a run records per tick for `series.csv` and the plots.
@@ -36,6 +38,8 @@ pub mod replay;
 pub mod run_config;
 /// The run directory: summary, series, resolved config.
 pub mod rundir;
+/// Shift and launch records with their quality figures.
+pub mod shift_tracker;
 /// `summary.json`: rattle, shifts, energy.
 pub mod summary;
 /// What one tick of a real-time run produced (journal digest, series, phases).

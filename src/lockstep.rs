@@ -102,10 +102,7 @@ pub fn run_driveline(
     };
     let mut tracker = PhaseTracker::new(
         scenario.rattle,
-        [
-            plant.outputs().speed_rad_s[CL1],
-            plant.outputs().speed_rad_s[CL2],
-        ],
+        scenario.quality,
         dt,
         plant.mesh_equivalent_masses_kg(),
     );
@@ -138,7 +135,11 @@ pub fn run_driveline(
         }
     }
     let end = ticks as f64 * dt;
-    let (phases, shifts) = tracker.finish(end);
+    let crate::phase_tracker::Tracked {
+        phases,
+        shifts,
+        launches,
+    } = tracker.finish(end);
     let final_out = plant.outputs();
     let summary = RunSummary {
         scenario: scenario.name.clone(),
@@ -148,6 +149,7 @@ pub fn run_driveline(
         meshes: whole.summary(end),
         phases,
         shifts,
+        launches,
         final_gear: controller
             .step(&tcu_inputs(final_out, &scenario.driver.sample(end)))
             .current_gear,
@@ -206,6 +208,7 @@ pub fn run_rig(
         meshes,
         phases: vec![],
         shifts: vec![],
+        launches: vec![],
         final_gear: 1,
         final_vehicle_speed_km_h: 0.0,
         energy: crate::summary::EnergySummary::default(),

@@ -2,10 +2,13 @@
 //! phase, with the rattle index) and the shift records. Lockstep, real-time and replay runs
 //! feed it the same way: one call per tick with the TCU's outputs and the plant's.
 
-use crate::summary::{PhaseRecord, ShiftRecord};
+use crate::quality::BandRms;
+use crate::shift_tracker::ShiftTracker;
+use crate::summary::{LaunchRecord, PhaseRecord, ShiftRecord};
 use dct_model::driveline::{CL1, CL2, MESH_COUNT, MESH_NAMES};
 use dct_model::rattle::{MeshStats, RattleThresholds};
 use dct_model::DriveLineOutputs;
+use dct_scenario::QualitySettings;
 use dct_tcu::controller::shaft_of;
 use dct_tcu::{ShiftPhase, TcuOutputs};
 
@@ -21,61 +24,20 @@ pub struct PhaseTracker {
     /// Gear engaged on each shaft at the previous tick (None before the first).
     engaged_before: Option<[u8; 2]>,
     stats: [MeshStats; MESH_COUNT],
+    /// Zero-phase band RMS of the odd and even input shaft's speed in this phase.
+    oscillation: [BandRms; 2],
     phases: Vec<PhaseRecord>,
-    shifts: Vec<ShiftRecord>,
-    open_shift: Option<OpenShift>,
+    shifts: ShiftTracker,
     thresholds: RattleThresholds,
-    /// Trend of each input shaft's speed: oscillation is the deviation from it.
-    trend: [f64; 2],
-    /// Output torque through the same 20 ms filter: the torque interruption's reference.
-    output_trend_nm: f64,
-    trend_tau_s: f64,
     window_ticks: u64,
     equivalent_mass_kg: [f64; MESH_COUNT],
 }
 
-/// A shift under way: what its record will say.
-#[derive(Debug, Clone, Copy)]
-struct OpenShift {
-    from: u8,
-    to: u8,
-    t_start_s: f64,
-    osc_sum: f64,
-    osc_n: u64,
-    output_before_nm: f64,
-    output_min_nm: f64,
-    slip_energy_j: f64,
-    tie_up_nm: f64,
-}
-
-impl OpenShift {
-    /// The shift's record, ended at `t` (`completed` false: the run ended first).
-    fn record(&self, t: f64, completed: bool) -> ShiftRecord {
-        let rms = if self.osc_n > 0 {
-            (self.osc_sum / self.osc_n as f64).sqrt()
-        } else {
-            0.0
-        };
-        let interruption = if self.output_before_nm > 1.0 {
-            (1.0 - self.output_min_nm / self.output_before_nm).max(0.0)
-        } else {
-            0.0
-        };
-        ShiftRecord {
-            from: self.from,
-            to: self.to,
-            t_start_s: self.t_start_s,
-            t_end_s: t,
-            duration_s: t - self.t_start_s,
-            completed,
-            speed_oscillation_rms_rad_s: rms,
-            output_torque_before_nm: self.output_before_nm,
-            output_torque_min_nm: self.output_min_nm,
-            torque_interruption: interruption,
-            clutch_slip_energy_j: self.slip_energy_j,
-            tie_up_nm: self.tie_up_nm,
-        }
-    }
+/// What a run's tracker gives at its end.
+pub struct Tracked {
+    pub phases: Vec<PhaseRecord>,
+    pub shifts: Vec<ShiftRecord>,
+    pub launches: Vec<LaunchRecord>,
 }
 
 /// (TCU phase, gear, target gear, synchronising): what a phase is made of.
@@ -101,52 +63,41 @@ fn phase_name(phase: ShiftPhase, gear: u8, target: u8, synchronising: bool) -> S
     }
 }
 
-/// Torque with which the two clutches fight each other: one drives the shaft while the other
-/// brakes it (N m, 0 when they do not).
-fn tie_up_nm(t1: f64, t2: f64) -> f64 {
-    if t1 < 0.0 && t2 > 0.0 {
-        (-t1).min(t2)
-    } else if t2 < 0.0 && t1 > 0.0 {
-        (-t2).min(t1)
-    } else {
-        0.0
-    }
-}
-
 impl PhaseTracker {
     /// `equivalent_mass_kg`: each pair's equivalent mass, for the rattle index (impact
     /// power) of each phase: without it every phase's `rattle_index_w` would be 0.
+    /// `quality`: the oscillation band and the shift-quality filters (`[quality]`).
     pub fn new(
         thresholds: RattleThresholds,
-        speeds: [f64; 2],
+        quality: QualitySettings,
         dt_s: f64,
         equivalent_mass_kg: [f64; MESH_COUNT],
     ) -> PhaseTracker {
         let window_ticks = ((thresholds.rattle_window_s / dt_s).round() as u64).max(1);
+        let band = quality.oscillation_band_hz;
         PhaseTracker {
             window_ticks,
             current: None,
             engaged_before: None,
             stats: [MeshStats::with_window(window_ticks); MESH_COUNT],
+            oscillation: [BandRms::new(band, dt_s), BandRms::new(band, dt_s)],
             phases: Vec::new(),
-            shifts: Vec::new(),
-            open_shift: None,
+            shifts: ShiftTracker::new(quality, dt_s),
             thresholds,
-            trend: speeds,
-            output_trend_nm: 0.0,
-            trend_tau_s: 0.02,
             equivalent_mass_kg,
         }
     }
 
-    /// Closes the last phase at `t_end_s` and gives the phases and shifts.
-    pub fn finish(mut self, t_end_s: f64) -> (Vec<PhaseRecord>, Vec<ShiftRecord>) {
+    /// Closes the last phase at `t_end_s` and gives the phases, shifts and launches (those
+    /// still under way are kept, marked not completed).
+    pub fn finish(mut self, t_end_s: f64) -> Tracked {
         self.close_phase(t_end_s);
-        // A shift still under way when the run ended started all the same: kept, marked.
-        if let Some(sh) = self.open_shift.take() {
-            self.shifts.push(sh.record(t_end_s, false));
+        let (shifts, launches) = self.shifts.finish(t_end_s);
+        Tracked {
+            phases: self.phases,
+            shifts,
+            launches,
         }
-        (self.phases, self.shifts)
     }
 
     pub fn close_phase(&mut self, t1: f64) {
@@ -168,19 +119,25 @@ impl PhaseTracker {
                     self.equivalent_mass_kg[i],
                 );
             }
+            rec.odd_shaft_oscillation_rms_rad_s = self.oscillation[0].rms();
+            rec.even_shaft_oscillation_rms_rad_s = self.oscillation[1].rms();
             self.phases.push(rec);
         }
         self.stats = [MeshStats::with_window(self.window_ticks); MESH_COUNT];
+        self.oscillation.iter_mut().for_each(BandRms::reset);
     }
 
     /// One tick at simulated time `t` (s) of length `dt` (s): the TCU's outputs and the
     /// plant's.
-    pub fn tick(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
+    /// (`dt` is the tracker's tick, given at `new`; kept for the callers.)
+    pub fn tick(&mut self, t: f64, _dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
         self.cut_phase(t, tcu, o);
         for (i, s) in self.stats.iter_mut().enumerate() {
             s.add(&o.mesh[i]);
         }
-        self.track_shift(t, dt, tcu, o);
+        self.oscillation[0].push(o.speed_rad_s[CL1]);
+        self.oscillation[1].push(o.speed_rad_s[CL2]);
+        self.shifts.tick(t, tcu, o);
     }
 
     /// Closes the phase and opens the next when the phase key changed at `t`.
@@ -200,53 +157,6 @@ impl PhaseTracker {
         if changed {
             self.close_phase(t);
             self.current = Some((key, t));
-        }
-    }
-
-    /// The 20 ms trends and the shift under way: opened, closed or added to.
-    fn track_shift(&mut self, t: f64, dt: f64, tcu: &TcuOutputs, o: &DriveLineOutputs) {
-        // Shaft-speed oscillation: deviation of both input shafts from their 20 ms trend.
-        let a = (dt / self.trend_tau_s).min(1.0);
-        let speeds = [o.speed_rad_s[CL1], o.speed_rad_s[CL2]];
-        let mut dev2 = 0.0;
-        for (trend, speed) in self.trend.iter_mut().zip(speeds) {
-            *trend += a * (speed - *trend);
-            let d = speed - *trend;
-            dev2 += d * d;
-        }
-        self.output_trend_nm += a * (o.output_torque_nm - self.output_trend_nm);
-        let shifting = matches!(
-            tcu.phase,
-            ShiftPhase::Preselect | ShiftPhase::Crossing | ShiftPhase::Inertia
-        );
-        match (shifting, self.open_shift) {
-            (true, None) => {
-                self.open_shift = Some(OpenShift {
-                    from: tcu.current_gear,
-                    to: tcu.target_gear,
-                    t_start_s: t,
-                    osc_sum: 0.0,
-                    osc_n: 0,
-                    output_before_nm: self.output_trend_nm,
-                    output_min_nm: self.output_trend_nm,
-                    slip_energy_j: 0.0,
-                    tie_up_nm: 0.0,
-                });
-            }
-            (false, Some(sh)) => {
-                self.shifts.push(sh.record(t, true));
-                self.open_shift = None;
-            }
-            _ => {}
-        }
-        if let Some(sh) = self.open_shift.as_mut() {
-            sh.osc_sum += dev2 / 2.0;
-            sh.osc_n += 1;
-            sh.output_min_nm = sh.output_min_nm.min(self.output_trend_nm);
-            sh.slip_energy_j += o.clutch[0].slip_energy_j + o.clutch[1].slip_energy_j;
-            sh.tie_up_nm = sh
-                .tie_up_nm
-                .max(tie_up_nm(o.clutch[0].torque_nm, o.clutch[1].torque_nm));
         }
     }
 }
@@ -289,7 +199,7 @@ mod tests {
     }
 
     fn tracker(masses: [f64; MESH_COUNT]) -> PhaseTracker {
-        PhaseTracker::new(thresholds(), [0.0; 2], DT, masses)
+        PhaseTracker::new(thresholds(), QualitySettings::default(), DT, masses)
     }
 
     /// Feeds `n` ticks from tick `k` on; returns the next tick.
@@ -354,7 +264,7 @@ mod tests {
             tcu(ShiftPhase::Running, 2, 2),
             &plant([0, 2]),
         );
-        let (phases, shifts) = t.finish(k as f64 * DT);
+        let Tracked { phases, shifts, .. } = t.finish(k as f64 * DT);
         let got: Vec<(&str, &str, u64, u64)> = phases
             .iter()
             .map(|p| {
@@ -416,7 +326,7 @@ mod tests {
             }
             t.tick(k as f64 * DT, DT, &tcu(ShiftPhase::Running, 1, 1), &o);
         }
-        let (phases, _) = t.finish(2000.0 * DT);
+        let phases = t.finish(2000.0 * DT).phases;
         let p = &phases[0];
         assert_eq!(p.rattling, ["g3"], "{p:?}");
         assert!(p.quiet.iter().any(|m| m == "g5"), "{p:?}");
@@ -430,14 +340,6 @@ mod tests {
         let mut without = tracker([0.0; MESH_COUNT]);
         let o = plant([1, 0]);
         feed(&mut without, 0, 10, tcu(ShiftPhase::Running, 1, 1), &o);
-        assert_eq!(without.finish(10.0 * DT).0[0].rattle_index_w, 0.0);
-    }
-
-    #[test]
-    fn tie_up_is_the_torque_the_clutches_fight_with() {
-        assert_eq!(tie_up_nm(-30.0, 50.0), 30.0);
-        assert_eq!(tie_up_nm(80.0, -20.0), 20.0);
-        assert_eq!(tie_up_nm(40.0, 60.0), 0.0, "both drive: no fight");
-        assert_eq!(tie_up_nm(-40.0, -60.0), 0.0);
+        assert_eq!(without.finish(10.0 * DT).phases[0].rattle_index_w, 0.0);
     }
 }

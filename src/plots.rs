@@ -73,6 +73,16 @@ pub fn time_plots(
         "speed [rpm]",
         &windows,
     )?;
+    // The shift quality's source signal, under the same shift windows (a PNG of its own:
+    // the speed plot's scale in rpm would flatten it).
+    plots::speeds_png(
+        &dir.join("vehicle_acceleration.png"),
+        &format!("{}: vehicle acceleration", s.scenario),
+        &r.t_s,
+        &[("vehicle", &r.vehicle_acceleration_m_s2)],
+        "acceleration [m/s^2]",
+        &windows,
+    )?;
     let xs: Vec<Vec<f64>> = (0..6)
         .map(|m| r.mesh_x_m.iter().map(|x| x[m]).collect())
         .collect();

@@ -20,6 +20,8 @@ pub struct Recording {
     pub engaged_gear: Vec<[u8; 2]>,
     pub engine_torque_nm: Vec<f64>,
     pub output_torque_nm: Vec<f64>,
+    /// The plant's longitudinal vehicle acceleration (m/s^2).
+    pub vehicle_acceleration_m_s2: Vec<f64>,
     pub phase: Vec<ShiftPhase>,
     pub gear: Vec<u8>,
 }
@@ -39,6 +41,7 @@ impl Recording {
             engaged_gear: Vec::with_capacity(n),
             engine_torque_nm: Vec::with_capacity(n),
             output_torque_nm: Vec::with_capacity(n),
+            vehicle_acceleration_m_s2: Vec::with_capacity(n),
             phase: Vec::with_capacity(n),
             gear: Vec::with_capacity(n),
         }
@@ -57,6 +60,8 @@ impl Recording {
         self.engaged_gear.push(o.synchro.map(|s| s.engaged_gear));
         self.engine_torque_nm.push(o.engine_torque_nm);
         self.output_torque_nm.push(o.output_torque_nm);
+        self.vehicle_acceleration_m_s2
+            .push(o.vehicle_acceleration_m_s2);
         self.phase.push(tcu.phase);
         self.gear.push(tcu.current_gear);
     }

@@ -54,6 +54,8 @@ struct ScenarioRecord {
     driver: DriverProfile,
     rattle: dct_model::rattle::RattleThresholds,
     #[serde(default)]
+    quality: dct_scenario::QualitySettings,
+    #[serde(default)]
     rt: Option<RtConfig>,
     #[serde(default)]
     criteria: Vec<dct_scenario::criteria::CriterionSpec>,
@@ -117,6 +119,7 @@ impl RecordedConfig {
                 plant,
                 driver: s.driver,
                 rattle: s.rattle,
+                quality: s.quality,
                 rt: s.rt,
                 criteria: s.criteria,
             },

@@ -25,6 +25,15 @@ pub struct PhaseRecord {
     pub rattle_persistence: BTreeMap<String, f64>,
     /// Rattle index: impact power of the rattling meshes, Σ ½ m_eq v² per second (W).
     pub rattle_index_w: f64,
+    /// Impact power of each mesh, rattling or not: ½ m_eq Σ v² per second (W).
+    #[serde(default)]
+    pub impact_power_w: BTreeMap<String, f64>,
+    /// Zero-phase band RMS of the odd (Cl1) and even (Cl2) input shaft's speed over the
+    /// phase (rad/s; band `[quality] oscillation_band_hz`).
+    #[serde(default)]
+    pub odd_shaft_oscillation_rms_rad_s: f64,
+    #[serde(default)]
+    pub even_shaft_oscillation_rms_rad_s: f64,
 }
 
 impl PhaseRecord {
@@ -49,6 +58,9 @@ impl PhaseRecord {
             impacts_per_s: BTreeMap::new(),
             rattle_persistence: BTreeMap::new(),
             rattle_index_w: 0.0,
+            impact_power_w: BTreeMap::new(),
+            odd_shaft_oscillation_rms_rad_s: 0.0,
+            even_shaft_oscillation_rms_rad_s: 0.0,
         }
     }
 
@@ -61,9 +73,11 @@ impl PhaseRecord {
         equivalent_mass_kg: f64,
     ) {
         let condition = s.classify(t);
+        let impact_power_w = 0.5 * equivalent_mass_kg * s.impact_speed2_per_s;
         if condition == MeshCondition::Rattling {
-            self.rattle_index_w += 0.5 * equivalent_mass_kg * s.impact_speed2_per_s;
+            self.rattle_index_w += impact_power_w;
         }
+        self.impact_power_w.insert(mesh.to_string(), impact_power_w);
         let list = match condition {
             MeshCondition::Loaded => &mut self.loaded,
             MeshCondition::Rattling => &mut self.rattling,
@@ -97,10 +111,17 @@ pub struct ShiftRecord {
     pub t_start_s: f64,
     pub t_end_s: f64,
     pub duration_s: f64,
-    /// False when the run ended before the shift did (its figures cover what was run).
+    /// False when the shift did not complete: the run ended first (its figures cover what
+    /// was run), or the TCU gave up the pre-selection for another shift before crossing.
     pub completed: bool,
-    /// RMS deviation of the two input shafts' speeds from their 20 ms trend over the shift.
+    /// Input-shaft speed oscillation over the shift: zero-phase band RMS (band `[quality]
+    /// oscillation_band_hz`, so that the synchronisation's speed ramp does not count), the
+    /// RMS of both shafts together, and each shaft's (rad/s).
     pub speed_oscillation_rms_rad_s: f64,
+    #[serde(default)]
+    pub odd_shaft_oscillation_rms_rad_s: f64,
+    #[serde(default)]
+    pub even_shaft_oscillation_rms_rad_s: f64,
     /// Output (final-drive) torque, 20 ms filtered, when the shift began and its minimum (N m).
     pub output_torque_before_nm: f64,
     pub output_torque_min_nm: f64,
@@ -110,6 +131,22 @@ pub struct ShiftRecord {
     pub clutch_slip_energy_j: f64,
     /// Largest torque with which the clutches fought each other (N m).
     pub tie_up_nm: f64,
+    /// What the passenger felt: jerk, dip, shuffle, VDV, slip time (docs/scenarios.md).
+    #[serde(default)]
+    pub quality: dct_scenario::ShiftQuality,
+}
+
+/// A launch (the TCU's launch phase: pulling away on the clutch).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LaunchRecord {
+    pub t_start_s: f64,
+    pub t_end_s: f64,
+    pub duration_s: f64,
+    /// False when the run ended during the launch.
+    pub completed: bool,
+    /// Heat in both clutches during the launch (J).
+    pub clutch_slip_energy_j: f64,
+    pub quality: dct_scenario::ShiftQuality,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
@@ -150,6 +187,9 @@ pub struct RunSummary {
     pub meshes: BTreeMap<String, MeshSummary>,
     pub phases: Vec<PhaseRecord>,
     pub shifts: Vec<ShiftRecord>,
+    /// The launches, in time order.
+    #[serde(default)]
+    pub launches: Vec<LaunchRecord>,
     pub final_gear: u8,
     pub final_vehicle_speed_km_h: f64,
     pub energy: EnergySummary,

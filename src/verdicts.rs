@@ -5,7 +5,8 @@ use crate::realtime::RealtimeRun;
 use crate::summary::RunSummary;
 use dct_report::junit::{write_junit, JunitCase, JunitOutcome};
 use dct_scenario::{
-    judge_all, Outcome, PhaseFacts, RunFacts, Scenario, ScenarioOutcome, ShiftFacts, Verdict,
+    judge_all, LaunchFacts, Outcome, PhaseFacts, RunFacts, Scenario, ScenarioOutcome, ShiftFacts,
+    Verdict,
 };
 use std::path::Path;
 
@@ -25,6 +26,18 @@ pub fn facts_from_summary(s: &RunSummary) -> RunFacts {
                 torque_interruption: x.torque_interruption,
                 clutch_slip_energy_j: x.clutch_slip_energy_j,
                 tie_up_nm: x.tie_up_nm,
+                quality: x.quality,
+            })
+            .collect(),
+        launches: s
+            .launches
+            .iter()
+            .map(|l| LaunchFacts {
+                t_start_s: l.t_start_s,
+                t_end_s: l.t_end_s,
+                completed: l.completed,
+                clutch_slip_energy_j: l.clutch_slip_energy_j,
+                quality: l.quality,
             })
             .collect(),
         phases: s

@@ -51,6 +51,19 @@ fn shift_max(f: &CaseFacts, value: fn(&crate::summary::ShiftRecord) -> f64) -> O
     max_of(completed(f).map(value))
 }
 
+/// The worst of a shift-quality figure over the completed shifts (where it is defined).
+fn quality_max(
+    f: &CaseFacts,
+    value: fn(&dct_scenario::ShiftQuality) -> Option<f64>,
+) -> Option<f64> {
+    max_of(completed(f).filter_map(|s| value(&s.quality)))
+}
+
+/// The worst of a launch figure over the completed launches.
+fn launch_max(f: &CaseFacts, value: fn(&crate::summary::LaunchRecord) -> f64) -> Option<f64> {
+    max_of(f.summary.launches.iter().filter(|l| l.completed).map(value))
+}
+
 fn max_gear(f: &CaseFacts) -> Option<f64> {
     max_of(
         f.summary
@@ -164,7 +177,7 @@ pub const METRICS: &[Metric] = &[
     Metric {
         name: "speed_oscillation_rms_rad_s_max",
         unit: "rad/s",
-        doc: "worst shift's input-shaft speed oscillation (RMS deviation from the 20 ms trend)",
+        doc: "worst shift's input-shaft speed oscillation (zero-phase band RMS, both shafts)",
         value: |f| shift_max(f, |s| s.speed_oscillation_rms_rad_s),
     },
     Metric {
@@ -198,6 +211,54 @@ pub const METRICS: &[Metric] = &[
         unit: "N m",
         doc: "largest clutch tie-up torque in a shift",
         value: |f| shift_max(f, |s| s.tie_up_nm),
+    },
+    Metric {
+        name: "peak_jerk_m_s3_max",
+        unit: "m/s^3",
+        doc: "worst shift's peak vehicle jerk (low-passed acceleration, shuffle watch included)",
+        value: |f| quality_max(f, |q| Some(q.peak_jerk_m_s3)),
+    },
+    Metric {
+        name: "acceleration_dip_pct_max",
+        unit: "%",
+        doc: "worst shift's vehicle-acceleration dip, 100 (before - min) / before",
+        value: |f| quality_max(f, |q| q.acceleration_dip_pct),
+    },
+    Metric {
+        name: "shuffle_amplitude_m_s2_max",
+        unit: "m/s^2",
+        doc: "largest shuffle (band-passed acceleration) after a shift",
+        value: |f| quality_max(f, |q| Some(q.shuffle_amplitude_m_s2)),
+    },
+    Metric {
+        name: "shuffle_decay_s_max",
+        unit: "s",
+        doc: "slowest 1/e decay of the shuffle after a shift (empty: none found)",
+        value: |f| quality_max(f, |q| q.shuffle_decay_s),
+    },
+    Metric {
+        name: "vdv_m_s1_75_max",
+        unit: "m/s^1.75",
+        doc: "worst shift's vibration dose value, ISO 2631-1 Wd weighting",
+        value: |f| quality_max(f, |q| Some(q.vdv_m_s1_75)),
+    },
+    Metric {
+        name: "slip_time_s_max",
+        unit: "s",
+        doc: "longest oncoming-clutch slip in a shift",
+        value: |f| quality_max(f, |q| Some(q.slip_time_s)),
+    },
+    Metric {
+        name: "launch_peak_jerk_m_s3_max",
+        unit: "m/s^3",
+        doc: "worst launch's peak vehicle jerk (empty: no launch)",
+        value: |f| launch_max(f, |l| l.quality.peak_jerk_m_s3),
+    },
+    Metric {
+        name: "launch_clutch_slip_energy_j_max",
+        unit: "J",
+        doc: "most clutch heat in one launch (empty: no launch)",
+        value: |f| launch_max(f, |l| l.clutch_slip_energy_j),
     },
     Metric {
         name: "driver_rms_error_km_h",

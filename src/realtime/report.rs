@@ -128,6 +128,7 @@ pub(super) fn realtime_summary(
         meshes: std::mem::take(&mut out.meshes),
         phases: std::mem::take(&mut out.phases),
         shifts: std::mem::take(&mut out.shifts),
+        launches: std::mem::take(&mut out.launches),
         final_gear: out.last_tcu.current_gear,
         final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
         energy: EnergySummary::between(&initial.energy, &final_out.energy),

@@ -10,7 +10,7 @@ use crate::summary::WholeRunMeshes;
 use crate::tick_record::TickRecord;
 use anyhow::Context;
 use crossbeam_channel::{Receiver, TryRecvError};
-use dct_model::driveline::{CL1, CL2, MESH_COUNT};
+use dct_model::driveline::MESH_COUNT;
 use dct_model::rattle::RattleThresholds;
 use dct_model::DriveLineOutputs;
 use dct_scenario::Scenario;
@@ -32,6 +32,7 @@ pub struct WriterOutput {
     pub safe_state_tick: Option<u64>,
     pub phases: Vec<crate::summary::PhaseRecord>,
     pub shifts: Vec<crate::summary::ShiftRecord>,
+    pub launches: Vec<crate::summary::LaunchRecord>,
     pub meshes: BTreeMap<String, dct_model::rattle::MeshSummary>,
     pub last_outputs: Option<DriveLineOutputs>,
     pub last_tcu: TcuOutputs,
@@ -137,7 +138,11 @@ impl Writer {
             }
         }
         let end = self.ticks as f64 * self.dt_s;
-        let (phases, shifts) = self.tracker.finish(end);
+        let crate::phase_tracker::Tracked {
+            phases,
+            shifts,
+            launches,
+        } = self.tracker.finish(end);
         let meshes = self.whole.summary(end);
         WriterOutput {
             recording: self.rec,
@@ -146,6 +151,7 @@ impl Writer {
             safe_state_tick: self.safe_state_tick,
             phases,
             shifts,
+            launches,
             meshes,
             last_outputs: self.last_outputs,
             last_tcu: self.last_tcu,
@@ -160,7 +166,7 @@ impl Writer {
 pub(super) fn start_writer(
     dir: &Path,
     scenario: &Scenario,
-    initial: &DriveLineOutputs,
+    _initial: &DriveLineOutputs,
     series_every: usize,
     queue: Receiver<Record>,
     priority: u8,
@@ -181,7 +187,7 @@ pub(super) fn start_writer(
         every: series_every.max(1) as u64,
         tracker: PhaseTracker::new(
             thresholds,
-            [initial.speed_rad_s[CL1], initial.speed_rad_s[CL2]],
+            scenario.quality,
             scenario.tick_s(),
             equivalent_mass_kg,
         ),

@@ -6,6 +6,7 @@
 //! criterion can still FAIL on what happened before, but can no longer PASS: it is INVALID.
 
 use crate::facts::{RunFacts, ShiftFacts};
+use crate::quality::ShiftQuality;
 use crate::verdict::{Judges, Outcome, Verdict};
 use serde::{Deserialize, Serialize};
 
@@ -33,6 +34,22 @@ pub enum CriterionKind {
     MinGearReached,
     /// The bench entered its safe state: `limit` 1 means it must, 0 that it must not.
     SafeState,
+    /// Every shift's and launch's peak vehicle jerk (m/s^3): at most `limit`.
+    MaxPeakJerkMS3,
+    /// Every shift's vehicle-acceleration dip (%, of the acceleration before): at most `limit`.
+    MaxAccelerationDipPct,
+    /// Every shift's and launch's shuffle amplitude after it (m/s^2): at most `limit`.
+    MaxShuffleAmplitudeMS2,
+    /// Every shift's and launch's shuffle 1/e decay time (s): at most `limit`.
+    MaxShuffleDecayS,
+    /// Every shift's and launch's vibration dose value (ISO 2631-1 Wd, m/s^1.75): at most
+    /// `limit`.
+    #[serde(rename = "max_vdv_m_s1_75")]
+    MaxVdvMS175,
+    /// Every shift's and launch's oncoming-clutch slip time (s): at most `limit`.
+    MaxSlipTimeS,
+    /// Every launch's clutch heat (J): at most `limit`.
+    MaxLaunchSlipEnergyJ,
     /// The shifts, in order, are exactly `sequence` (e.g. `["1-2", "2-1", "1-2"]`): the
     /// events the scenario exists for.
     ShiftSequence,
@@ -281,8 +298,65 @@ impl CriterionSpec {
                     }),
             )
         };
+        // Shift quality covers the shuffle watch after the event: judged where that was sound.
+        let per_event = |value: fn(&ShiftQuality) -> Option<f64>, launches: bool| {
+            let shifts = f
+                .shifts
+                .iter()
+                .filter(|s| s.completed && sound(s.quality.watched_to_s, valid_until))
+                .filter_map(|s| {
+                    value(&s.quality).map(|v| {
+                        let at = format!("shift {}-{} at {:.2} s", s.from, s.to, s.t_start_s);
+                        (v, at)
+                    })
+                });
+            let launch = f
+                .launches
+                .iter()
+                .filter(|l| launches && l.completed)
+                .filter(|l| sound(l.quality.watched_to_s, valid_until))
+                .filter_map(|l| {
+                    value(&l.quality).map(|v| (v, format!("launch at {:.2} s", l.t_start_s)))
+                });
+            worst(shifts.chain(launch))
+        };
         let limit = self.limit();
         match self.kind {
+            CriterionKind::MaxPeakJerkMS3 => self.upper(
+                per_event(|q| Some(q.peak_jerk_m_s3), true),
+                "peak jerk [m/s^3]",
+            ),
+            CriterionKind::MaxAccelerationDipPct => self.upper(
+                per_event(|q| q.acceleration_dip_pct, false),
+                "acceleration dip [%]",
+            ),
+            CriterionKind::MaxShuffleAmplitudeMS2 => self.upper(
+                per_event(|q| Some(q.shuffle_amplitude_m_s2), true),
+                "shuffle amplitude [m/s^2]",
+            ),
+            CriterionKind::MaxShuffleDecayS => self.upper(
+                per_event(|q| q.shuffle_decay_s, true),
+                "shuffle 1/e decay [s]",
+            ),
+            CriterionKind::MaxVdvMS175 => {
+                self.upper(per_event(|q| Some(q.vdv_m_s1_75), true), "VDV [m/s^1.75]")
+            }
+            CriterionKind::MaxSlipTimeS => self.upper(
+                per_event(|q| Some(q.slip_time_s), true),
+                "clutch slip time [s]",
+            ),
+            CriterionKind::MaxLaunchSlipEnergyJ => self.upper(
+                worst(
+                    f.launches
+                        .iter()
+                        .filter(|l| l.completed && sound(l.t_end_s, valid_until))
+                        .map(|l| {
+                            let at = format!("launch at {:.2} s", l.t_start_s);
+                            (l.clutch_slip_energy_j, at)
+                        }),
+                ),
+                "launch clutch slip energy [J]",
+            ),
             CriterionKind::MaxShiftTimeS => {
                 self.upper(per_shift(|s| s.duration_s), "shift time [s]")
             }

@@ -14,6 +14,10 @@ fn shift(from: u8, to: u8, t: f64, duration_s: f64, tie_up_nm: f64) -> ShiftFact
         torque_interruption: 0.3,
         clutch_slip_energy_j: 8000.0,
         tie_up_nm,
+        quality: ShiftQuality {
+            watched_to_s: t + duration_s + 1.0,
+            ..ShiftQuality::default()
+        },
     }
 }
 
@@ -359,4 +363,74 @@ fn bad_specs_are_refused() {
     s.sequence = None;
     assert_eq!(at(&s), "criteria[2].sequence");
     assert!(sequence(&["1-2", "2-1"]).validate("c").is_ok());
+}
+
+fn quality(jerk: f64, dip: Option<f64>, watched_to_s: f64) -> ShiftQuality {
+    ShiftQuality {
+        peak_jerk_m_s3: jerk,
+        acceleration_dip_pct: dip,
+        watched_to_s,
+        ..ShiftQuality::default()
+    }
+}
+
+fn criterion(kind: &str, limit: f64) -> CriterionSpec {
+    toml::from_str(&format!("name = \"q\"\nkind = \"{kind}\"\nlimit = {limit}"))
+        .unwrap_or_else(|e| panic!("{e}"))
+}
+
+#[test]
+fn shift_quality_criteria_judge_shifts_and_launches() {
+    let mut s = shift(1, 2, 2.0, 0.5, 0.0);
+    s.quality = quality(8.0, Some(30.0), 3.5);
+    let f = RunFacts {
+        shifts: vec![s],
+        launches: vec![crate::facts::LaunchFacts {
+            t_start_s: 0.0,
+            t_end_s: 1.0,
+            completed: true,
+            clutch_slip_energy_j: 20_000.0,
+            quality: quality(12.0, None, 2.0),
+        }],
+        ..RunFacts::default()
+    };
+    let v = criterion("max_peak_jerk_m_s3", 10.0).judge(&f);
+    assert_eq!(v.outcome, Outcome::Fail, "{v:?}");
+    assert_eq!(v.measured, Some(12.0), "the launch is the worst: {v:?}");
+    assert!(v.detail.contains("launch at 0.00 s"), "{}", v.detail);
+    let v = criterion("max_acceleration_dip_pct", 40.0).judge(&f);
+    assert_eq!(
+        (v.outcome, v.measured),
+        (Outcome::Pass, Some(30.0)),
+        "{v:?}"
+    );
+    let v = criterion("max_launch_slip_energy_j", 15_000.0).judge(&f);
+    assert_eq!(v.outcome, Outcome::Fail, "{v:?}");
+    // No decay found anywhere: nothing to judge, which fails unless optional.
+    let v = criterion("max_shuffle_decay_s", 0.5).judge(&f);
+    assert_eq!(v.outcome, Outcome::NotJudged, "{v:?}");
+}
+
+#[test]
+fn shift_quality_watched_into_a_bench_fault_is_not_evidence() {
+    let mut s = shift(1, 2, 2.0, 0.5, 0.0);
+    s.quality = quality(3.0, Some(10.0), 4.0);
+    let f = RunFacts {
+        shifts: vec![s],
+        bench_faults: vec![BenchFault {
+            start_s: 3.0,
+            ..BenchFault::default()
+        }],
+        ..RunFacts::default()
+    };
+    // The shift ended at 2.5 s, but its shuffle watch ran to 4 s, past the fault at 3 s.
+    let v = criterion("max_peak_jerk_m_s3", 10.0).judge(&f);
+    assert_eq!(v.outcome, Outcome::Invalid, "{v:?}");
+}
+
+#[test]
+fn a_misspelt_quality_kind_is_an_error() {
+    let e = toml::from_str::<CriterionSpec>("name = \"q\"\nkind = \"max_jerk\"\nlimit = 1")
+        .expect_err("unknown kind");
+    assert!(e.to_string().contains("max_peak_jerk_m_s3"), "{e}");
 }

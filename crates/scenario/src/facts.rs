@@ -18,6 +18,20 @@ pub struct ShiftFacts {
     pub torque_interruption: f64,
     pub clutch_slip_energy_j: f64,
     pub tie_up_nm: f64,
+    /// What the passenger felt (jerk, dip, shuffle, VDV, slip time).
+    #[serde(default)]
+    pub quality: crate::quality::ShiftQuality,
+}
+
+/// A launch as a run measured it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct LaunchFacts {
+    pub t_start_s: f64,
+    pub t_end_s: f64,
+    /// False when the run ended during the launch: no limit judges it.
+    pub completed: bool,
+    pub clutch_slip_energy_j: f64,
+    pub quality: crate::quality::ShiftQuality,
 }
 
 impl ShiftFacts {
@@ -60,6 +74,9 @@ pub struct BenchFault {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct RunFacts {
     pub shifts: Vec<ShiftFacts>,
+    /// The launches (pulling away on the clutch), in time order.
+    #[serde(default)]
+    pub launches: Vec<LaunchFacts>,
     pub phases: Vec<PhaseFacts>,
     /// The highest gear the TCU reported running in (phases and its last status).
     pub max_gear: u8,

@@ -10,15 +10,17 @@ pub mod facts;
 pub mod faults;
 pub mod load;
 pub mod overrides;
+pub mod quality;
 pub mod scenario;
 pub mod speed_trace;
 pub mod verdict;
 
 pub use criteria::{judge_all, CriterionKind, CriterionSpec};
 pub use driver::{Driver, DriverProfile, DriverSample};
-pub use facts::{BenchFault, PhaseFacts, RunFacts, ShiftFacts};
+pub use facts::{BenchFault, LaunchFacts, PhaseFacts, RunFacts, ShiftFacts};
 pub use faults::ScenarioFaults;
 pub use load::{load_toml, ConfigError, FileSources, Sources};
+pub use quality::{QualitySettings, ShiftQuality};
 pub use scenario::{PlantSpec, Scenario, TcuKind};
 pub use speed_trace::SpeedTrace;
 pub use verdict::{Judges, Outcome, ScenarioOutcome, Verdict};

@@ -55,6 +55,9 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub driver: DriverProfile,
     pub rattle: RattleThresholds,
+    /// `[quality]`: shift-quality and oscillation measurement (all keys optional).
+    #[serde(default)]
+    pub quality: crate::quality::QualitySettings,
     /// The real-time executive for `dct-bench run` (rate from `rate_hz`; watchdog policies).
     #[serde(default)]
     pub rt: Option<dct_rt::RtConfig>,
@@ -92,6 +95,8 @@ pub struct Scenario {
     pub plant: PlantSpec,
     pub driver: DriverProfile,
     pub rattle: RattleThresholds,
+    /// How shift quality and shaft-speed oscillation are measured.
+    pub quality: crate::quality::QualitySettings,
     /// `[rt]`: the executive's settings for real-time runs; `None`: the bench's defaults.
     pub rt: Option<dct_rt::RtConfig>,
     pub criteria: Vec<crate::criteria::CriterionSpec>,
@@ -154,6 +159,7 @@ impl Scenario {
         if let Some(rt) = &f.rt {
             rt.validate().map_err(|e| bad("rt", e.to_string()))?;
         }
+        f.quality.validate(f.rate_hz).map_err(|(k, m)| bad(&k, m))?;
         let t = &f.rattle;
         if !(t.rattle_impacts_per_s > 0.0
             && (0.0..=1.0).contains(&t.loaded_contact_fraction)
@@ -249,6 +255,7 @@ impl Scenario {
             plant,
             driver: f.driver,
             rattle: f.rattle,
+            quality: f.quality,
             rt: f.rt,
             criteria: f.criteria,
         })
