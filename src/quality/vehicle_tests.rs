@@ -69,9 +69,14 @@ fn shuffle_after_the_event_is_measured_through_the_band_pass() {
     );
     let decay = q.shuffle_decay_s.expect("a decay");
     assert!((decay / tau - 1.0).abs() < 0.15, "{decay} against {tau}");
+    // The signal's own largest peak: where tan(w t) = w tau, 0.66 m/s^2 at 46 ms; the causal
+    // band-pass meets the oscillation's onset with its own transient.
+    let w = 2.0 * PI * 5.0;
+    let t_peak = (w * tau).atan() / w;
+    let peak = amp * (-t_peak / tau).exp() * (w * t_peak).sin();
     assert!(
-        (q.shuffle_amplitude_m_s2 / amp - 1.0).abs() < 0.25,
-        "{} against {amp}",
+        (q.shuffle_amplitude_m_s2 / peak - 1.0).abs() < 0.2,
+        "{} against {peak}",
         q.shuffle_amplitude_m_s2
     );
 }
@@ -96,7 +101,8 @@ fn a_known_jerk_profile_gives_its_peak() {
         "{} against {j}",
         q.peak_jerk_m_s3
     );
-    assert_eq!(q.acceleration_dip_pct, Some(0.0), "it only rose");
+    let dip = q.acceleration_dip_pct.expect("0.5 m/s^2 before");
+    assert!(dip.abs() < 1e-9, "it only rose: {dip}");
 }
 
 #[test]
@@ -108,7 +114,10 @@ fn an_acceleration_dip_is_a_share_of_the_acceleration_before() {
         1.7,
     );
     let dip = q.acceleration_dip_pct.expect("2 m/s^2 before");
-    assert!((dip - 75.0).abs() < 1.0, "{dip}");
+    // 75 %, and the low-pass's step undershoot (4.3 % of the 1.5 m/s^2 step for a 2nd-order
+    // Butterworth): 78.2 %.
+    let want = 100.0 * (2.0 - (0.5 - 0.0432 * 1.5)) / 2.0;
+    assert!((dip - want).abs() < 0.3, "{dip} against {want}");
 }
 
 /// |Wd(f)| of ISO 2631-1 from its analog definition.

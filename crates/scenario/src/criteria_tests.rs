@@ -35,6 +35,7 @@ fn phase(name: &str, kind: &str, gear: u8, t0_s: f64, t1_s: f64, w: f64) -> Phas
 fn facts() -> RunFacts {
     RunFacts {
         shifts: vec![shift(1, 2, 1.5, 0.4, 20.0), shift(2, 3, 3.5, 0.9, 5.0)],
+        launches: vec![],
         phases: vec![
             phase("running 1", "running", 1, 0.0, 1.5, 0.5),
             phase("preselect 2", "preselect", 1, 1.5, 1.9, 2.0),
