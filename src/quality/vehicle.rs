@@ -115,7 +115,7 @@ impl QualityWatch {
                 }
             }
             Some(_) => {
-                if self.ticks_after % self.shuffle_every == 0 {
+                if self.ticks_after.is_multiple_of(self.shuffle_every) {
                     self.shuffle.push(v.shuffle_m_s2);
                 }
                 self.ticks_after += 1;

@@ -72,7 +72,7 @@ impl QualitySettings {
                 "must be a finite number >= 0".into(),
             ));
         }
-        if !(self.dip_min_reference_m_s2 > 0.0) {
+        if self.dip_min_reference_m_s2.is_nan() || self.dip_min_reference_m_s2 <= 0.0 {
             return Err((
                 "quality.dip_min_reference_m_s2".into(),
                 "must be > 0".into(),
