@@ -14,7 +14,10 @@ fn tcu(phase: ShiftPhase, gear: u8, target: u8) -> TcuOutputs {
 
 /// Runs the (phase, gear, target, ticks) steps; gives (from, to, start tick, end tick,
 /// completed) of each shift, and the launches.
-fn shifts_of(steps: &[(ShiftPhase, u8, u8, u64)]) -> (Vec<(u8, u8, u64, u64, bool)>, usize) {
+/// (from, to, start tick, end tick, completed).
+type Got = (u8, u8, u64, u64, bool);
+
+fn shifts_of(steps: &[(ShiftPhase, u8, u8, u64)]) -> (Vec<Got>, usize) {
     let mut t = ShiftTracker::new(QualitySettings::default(), DT);
     let o = DriveLineOutputs::default();
     let mut k = 0u64;
