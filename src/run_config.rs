@@ -57,6 +57,8 @@ struct ScenarioRecord {
     driver: DriverProfile,
     rattle: dct_model::rattle::RattleThresholds,
     #[serde(default)]
+    quality: dct_scenario::QualitySettings,
+    #[serde(default)]
     rt: Option<RtConfig>,
     #[serde(default)]
     criteria: Vec<dct_scenario::criteria::CriterionSpec>,
@@ -124,6 +126,7 @@ impl RecordedConfig {
                 plant,
                 driver: s.driver,
                 rattle: s.rattle,
+                quality: s.quality,
                 rt: s.rt,
                 criteria: s.criteria,
             },
