@@ -45,25 +45,20 @@ fn sim_path(p: &Path, out: &Path) -> (i32, String, String) {
     )
 }
 
-/// A real-time run at a tenth of real time (TCU timeouts of 60 ms and more in wall time: a loaded machine does not starve it that long), unprivileged, timing verdicts relaxed (a shared
-/// machine). One at a time (a file lock across nextest's processes): two real-time runs on
-/// two shared cores starve each other's TCU threads into genuine bus timeouts, which the
-/// TCU would rightly report as faults.
+/// A bus run in virtual time (`--clock virtual`): the built-in TCU on the in-process virtual
+/// bus, stepped by the bench, fault windows and supervision on simulated time. Deterministic
+/// whatever the load of the machine (in real time these runs turned into bench faults when
+/// the shared cores stalled the sim thread); the real-time path has its own tests in
+/// tests/realtime.rs and tests/bench_fault.rs.
 fn run(path: &Path, out: &Path) -> (i32, String, String) {
-    let lock =
-        std::fs::File::create(Path::new(env!("CARGO_TARGET_TMPDIR")).join("scenarios-rt.lock"))
-            .expect("lock file");
-    lock.lock().expect("lock");
     bench(
         &[
             "run",
             path.to_str().expect("utf-8 path"),
-            "--time-scale",
-            "10",
-            "--no-rt",
+            "--clock",
+            "virtual",
             "--no-plots",
             "--quiet",
-            "--relax-timing",
         ],
         out,
     )
