@@ -421,16 +421,7 @@ fn print_realtime_summary(r: &realtime::RealtimeRun) {
         t.grants.affinity.granted,
         t.queue_overflows
     );
-    println!(
-        "  final gear {}  {:.1} km/h  frames journaled {}{}",
-        s.run.final_gear,
-        s.run.final_vehicle_speed_km_h,
-        s.journal.frames,
-        match s.watchdog.safe_state_tick {
-            Some(k) => format!("  SAFE STATE from tick {k}"),
-            None => String::new(),
-        }
-    );
+    println!("{}", realtime::report::final_line(s));
     for line in realtime::report::bench_state_lines(s) {
         println!("{line}");
     }

@@ -80,6 +80,20 @@ pub struct FrameGap {
     pub gap_ms: f64,
 }
 
+/// "  final gear 4  100.1 km/h  frames journaled 8500", and the safe state if there was one.
+pub fn final_line(s: &RealtimeSummary) -> String {
+    format!(
+        "  final gear {}  {:.1} km/h  frames journaled {}{}",
+        s.run.final_gear,
+        s.run.final_vehicle_speed_km_h,
+        s.journal.frames,
+        match s.watchdog.safe_state_tick {
+            Some(k) => format!("  SAFE STATE from tick {k}"),
+            None => String::new(),
+        }
+    )
+}
+
 /// The TCU message most over its cycle in the bench's supervision, and its longest gap.
 pub(crate) fn peer_max_frame_gap(bus: &BusSection) -> Option<FrameGap> {
     bus.bench.as_ref().and_then(|b| {

@@ -86,16 +86,7 @@ fn print_summary(r: &VirtualRun) {
     if let Some(step) = &s.step {
         println!("{}", step.line());
     }
-    println!(
-        "  final gear {}  {:.1} km/h  frames journaled {}{}",
-        s.run.final_gear,
-        s.run.final_vehicle_speed_km_h,
-        s.journal.frames,
-        match s.watchdog.safe_state_tick {
-            Some(k) => format!("  SAFE STATE from tick {k}"),
-            None => String::new(),
-        }
-    );
+    println!("{}", crate::realtime::report::final_line(s));
     if let Some(e) = &s.journal.error {
         eprintln!("warning: journal: {e}");
     }
