@@ -80,8 +80,7 @@ pub fn finish<B: BenchSide>(
         records_dropped: report.records_lost,
         error: journal_error,
     };
-    let bus_for_gap = &bus;
-    let peer_gap = crate::realtime::report::peer_max_frame_gap(bus_for_gap);
+    let peer_gap = crate::realtime::report::peer_max_frame_gap(&bus);
     let summary = RealtimeSummary {
         run: run_summary(scenario, report.wall_s, &mut out, initial),
         // 0: virtual time, no wall period.
