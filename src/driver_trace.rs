@@ -62,11 +62,16 @@ impl DriverTrace {
         }
     }
 
-    /// Tick `k`: what the driver applied and the vehicle speed it saw.
-    pub fn push(&mut self, k: u64, t_s: f64, d: &DriverSample, vehicle_km_h: f64) {
-        let Some(target) = d.target_km_h else {
-            return;
-        };
+    /// Tick `k`: what the driver applied and the vehicle speed it saw; the `driver.csv` row
+    /// when one is due (kept in `rows` too when recording).
+    pub fn push(
+        &mut self,
+        k: u64,
+        t_s: f64,
+        d: &DriverSample,
+        vehicle_km_h: f64,
+    ) -> Option<DriverRow> {
+        let target = d.target_km_h?;
         let e = target - vehicle_km_h;
         self.sq_sum += e * e;
         self.pedal_sum += d.pedal;
@@ -83,10 +88,14 @@ impl DriverTrace {
         if d.brake > 0.0 {
             s.braking_s += self.dt_s;
         }
-        if self.record && k.is_multiple_of(self.every_ticks) {
-            self.rows
-                .push([t_s, target, vehicle_km_h, d.pedal, d.brake]);
+        if !k.is_multiple_of(self.every_ticks) {
+            return None;
         }
+        let row = [t_s, target, vehicle_km_h, d.pedal, d.brake];
+        if self.record {
+            self.rows.push(row);
+        }
+        Some(row)
     }
 
     /// The tracking figures; `None` when the driver had no trace.
@@ -107,13 +116,25 @@ impl DriverTrace {
         if self.rows.is_empty() {
             return Ok(());
         }
-        let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
-        writeln!(w, "t_s,target_km_h,vehicle_km_h,pedal,brake")?;
-        for [t, target, v, pedal, brake] in &self.rows {
-            writeln!(w, "{t:.3},{target:.3},{v:.3},{pedal:.4},{brake:.4}")?;
+        let mut w = create_csv(path)?;
+        for row in &self.rows {
+            write_row(&mut w, row)?;
         }
         w.flush()
     }
+}
+
+/// Creates `driver.csv` with its header.
+pub fn create_csv(path: &Path) -> std::io::Result<std::io::BufWriter<std::fs::File>> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "t_s,target_km_h,vehicle_km_h,pedal,brake")?;
+    Ok(w)
+}
+
+/// One `driver.csv` row.
+pub fn write_row(w: &mut impl Write, row: &DriverRow) -> std::io::Result<()> {
+    let [t, target, v, pedal, brake] = row;
+    writeln!(w, "{t:.3},{target:.3},{v:.3},{pedal:.4},{brake:.4}")
 }
 
 #[cfg(test)]

@@ -24,6 +24,8 @@ pub mod memory;
 pub mod phase_tracker;
 /// The plant and the bench side stepped by tick index: shared by real time and replay.
 pub mod plant_core;
+/// The time plots' data reduced to a bounded min/max envelope as the ticks come.
+pub mod plot_envelope;
 /// The run's PNG plots.
 pub mod plots;
 /// Shaft-speed oscillation and shift quality: filters, band RMS, jerk, VDV, shuffle.
@@ -38,8 +40,12 @@ pub mod replay;
 pub mod run_config;
 /// The run directory: summary, series, resolved config.
 pub mod rundir;
+/// `series.csv` of a driveline run, row by row.
+pub mod series_csv;
 /// Shift and launch records with their quality figures.
 pub mod shift_tracker;
+/// Lockstep runs recorded to disk as they go, in memory independent of their duration.
+pub mod streaming;
 /// `summary.json`: rattle, shifts, energy.
 pub mod summary;
 /// What one tick of a real-time run produced (journal digest, series, phases).

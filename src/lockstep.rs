@@ -3,7 +3,7 @@
 
 use crate::driver_trace::DriverTrace;
 use crate::phase_tracker::PhaseTracker;
-pub use crate::recording::{Recording, RigRecording};
+pub use crate::recording::{NoSeries, Recording, RigRecording, TickSink};
 use crate::summary::{EnergySummary, RunSummary, WholeRunMeshes};
 use dct_model::driveline::{CL1, CL2};
 use dct_model::rattle::MeshStats;
@@ -75,12 +75,48 @@ pub fn check_finite(time_s: f64, speeds_rad_s: &[f64]) -> Result<(), String> {
 /// Progress callback: fraction done in 0..1.
 pub type Progress<'a> = &'a mut dyn FnMut(f64);
 
-/// Runs a driveline scenario in lockstep with the reference TCU.
+/// Runs a driveline scenario in lockstep with the reference TCU; `record`: keep every tick
+/// in memory (tests, short runs: about 850 B per tick; long runs stream with
+/// [`run_driveline_into`] and a `crate::streaming::StreamingRecorder`).
 pub fn run_driveline(
     scenario: &Scenario,
     record: bool,
     progress: Progress<'_>,
 ) -> Result<LockstepRun, String> {
+    if !record {
+        let (summary, driver_trace) = drive(scenario, &mut NoSeries, false, progress)?;
+        return Ok(LockstepRun {
+            summary,
+            recording: Recording::default(),
+            driver_trace,
+        });
+    }
+    let mut recording = Recording::with_capacity(scenario.ticks() as usize);
+    let (summary, driver_trace) = drive(scenario, &mut recording, true, progress)?;
+    Ok(LockstepRun {
+        summary,
+        recording,
+        driver_trace,
+    })
+}
+
+/// Runs a driveline scenario in lockstep, handing every tick (and every `driver.csv` row) to
+/// `sink` as it is produced: nothing of the run's length is held here.
+pub fn run_driveline_into(
+    scenario: &Scenario,
+    sink: &mut dyn TickSink,
+    progress: Progress<'_>,
+) -> Result<RunSummary, String> {
+    drive(scenario, sink, false, progress).map(|(summary, _)| summary)
+}
+
+/// The lockstep loop; `keep_driver_rows`: the driver trace keeps its rows in memory too.
+fn drive(
+    scenario: &Scenario,
+    sink: &mut dyn TickSink,
+    keep_driver_rows: bool,
+    progress: Progress<'_>,
+) -> Result<(RunSummary, DriverTrace), String> {
     let PlantSpec::DriveLine {
         params,
         initial,
@@ -95,11 +131,6 @@ pub fn run_driveline(
     let mut controller = Tcu::new((**tcu).clone());
     let dt = scenario.tick_s();
     let ticks = scenario.ticks();
-    let mut rec = if record {
-        Recording::with_capacity(ticks as usize)
-    } else {
-        Recording::default()
-    };
     let mut tracker = PhaseTracker::new(
         scenario.rattle,
         scenario.quality,
@@ -113,23 +144,24 @@ pub fn run_driveline(
         .speed_trace
         .as_ref()
         .map_or(0.0, |s| s.tolerance_km_h);
-    let mut driver_trace = DriverTrace::new(dt, tolerance, record);
+    let mut driver_trace = DriverTrace::new(dt, tolerance, keep_driver_rows);
     let start_energy = plant.outputs().energy;
     let report_every = (ticks / 200).max(1);
+    let lost = |e: std::io::Error| format!("{}: writing the run's series: {e}", scenario.name);
     for k in 0..ticks {
         let t = k as f64 * dt;
         let seen_m_s = plant.outputs().vehicle_speed_m_s;
         let d = driver.sample(t, seen_m_s);
-        driver_trace.push(k, t, &d, seen_m_s * 3.6);
+        if let Some(row) = driver_trace.push(k, t, &d, seen_m_s * 3.6) {
+            sink.driver_row(&row).map_err(lost)?;
+        }
         let ti = tcu_inputs(plant.outputs(), &d);
         let cmd = *controller.step(&ti);
         let o = plant.step(&plant_inputs(&cmd, &d), dt);
         check_finite(o.time_s, &o.speed_rad_s)?;
         whole.add(o);
         tracker.tick(t, dt, &cmd, o);
-        if record {
-            rec.push(o, &cmd);
-        }
+        sink.tick(o, &cmd).map_err(lost)?;
         if k % report_every == 0 {
             progress(k as f64 / ticks as f64);
         }
@@ -160,11 +192,7 @@ pub fn run_driveline(
         modes: crate::summary::driveline_modes(&plant),
     };
     progress(1.0);
-    Ok(LockstepRun {
-        summary,
-        recording: rec,
-        driver_trace,
-    })
+    Ok((summary, driver_trace))
 }
 
 /// Runs the single-pair rig; statistics cover the rig's configured window.

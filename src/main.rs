@@ -1,6 +1,7 @@
 #![forbid(unsafe_code)]
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
+use dct_bench::streaming::StreamingRecorder;
 use dct_bench::{lockstep, realtime, replay, rundir, verdicts};
 use dct_rt::RtShared;
 use dct_scenario::{PlantSpec, Scenario, ScenarioFaults, ScenarioOutcome, TcuClock, TcuKind};
@@ -172,7 +173,7 @@ fn sim(
     quiet: bool,
 ) -> anyhow::Result<ScenarioOutcome> {
     let scenario = Scenario::load(scenario_path)?;
-    dct_bench::memory::check_recording(
+    dct_bench::memory::check_streaming(
         &format!(
             "{} (duration_s = {} s at {} Hz)",
             scenario_path.display(),
@@ -180,8 +181,10 @@ fn sim(
             scenario.rate_hz
         ),
         scenario.ticks(),
+        series_every,
         1,
         dct_bench::memory::available_bytes(),
+        dct_bench::memory::available_disk_bytes(out),
     )
     .map_err(anyhow::Error::msg)?;
     let faults_not_injected = !ScenarioFaults::load(scenario_path)?.is_empty();
@@ -199,15 +202,16 @@ fn sim(
     let mut tick = |f: f64| pb.set_position((f * 1000.0) as u64);
     match &scenario.plant {
         PlantSpec::DriveLine { .. } => {
-            let run =
-                lockstep::run_driveline(&scenario, true, &mut tick).map_err(anyhow::Error::msg)?;
+            // Streamed: the series go to disk as they come, memory does not grow with the run.
+            let mut rec = StreamingRecorder::create(out, &scenario, Some(series_every))?;
+            let summary = lockstep::run_driveline_into(&scenario, &mut rec, &mut tick)
+                .map_err(anyhow::Error::msg)?;
             pb.finish_and_clear();
-            rundir::write_summary(out, &run.summary)?;
-            rundir::write_series_csv(&out.join("series.csv"), &run.recording, series_every)?;
-            run.driver_trace.write_csv(&out.join("driver.csv"))?;
-            dct_bench::plots::driveline_plots(out, &scenario, &run).context("writing plots")?;
-            print_summary(&run.summary, out);
-            judge(out, &scenario, &facts(&run.summary), None)
+            rundir::write_summary(out, &summary)?;
+            rec.finish(&scenario, &summary)
+                .context("writing series and plots")?;
+            print_summary(&summary, out);
+            judge(out, &scenario, &facts(&summary), None)
         }
         PlantSpec::Rig { params } => {
             let (summary, rec) =

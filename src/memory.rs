@@ -1,15 +1,16 @@
-//! Whether a lockstep run that records its series fits in this machine's memory, checked
-//! before it starts: a run too long for the machine is refused with the figures, instead of
-//! an allocation failure (or the OOM killer) hours into it.
+//! Whether a lockstep run that keeps its series fits on this machine, checked before it
+//! starts: a run the machine cannot hold is refused with the figures, instead of an allocation
+//! failure, the OOM killer or a full disk hours into it. Runs stream their series to disk
+//! (`crate::streaming`): their memory does not depend on the duration, their disk use does.
 
-/// Peak memory of a recording lockstep run per tick (bytes): the full-rate recording, the
-/// plots' columns and the scalograms' working set. Measured as the slope of peak RSS over
-/// the simulated duration (`sim runup_a` with `duration_s` 2 and 6: 8.15 MB per simulated
-/// second at 10 kHz, i.e. 815 B per tick), rounded up.
-pub const RECORDED_BYTES_PER_TICK: u64 = 850;
+/// Peak memory of a streaming lockstep run with its series and plots, whatever its duration
+/// (bytes). Measured with `cargo run --release --example bench_drive_cycle`: peak RSS 59 MB
+/// for 60 s and 1800 s of the drive cycle alike (the three scalograms' block transforms, the
+/// plots' envelope, the plant, the binary), rounded up.
+pub const STREAMING_BYTES: u64 = 80 << 20;
 
-/// What a run costs besides its recording (the plant, the TCU, the binary), bytes.
-pub const BASE_BYTES: u64 = 30 << 20;
+/// Bytes of the plots and `summary.json` of a run, at most.
+pub const PLOT_BYTES: u64 = 8 << 20;
 
 /// Bytes this process may still allocate: the smaller of the kernel's `MemAvailable` and the
 /// room left under a cgroup v2 `memory.max` (containers, Kubernetes, Slurm); `None` if
@@ -49,29 +50,70 @@ pub fn human_bytes(b: f64) -> String {
     format!("{v:.1} {}", units[u])
 }
 
-/// Estimated peak bytes of `concurrent` recording runs of `ticks` ticks each.
-pub fn recording_bytes(ticks: u64, concurrent: u64) -> f64 {
-    concurrent as f64 * (ticks as f64 * RECORDED_BYTES_PER_TICK as f64 + BASE_BYTES as f64)
+/// Bytes the file system holding `dir` (or its nearest existing parent) still has for an
+/// unprivileged writer; `None` if it cannot be asked.
+pub fn available_disk_bytes(dir: &std::path::Path) -> Option<u64> {
+    let existing = dir.ancestors().find(|p| p.exists())?;
+    let existing = if existing.as_os_str().is_empty() {
+        std::path::Path::new(".")
+    } else {
+        existing
+    };
+    let st = rustix::fs::statvfs(existing).ok()?;
+    Some(st.f_bavail.saturating_mul(st.f_frsize))
 }
 
-/// Refuses `concurrent` recording runs of `ticks` ticks when they cannot fit in
-/// `available` bytes; the message gives the figures and what to do instead.
-pub fn check_recording(
+/// What `concurrent` runs of `ticks` ticks that keep their series, every `every`-th tick,
+/// need: (memory, disk) in bytes.
+pub fn streaming_need(ticks: u64, every: usize, concurrent: u64) -> (f64, f64) {
+    let rows = ticks.div_ceil(every.max(1) as u64) as f64;
+    let c = concurrent as f64;
+    (
+        c * STREAMING_BYTES as f64,
+        c * (rows * crate::series_csv::ROW_BYTES as f64 + PLOT_BYTES as f64),
+    )
+}
+
+/// Refuses `concurrent` runs of `ticks` ticks keeping their series every `every`-th tick when
+/// their memory or their files cannot fit in `memory` / `disk` available bytes (`None`: not
+/// known, not refused); the message gives the figures and what to do instead.
+pub fn check_streaming(
     what: &str,
     ticks: u64,
+    every: usize,
     concurrent: u64,
-    available: Option<u64>,
+    memory: Option<u64>,
+    disk: Option<u64>,
 ) -> Result<(), String> {
-    let need = recording_bytes(ticks, concurrent);
-    match available {
-        Some(avail) if need > avail as f64 => Err(format!(
-            "{what}: {ticks} ticks{} with series need about {} ({RECORDED_BYTES_PER_TICK} B per tick recorded), \
-             but this machine has {} available. Shorten duration_s, or run it without series \
-             (`dct-bench sweep` keeps none unless --keep-runs{})",
-            if concurrent > 1 { format!(" x {concurrent} parallel runs") } else { String::new() },
-            human_bytes(need),
+    let (need_mem, need_disk) = streaming_need(ticks, every, concurrent);
+    let runs = if concurrent > 1 {
+        format!(" x {concurrent} parallel runs")
+    } else {
+        String::new()
+    };
+    let fewer = if concurrent > 1 {
+        "; or fewer --jobs"
+    } else {
+        ""
+    };
+    if let Some(avail) = memory.filter(|&a| need_mem > a as f64) {
+        return Err(format!(
+            "{what}: {ticks} ticks{runs} need about {} of memory ({} a streaming run), but this \
+             machine has {} available{fewer}",
+            human_bytes(need_mem),
+            human_bytes(STREAMING_BYTES as f64),
             human_bytes(avail as f64),
-            if concurrent > 1 { "; or fewer --jobs" } else { "" }
+        ));
+    }
+    match disk {
+        Some(avail) if need_disk > avail as f64 => Err(format!(
+            "{what}: {ticks} ticks{runs} with series every {every} tick(s) write about {} of \
+             series.csv ({} B per row), but the run directory's disk has {} available. Shorten \
+             duration_s, thin the series (--series-every N), or run it without series \
+             (`dct-bench sweep` keeps none unless --keep-runs){fewer}",
+            human_bytes(need_disk),
+            crate::series_csv::ROW_BYTES,
+            human_bytes(avail as f64),
         )),
         _ => Ok(()),
     }
@@ -82,29 +124,48 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_duration_the_machine_cannot_hold_is_refused_with_figures() {
-        // duration_s = 1e9 at 10 kHz.
-        let e = check_recording("runup_a", 10_000_000_000_000, 1, Some(20 << 30)).unwrap_err();
+    fn a_duration_the_disk_cannot_hold_is_refused_with_figures() {
+        // duration_s = 1e9 at 10 kHz, every tick: 5 PB of series.
+        let e = check_streaming(
+            "runup_a",
+            10_000_000_000_000,
+            1,
+            1,
+            Some(20 << 30),
+            Some(50 << 30),
+        )
+        .unwrap_err();
         assert!(
-            e.contains("8.5 PB") && e.contains("21.5 GB available"),
+            e.contains("5.0 PB") && e.contains("53.7 GB available") && e.contains("--series-every"),
             "{e}"
         );
-        assert!(check_recording("runup_a", 100_000, 1, Some(20 << 30)).is_ok());
-        let e = check_recording("x", 18_000_000, 4, Some(20 << 30)).unwrap_err();
+        // The memory does not grow with the duration: 1800 s fits in 1 GB.
+        assert!(check_streaming("x", 18_000_000, 1, 1, Some(1 << 30), Some(50 << 30)).is_ok());
+        // 18 M rows every 10th tick: 900 MB, not 9 GB.
+        assert!(check_streaming("x", 18_000_000, 10, 1, Some(1 << 30), Some(1 << 30)).is_ok());
+        assert!(check_streaming("x", 18_000_000, 1, 1, Some(1 << 30), Some(1 << 30)).is_err());
+        let e = check_streaming("x", 18_000_000, 10, 4, Some(20 << 30), Some(2 << 30)).unwrap_err();
         assert!(
             e.contains("x 4 parallel runs") && e.contains("fewer --jobs"),
             "{e}"
         );
+        let e = check_streaming("x", 100, 1, 64, Some(1 << 30), None).unwrap_err();
         assert!(
-            check_recording("x", u64::MAX, 1, None).is_ok(),
+            e.contains("x: 100 ticks x 64 parallel runs need about") && e.contains("fewer --jobs"),
+            "{e}"
+        );
+        assert!(
+            check_streaming("x", u64::MAX, 1, 1, None, None).is_ok(),
             "unknown: not refused"
         );
     }
 
     #[test]
-    fn this_machine_reports_its_memory() {
+    fn this_machine_reports_its_memory_and_disk() {
         if cfg!(target_os = "linux") {
             assert!(available_bytes().is_some_and(|b| b > 0));
+            let missing = std::env::temp_dir().join("dct-bench-no-such-dir/below");
+            assert!(available_disk_bytes(&missing).is_some_and(|b| b > 0));
         }
     }
 }

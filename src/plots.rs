@@ -1,35 +1,93 @@
-//! The run's PNG plots, from a lockstep recording: the paper's Figs. 3, 9-12, the rattle map
-//! of Figs. 4-7 and the wavelet scalograms of Figs. 13-15.
+//! The run's PNG plots: the paper's Figs. 3, 9-12, the rattle map of Figs. 4-7 and the
+//! wavelet scalograms of Figs. 13-15. A driveline run's plots come from bounded data: the
+//! time plots from the plotted signals' min/max envelope (`crate::plot_envelope`), the
+//! scalograms from a streaming transform onto at most `SCALOGRAM_COLUMNS` columns.
 
-use crate::lockstep::{LockstepRun, Recording, RigRecording};
+use crate::plot_envelope::{Envelope, PLOT_POINTS};
+use crate::recording::{Recording, RigRecording, SeriesRow};
 use crate::summary::RunSummary;
-use dct_model::driveline::{pinion, BODY_COUNT, CL1, CL2, F, MESH_NAMES};
+use dct_model::driveline::{pinion, CL1, CL2, F, MESH_NAMES};
 use dct_model::rattle::MeshCondition;
 use dct_model::RigParams;
 use dct_report::plots::{self, MeshState, Overlay, TimeWindow};
-use dct_report::wavelet;
+use dct_report::wavelet::{self, Scalogram, StreamingScalogram};
 use dct_scenario::{PlantSpec, Scenario};
 use std::f64::consts::PI;
 use std::path::Path;
 
 const RAD_S_TO_RPM: f64 = 30.0 / PI;
 
-fn column(rows: &[[f64; BODY_COUNT]], i: usize, scale: f64) -> Vec<f64> {
-    rows.iter().map(|r| r[i] * scale).collect()
+/// Gears whose relative motion gets a scalogram (paper Figs. 13-15).
+pub const SCALOGRAM_GEARS: [usize; 3] = [2, 3, 4];
+/// Scalogram analysis frequencies: log-spaced from 20 Hz to 3 kHz (at most 0.3 fs).
+const SCALOGRAM_FREQS: usize = 72;
+/// Scalogram time columns: the paper's 5 ms (200 Hz) up to 10 s of run, then this many over
+/// the run (an 1800 s drive cycle: 0.9 s per column, each the maximum over its ticks).
+pub const SCALOGRAM_COLUMNS: usize = 2000;
+const SCALOGRAM_COLUMN_RATE_HZ: f64 = 200.0;
+
+/// The signals of the time plots, in the order of [`PlotEnvelope`]: flywheel, clutch 1,
+/// clutch 2 speeds (rad/s), vehicle acceleration, the six gear pairs' x (m), the pinion
+/// speeds of the scalogram gears (the mesh-frequency line).
+pub const PLOTTED: usize = 13;
+const ACCELERATION: usize = 3;
+const MESH_X: usize = 4;
+const PINION: usize = 10;
+
+/// The time plots' data reduced as the ticks come (bounded: `crate::plot_envelope`).
+pub type PlotEnvelope = Envelope<PLOTTED>;
+
+/// The plotted signals of one tick.
+pub fn plotted(r: &SeriesRow) -> [f64; PLOTTED] {
+    let mut v = [0.0; PLOTTED];
+    v[..3].copy_from_slice(&[r.speed_rad_s[F], r.speed_rad_s[CL1], r.speed_rad_s[CL2]]);
+    v[ACCELERATION] = r.vehicle_acceleration_m_s2;
+    v[MESH_X..MESH_X + 6].copy_from_slice(&r.mesh_x_m[..6]);
+    for (i, g) in SCALOGRAM_GEARS.iter().enumerate() {
+        v[PINION + i] = r.speed_rad_s[pinion(*g)];
+    }
+    v
 }
 
-/// Mesh frequency over time of gear `g` (1..6): pinion speed × pinion teeth.
-pub fn mesh_frequency_hz(run: &LockstepRun, g: usize, teeth: u32, every: usize) -> Vec<(f64, f64)> {
-    let r = &run.recording;
-    (0..r.t_s.len())
-        .step_by(every.max(1))
-        .map(|k| {
-            (
-                r.t_s[k],
-                r.speed_rad_s[k][pinion(g)].abs() / (2.0 * PI) * f64::from(teeth),
-            )
-        })
-        .collect()
+/// The time axis and the plotted signals (`PLOTTED` columns), full rate or reduced.
+pub struct PlotData {
+    pub t_s: Vec<f64>,
+    pub columns: [Vec<f64>; PLOTTED],
+}
+
+impl PlotData {
+    pub fn from_envelope(e: PlotEnvelope) -> PlotData {
+        let (t_s, columns) = e.finish();
+        PlotData { t_s, columns }
+    }
+
+    /// A whole recording, reduced the same way.
+    pub fn from_recording(r: &Recording) -> PlotData {
+        let mut e = PlotEnvelope::new(r.len() as u64);
+        for k in 0..r.len() {
+            e.push(r.t_s[k], &plotted(&r.row(k)));
+        }
+        PlotData::from_envelope(e)
+    }
+
+    fn rpm(&self, i: usize) -> Vec<f64> {
+        self.columns[i].iter().map(|w| w * RAD_S_TO_RPM).collect()
+    }
+}
+
+/// The scalogram of one gear's relative motion (in um) for a run of `ticks` ticks, fed tick
+/// by tick: bounded memory and resolution (`SCALOGRAM_COLUMNS`).
+pub fn scalogram_stream(scenario: &Scenario, ticks: u64) -> anyhow::Result<StreamingScalogram> {
+    let fs = scenario.rate_hz;
+    let freqs = wavelet::log_spaced_hz(20.0, (fs / 2.0 * 0.6).min(3000.0), SCALOGRAM_FREQS);
+    let duration_s = ticks as f64 / fs;
+    let columns = ((duration_s * SCALOGRAM_COLUMN_RATE_HZ).ceil() as usize).min(SCALOGRAM_COLUMNS);
+    let opts = wavelet::MorletOptions {
+        omega0: 6.0,
+        output_rate_hz: None,
+        t_start_s: 1.0 / fs,
+    };
+    Ok(StreamingScalogram::new(fs, &freqs, &opts, ticks, columns)?)
 }
 
 /// The time plots of a run from its recording (full rate or decimated): speeds (paper Figs.
@@ -39,6 +97,16 @@ pub fn time_plots(
     scenario: &Scenario,
     s: &RunSummary,
     r: &Recording,
+) -> anyhow::Result<()> {
+    time_plots_of(dir, scenario, s, &PlotData::from_recording(r))
+}
+
+/// [`time_plots`] from the plotted signals.
+pub fn time_plots_of(
+    dir: &Path,
+    scenario: &Scenario,
+    s: &RunSummary,
+    d: &PlotData,
 ) -> anyhow::Result<()> {
     let PlantSpec::DriveLine { params, .. } = &scenario.plant else {
         anyhow::bail!("not a driveline scenario");
@@ -55,16 +123,14 @@ pub fn time_plots(
         .filter(|(sh, _)| sh.t_end_s > sh.t_start_s)
         .map(|(sh, l)| (sh.t_start_s, sh.t_end_s, l.as_str()))
         .collect();
-    let f = column(&r.speed_rad_s, F, RAD_S_TO_RPM);
-    let c1 = column(&r.speed_rad_s, CL1, RAD_S_TO_RPM);
-    let c2 = column(&r.speed_rad_s, CL2, RAD_S_TO_RPM);
+    let (f, c1, c2) = (d.rpm(0), d.rpm(1), d.rpm(2));
     plots::speeds_png(
         &dir.join("speeds.png"),
         &format!(
             "{}: flywheel and clutch speeds (paper Figs. 9-10)",
             s.scenario
         ),
-        &r.t_s,
+        &d.t_s,
         &[
             ("flywheel", &f),
             ("clutch 1 (odd shaft)", &c1),
@@ -78,94 +144,93 @@ pub fn time_plots(
     plots::speeds_png(
         &dir.join("vehicle_acceleration.png"),
         &format!("{}: vehicle acceleration", s.scenario),
-        &r.t_s,
-        &[("vehicle", &r.vehicle_acceleration_m_s2)],
+        &d.t_s,
+        &[("vehicle", &d.columns[ACCELERATION])],
         "acceleration [m/s^2]",
         &windows,
     )?;
-    let xs: Vec<Vec<f64>> = (0..6)
-        .map(|m| r.mesh_x_m.iter().map(|x| x[m]).collect())
+    let pairs: Vec<(&str, &[f64])> = (0..6)
+        .map(|m| (MESH_NAMES[m], d.columns[MESH_X + m].as_slice()))
         .collect();
-    let pairs: Vec<(&str, &[f64])> = (0..6).map(|m| (MESH_NAMES[m], xs[m].as_slice())).collect();
     plots::relative_motion_png(
         &dir.join("relative_motion.png"),
         &format!(
             "{}: relative motion of the six pairs, +/-b band (paper Figs. 11-12)",
             s.scenario
         ),
-        &r.t_s,
+        &d.t_s,
         &pairs,
         params.mesh.half_backlash_m,
         &windows,
     )?;
+    rattle_map(dir, s)
+}
+
+/// The rattle map (paper Figs. 4-7): meshes x phases, from the summary.
+fn rattle_map(dir: &Path, s: &RunSummary) -> anyhow::Result<()> {
     let phase_windows: Vec<TimeWindow> = s
         .phases
         .iter()
         .filter(|p| p.t1_s > p.t0_s)
         .map(|p| (p.t0_s, p.t1_s, p.name.as_str()))
         .collect();
-    if !phase_windows.is_empty() {
-        let states: Vec<Vec<MeshState>> = MESH_NAMES
-            .iter()
-            .map(|m| {
-                s.phases
-                    .iter()
-                    .filter(|p| p.t1_s > p.t0_s)
-                    .map(|p| match p.condition(m) {
-                        Some(MeshCondition::Loaded) => MeshState::Loaded,
-                        Some(MeshCondition::Rattling) => MeshState::Rattling,
-                        _ => MeshState::Quiet,
-                    })
-                    .collect()
-            })
-            .collect();
-        plots::rattle_map_png(
-            &dir.join("rattle_map.png"),
-            &format!("{}: rattle map (paper Figs. 4-7)", s.scenario),
-            &MESH_NAMES,
-            &phase_windows,
-            &states,
-        )?;
+    if phase_windows.is_empty() {
+        return Ok(());
     }
+    let states: Vec<Vec<MeshState>> = MESH_NAMES
+        .iter()
+        .map(|m| {
+            s.phases
+                .iter()
+                .filter(|p| p.t1_s > p.t0_s)
+                .map(|p| match p.condition(m) {
+                    Some(MeshCondition::Loaded) => MeshState::Loaded,
+                    Some(MeshCondition::Rattling) => MeshState::Rattling,
+                    _ => MeshState::Quiet,
+                })
+                .collect()
+        })
+        .collect();
+    plots::rattle_map_png(
+        &dir.join("rattle_map.png"),
+        &format!("{}: rattle map (paper Figs. 4-7)", s.scenario),
+        &MESH_NAMES,
+        &phase_windows,
+        &states,
+    )?;
     Ok(())
 }
 
-pub fn driveline_plots(dir: &Path, scenario: &Scenario, run: &LockstepRun) -> anyhow::Result<()> {
+/// `scalogram_g{g}.png` of gear `g` (the `i`-th of [`SCALOGRAM_GEARS`]) with the mesh
+/// frequency line (pinion speed x pinion teeth) from the plotted pinion speed.
+pub fn scalogram_plot(
+    dir: &Path,
+    scenario: &Scenario,
+    s: &RunSummary,
+    i: usize,
+    sc: &Scalogram,
+    d: &PlotData,
+) -> anyhow::Result<()> {
     let PlantSpec::DriveLine { params, .. } = &scenario.plant else {
         anyhow::bail!("not a driveline scenario");
     };
-    time_plots(dir, scenario, &run.summary, &run.recording)?;
-    let (r, s) = (&run.recording, &run.summary);
-    let xs: Vec<Vec<f64>> = (0..6)
-        .map(|m| r.mesh_x_m.iter().map(|x| x[m]).collect())
-        .collect();
-    let fs = scenario.rate_hz;
-    let freqs = wavelet::log_spaced_hz(20.0, (fs / 2.0 * 0.6).min(3000.0), 72);
-    for g in [2usize, 3, 4] {
-        let x_um: Vec<f64> = xs[g - 1].iter().map(|x| x * 1e6).collect();
-        let opts = wavelet::MorletOptions {
-            omega0: 6.0,
-            output_rate_hz: Some(200.0),
-            t_start_s: r.t_s.first().copied().unwrap_or(0.0),
-        };
-        let sc = wavelet::morlet_scalogram_with(&x_um, fs, &freqs, &opts)?;
-        let teeth = params.gears[g - 1].pinion_teeth;
-        let line = mesh_frequency_hz(run, g, teeth, (fs / 100.0) as usize);
-        let label = format!("mesh frequency (shaft speed x {teeth} teeth)");
-        plots::scalogram_png(
-            &dir.join(format!("scalogram_g{g}.png")),
-            &format!(
-                "{}: Morlet scalogram of gear {g} relative motion (paper Figs. 13-15)",
-                s.scenario
-            ),
-            &sc,
-            "um",
-            &[Overlay {
-                label: &label,
-                points: &line,
-            }],
-        )?;
-    }
+    let g = SCALOGRAM_GEARS[i];
+    let teeth = params.gears[g - 1].pinion_teeth;
+    let line = wavelet::mesh_frequency_line(&d.t_s, &d.columns[PINION + i], teeth, PLOT_POINTS);
+    let label = format!("mesh frequency (shaft speed x {teeth} teeth)");
+    plots::scalogram_png(
+        &dir.join(format!("scalogram_g{g}.png")),
+        &format!(
+            "{}: Morlet scalogram of gear {g} relative motion (paper Figs. 13-15)",
+            s.scenario
+        ),
+        sc,
+        "um",
+        &[Overlay {
+            label: &label,
+            points: &line,
+        }],
+    )?;
     Ok(())
 }
 

@@ -2,7 +2,6 @@
 
 use crate::lockstep::{Recording, RigRecording};
 use crate::summary::RunSummary;
-use dct_model::driveline::{BODY_NAMES, MESH_NAMES};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -49,48 +48,11 @@ pub fn write_summary(dir: &Path, s: &RunSummary) -> std::io::Result<()> {
 
 /// `series.csv`: one row per tick (every `every`-th), SI units named in the header.
 pub fn write_series_csv(path: &Path, r: &Recording, every: usize) -> std::io::Result<()> {
-    let mut w = BufWriter::new(File::create(path)?);
-    write!(w, "t_s")?;
-    for b in BODY_NAMES {
-        write!(w, ",speed_{b}_rad_s")?;
+    let mut csv = crate::series_csv::SeriesCsv::create(path, every)?;
+    for k in 0..r.len() {
+        csv.offer(&r.row(k))?;
     }
-    for m in MESH_NAMES {
-        write!(w, ",x_{m}_m,force_{m}_n")?;
-    }
-    writeln!(w, ",clutch1_torque_nm,clutch2_torque_nm,clutch1_slip_rad_s,clutch2_slip_rad_s,clutch1_force_n,clutch2_force_n,fork_odd_mm,fork_even_mm,engaged_odd,engaged_even,engine_torque_nm,output_torque_nm,tcu_phase,tcu_gear")?;
-    for k in (0..r.t_s.len()).step_by(every.max(1)) {
-        write!(w, "{:.6}", r.t_s[k])?;
-        for v in r.speed_rad_s[k] {
-            write!(w, ",{v:.5}")?;
-        }
-        for (x, f) in r.mesh_x_m[k].iter().zip(r.mesh_force_n[k]) {
-            write!(w, ",{x:.4e},{f:.4e}")?;
-        }
-        let c = r.clutch_torque_nm[k];
-        let s = r.clutch_slip_rad_s[k];
-        let f = r.clutch_force_n[k];
-        let fm = r.fork_mm[k];
-        let g = r.engaged_gear[k];
-        writeln!(
-            w,
-            ",{:.3},{:.3},{:.4},{:.4},{:.1},{:.1},{:.3},{:.3},{},{},{:.3},{:.3},{},{}",
-            c[0],
-            c[1],
-            s[0],
-            s[1],
-            f[0],
-            f[1],
-            fm[0],
-            fm[1],
-            g[0],
-            g[1],
-            r.engine_torque_nm[k],
-            r.output_torque_nm[k],
-            r.phase[k].name(),
-            r.gear[k]
-        )?;
-    }
-    w.flush()
+    csv.finish()
 }
 
 pub fn write_rig_csv(path: &Path, r: &RigRecording) -> std::io::Result<()> {

@@ -162,11 +162,13 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
     if args.keep_runs {
         let longest = mine.iter().map(|c| c.ticks()).max().unwrap_or(0);
         let concurrent = jobs.min(mine.len()).max(1) as u64;
-        crate::memory::check_recording(
+        crate::memory::check_streaming(
             "--keep-runs",
             longest,
+            run::KEPT_SERIES_EVERY,
             concurrent,
             crate::memory::available_bytes(),
+            crate::memory::available_disk_bytes(args.out.as_deref().unwrap_or(Path::new("runs"))),
         )
         .map_err(anyhow::Error::msg)?;
     }

@@ -5,6 +5,7 @@
 
 use super::resolve::ResolvedCase;
 use super::store::{write_case, CaseResult, CaseStatus};
+use crate::streaming::StreamingRecorder;
 use crate::summary::RunSummary;
 use crate::{lockstep, plots, rundir, verdicts};
 use dct_scenario::{judge_all, Outcome, PlantSpec, RunFacts, ScenarioOutcome, Verdict};
@@ -13,6 +14,9 @@ use std::cell::RefCell;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
+
+/// `--keep-runs` writes every this-many-th tick to a case's `series.csv` (1 kHz at 10 kHz).
+pub const KEPT_SERIES_EVERY: usize = 10;
 
 /// How to run the cases.
 #[derive(Debug, Clone)]
@@ -80,14 +84,16 @@ fn simulate(
     }
     let summary = match &s.plant {
         PlantSpec::DriveLine { .. } => {
-            let run =
-                lockstep::run_driveline(s, keep.is_some(), progress).map_err(anyhow::Error::msg)?;
             if let Some(dir) = keep {
-                rundir::write_series_csv(&dir.join("series.csv"), &run.recording, 10)?;
-                run.driver_trace.write_csv(&dir.join("driver.csv"))?;
-                plots::driveline_plots(dir, s, &run)?;
+                let mut rec = StreamingRecorder::create(dir, s, Some(KEPT_SERIES_EVERY))?;
+                let summary = lockstep::run_driveline_into(s, &mut rec, progress)
+                    .map_err(anyhow::Error::msg)?;
+                rec.finish(s, &summary)?;
+                summary
+            } else {
+                lockstep::run_driveline_into(s, &mut lockstep::NoSeries, progress)
+                    .map_err(anyhow::Error::msg)?
             }
-            run.summary
         }
         PlantSpec::Rig { params } => {
             let (summary, rec) = lockstep::run_rig(s, progress).map_err(anyhow::Error::msg)?;

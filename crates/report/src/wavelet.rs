@@ -418,6 +418,15 @@ fn validate(
     if let Some((index, &value)) = signal.iter().enumerate().find(|(_, x)| !x.is_finite()) {
         return Err(WaveletError::NonFiniteSample { index, value });
     }
+    validate_setup(fs_hz, freqs_hz, options)
+}
+
+/// The checks of everything but the signal (shared with the streaming transform).
+fn validate_setup(
+    fs_hz: f64,
+    freqs_hz: &[f64],
+    options: &MorletOptions,
+) -> Result<(), WaveletError> {
     if !(fs_hz.is_finite() && fs_hz > 0.0) {
         return Err(WaveletError::BadSampleRate(fs_hz));
     }
@@ -499,6 +508,9 @@ fn next_smooth(n: usize) -> usize {
         candidate += 1;
     }
 }
+
+mod stream;
+pub use stream::{StreamingScalogram, STREAM_BLOCK_SAMPLES};
 
 #[cfg(test)]
 mod tests;

@@ -1,0 +1,91 @@
+//! A lockstep run recorded to its run directory as it goes, in memory that does not grow with
+//! the simulated duration: `series.csv` and `driver.csv` are written row by row (the same
+//! format as from a recording in memory), the time plots keep a bounded min/max envelope, the
+//! scalograms are transformed block by block. An 1800 s drive cycle with its series costs the
+//! memory of a 10 s run-up (docs/design.md, "Streaming runs").
+
+use crate::driver_trace::{self, DriverRow};
+use crate::plots::{self, PlotData, PlotEnvelope, SCALOGRAM_GEARS};
+use crate::recording::{SeriesRow, TickSink};
+use crate::series_csv::SeriesCsv;
+use crate::summary::RunSummary;
+use dct_report::wavelet::StreamingScalogram;
+use dct_scenario::Scenario;
+use dct_tcu::TcuOutputs;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// What a streamed run writes: the series (every `series_every`-th tick) and the plots.
+pub struct StreamingRecorder {
+    dir: PathBuf,
+    series: Option<SeriesCsv>,
+    driver: Option<BufWriter<std::fs::File>>,
+    envelope: PlotEnvelope,
+    scalograms: Vec<StreamingScalogram>,
+}
+
+impl StreamingRecorder {
+    /// For a driveline `scenario` writing into `dir` (which exists); `series_every`: None
+    /// writes no `series.csv` (the plots still come).
+    pub fn create(
+        dir: &Path,
+        scenario: &Scenario,
+        series_every: Option<usize>,
+    ) -> anyhow::Result<StreamingRecorder> {
+        let ticks = scenario.ticks();
+        let series = series_every
+            .map(|every| SeriesCsv::create(&dir.join("series.csv"), every))
+            .transpose()?;
+        let scalograms = SCALOGRAM_GEARS
+            .iter()
+            .map(|_| plots::scalogram_stream(scenario, ticks))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        Ok(StreamingRecorder {
+            dir: dir.to_path_buf(),
+            series,
+            driver: None,
+            envelope: PlotEnvelope::new(ticks),
+            scalograms,
+        })
+    }
+
+    /// Closes the files and writes the plots of the run that `summary` sums up.
+    pub fn finish(self, scenario: &Scenario, summary: &RunSummary) -> anyhow::Result<()> {
+        if let Some(s) = self.series {
+            s.finish()?;
+        }
+        if let Some(mut d) = self.driver {
+            d.flush()?;
+        }
+        let data = PlotData::from_envelope(self.envelope);
+        plots::time_plots_of(&self.dir, scenario, summary, &data)?;
+        for (i, sc) in self.scalograms.into_iter().enumerate() {
+            plots::scalogram_plot(&self.dir, scenario, summary, i, &sc.finish()?, &data)?;
+        }
+        Ok(())
+    }
+}
+
+impl TickSink for StreamingRecorder {
+    fn tick(&mut self, o: &dct_model::DriveLineOutputs, tcu: &TcuOutputs) -> std::io::Result<()> {
+        let row = SeriesRow::of(o, tcu);
+        if let Some(s) = &mut self.series {
+            s.offer(&row)?;
+        }
+        self.envelope.push(row.t_s, &plots::plotted(&row));
+        for (sc, g) in self.scalograms.iter_mut().zip(SCALOGRAM_GEARS) {
+            sc.push(row.mesh_x_m[g - 1] * 1e6);
+        }
+        Ok(())
+    }
+
+    fn driver_row(&mut self, row: &DriverRow) -> std::io::Result<()> {
+        let w = match &mut self.driver {
+            Some(w) => w,
+            None => self
+                .driver
+                .insert(driver_trace::create_csv(&self.dir.join("driver.csv"))?),
+        };
+        driver_trace::write_row(w, row)
+    }
+}
