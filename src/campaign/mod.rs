@@ -123,17 +123,41 @@ fn prepare_out(
     Ok(done)
 }
 
-fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
-    let file = spec::CampaignFile::load(&args.campaign)?;
-    let campaign = match resolve::resolve(&args.campaign, file) {
-        Ok(c) => c,
+/// The campaign file loaded and every case resolved, or the first errors printed.
+fn load_campaign(path: &Path) -> anyhow::Result<resolve::ResolvedCampaign> {
+    let file = spec::CampaignFile::load(path)?;
+    match resolve::resolve(path, file) {
+        Ok(c) => Ok(c),
         Err(errors) => {
             for e in errors.iter().take(20) {
                 eprintln!("{e}");
             }
             bail!("{} case(s) are invalid; nothing ran", errors.len());
         }
-    };
+    }
+}
+
+/// `--keep-runs`: refuses cases whose streamed series and plots the machine cannot hold.
+fn check_kept_runs(
+    args: &SweepArgs,
+    mine: &[&resolve::ResolvedCase],
+    jobs: usize,
+) -> anyhow::Result<()> {
+    let longest = mine.iter().map(|c| c.ticks()).max().unwrap_or(0);
+    let concurrent = jobs.min(mine.len()).max(1) as u64;
+    crate::memory::check_streaming(
+        "--keep-runs",
+        longest,
+        run::KEPT_SERIES_EVERY,
+        concurrent,
+        crate::memory::available_bytes(),
+        crate::memory::available_disk_bytes(args.out.as_deref().unwrap_or(Path::new("runs"))),
+    )
+    .map_err(anyhow::Error::msg)
+}
+
+fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
+    let campaign = load_campaign(&args.campaign)?;
     let shard = match &args.shard {
         Some(s) => Some(shard::parse(s, &shard::env).map_err(anyhow::Error::msg)?),
         None => None,
@@ -160,17 +184,7 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
         return Ok(0);
     }
     if args.keep_runs {
-        let longest = mine.iter().map(|c| c.ticks()).max().unwrap_or(0);
-        let concurrent = jobs.min(mine.len()).max(1) as u64;
-        crate::memory::check_streaming(
-            "--keep-runs",
-            longest,
-            run::KEPT_SERIES_EVERY,
-            concurrent,
-            crate::memory::available_bytes(),
-            crate::memory::available_disk_bytes(args.out.as_deref().unwrap_or(Path::new("runs"))),
-        )
-        .map_err(anyhow::Error::msg)?;
+        check_kept_runs(args, &mine, jobs)?;
     }
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("campaign-{}", campaign.record.name))
@@ -296,11 +310,15 @@ fn finish(
     Ok(if f + e > 0 { 1 } else { 0 })
 }
 
-fn merge(args: &MergeArgs) -> anyhow::Result<i32> {
+/// The shards' campaign record (the same in all) and their cases by id, each with the shard
+/// directory it came from; refused when shards differ or a case is in two of them.
+fn gather_shards(
+    shard_dirs: &[PathBuf],
+) -> anyhow::Result<(CampaignRecord, BTreeMap<String, (CaseResult, PathBuf)>)> {
     let mut record: Option<CampaignRecord> = None;
     let mut by_id: BTreeMap<String, (CaseResult, PathBuf)> = BTreeMap::new();
     let mut duplicates = Vec::new();
-    for dir in &args.shard_dirs {
+    for dir in shard_dirs {
         let r = store::read_record(dir)?.with_context(|| {
             format!(
                 "{}: no campaign.json: not a campaign directory",
@@ -313,7 +331,7 @@ fn merge(args: &MergeArgs) -> anyhow::Result<i32> {
                     "{} ran another campaign (hash {}) than {} (hash {}): every shard must run the same resolved campaign",
                     dir.display(),
                     &r.hash[..12],
-                    args.shard_dirs[0].display(),
+                    shard_dirs[0].display(),
                     &first.hash[..12]
                 );
             }
@@ -339,6 +357,11 @@ fn merge(args: &MergeArgs) -> anyhow::Result<i32> {
             duplicates.join(", ")
         );
     }
+    Ok((record, by_id))
+}
+
+fn merge(args: &MergeArgs) -> anyhow::Result<i32> {
+    let (record, by_id) = gather_shards(&args.shard_dirs)?;
     let missing: Vec<&str> = record
         .cases
         .iter()
