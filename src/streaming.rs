@@ -36,10 +36,10 @@ impl StreamingRecorder {
         let series = series_every
             .map(|every| SeriesCsv::create(&dir.join("series.csv"), every))
             .transpose()?;
-        let scalograms = SCALOGRAM_GEARS
-            .iter()
-            .map(|_| plots::scalogram_stream(scenario, ticks))
-            .collect::<anyhow::Result<Vec<_>>>()?;
+        let first = plots::scalogram_stream(scenario, ticks)?;
+        let mut scalograms: Vec<StreamingScalogram> =
+            SCALOGRAM_GEARS[1..].iter().map(|_| first.sibling()).collect();
+        scalograms.insert(0, first);
         Ok(StreamingRecorder {
             dir: dir.to_path_buf(),
             series,

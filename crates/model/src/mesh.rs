@@ -176,7 +176,10 @@ impl Mesh {
     #[inline]
     pub fn stiffness_at(&self, theta_p_rad: f64) -> (f64, f64) {
         let n = self.stiffness_slope_n_m_rad.len();
-        let phase = (theta_p_rad * self.teeth_per_rad).rem_euclid(1.0) * n as f64;
+        // `u - floor(u)` is `u.rem_euclid(1.0)` bit for bit (both round the same exact
+        // difference) without the soft `fmod` call, 9 % of a lockstep run's CPU.
+        let u = theta_p_rad * self.teeth_per_rad;
+        let phase = (u - u.floor()) * n as f64;
         let i = (phase as usize).min(n - 1);
         let frac = phase - i as f64;
         let slope = self.stiffness_slope_n_m_rad[i];
@@ -315,6 +318,35 @@ mod tests {
     /// Angle of one tooth (rad).
     fn tooth_rad(m: &Mesh) -> f64 {
         2.0 * PI / f64::from(m.pinion_teeth)
+    }
+
+    #[test]
+    fn the_pitch_phase_is_rem_euclid_bit_for_bit() {
+        let m = first_gear();
+        let reference = |theta: f64| {
+            let n = m.stiffness_slope_n_m_rad.len();
+            let phase = (theta * m.teeth_per_rad).rem_euclid(1.0) * n as f64;
+            let i = (phase as usize).min(n - 1);
+            let frac = phase - i as f64;
+            let t = &m.stiffness_table_n_m;
+            (
+                t[i] + frac * (t[i + 1] - t[i]),
+                m.stiffness_slope_n_m_rad[i],
+            )
+        };
+        let tooth = tooth_rad(&m);
+        let mut theta = -3.7e4;
+        while theta < 3.7e4 {
+            for t in [theta, -theta, theta.round() * tooth, -1e-300, -1e-17, 1e-17] {
+                let (a, b) = (m.stiffness_at(t), reference(t));
+                assert_eq!(
+                    (a.0.to_bits(), a.1.to_bits()),
+                    (b.0.to_bits(), b.1.to_bits()),
+                    "at {t}"
+                );
+            }
+            theta += 0.618_034 * tooth + 1e-3;
+        }
     }
 
     #[test]

@@ -41,6 +41,12 @@ struct Band {
     inverse: Arc<dyn Fft<f64>>,
 }
 
+/// The forward transform and every band of one setup.
+struct Bank {
+    forward: Arc<dyn Fft<f64>>,
+    bands: Vec<Band>,
+}
+
 /// A Morlet scalogram fed one sample at a time; see the module documentation.
 pub struct StreamingScalogram {
     freqs_hz: Vec<f64>,
@@ -49,8 +55,8 @@ pub struct StreamingScalogram {
     column_s: f64,
     block: usize,
     margin: usize,
-    forward: Arc<dyn Fft<f64>>,
-    bands: Vec<Band>,
+    /// The transforms and wavelet weights: the same for every signal of one setup, shared.
+    bank: Arc<Bank>,
     /// The next block's window from its left margin: everything not yet transformed in full.
     pending: Vec<f64>,
     /// Zeros at the front of `pending` (the padding before the first sample).
@@ -131,8 +137,7 @@ impl StreamingScalogram {
             column_s,
             block,
             margin,
-            forward,
-            bands,
+            bank: Arc::new(Bank { forward, bands }),
             pending,
             pad_front: margin,
             core_start: 0,
@@ -146,6 +151,28 @@ impl StreamingScalogram {
             work: vec![Complex64::new(0.0, 0.0); work_len],
             scratch: vec![Complex64::new(0.0, 0.0); scratch_len],
         })
+    }
+
+    /// A transform of another signal with the same setup, sharing the FFT plans and wavelet
+    /// weights (most of the working set): the scalograms of several meshes of one run.
+    pub fn sibling(&self) -> StreamingScalogram {
+        let mut pending = Vec::with_capacity(self.pending.capacity());
+        pending.resize(self.margin, 0.0);
+        StreamingScalogram {
+            freqs_hz: self.freqs_hz.clone(),
+            bank: Arc::clone(&self.bank),
+            pending,
+            pad_front: self.margin,
+            core_start: 0,
+            mag: vec![0.0; self.mag.len()],
+            abs_max: 0.0,
+            first_bad: None,
+            pushed: 0,
+            spectrum: vec![Complex64::new(0.0, 0.0); self.spectrum.len()],
+            work: vec![Complex64::new(0.0, 0.0); self.work.len()],
+            scratch: vec![Complex64::new(0.0, 0.0); self.scratch.len()],
+            ..*self
+        }
     }
 
     /// The next sample. A sample that is not finite is counted as 0 and makes [`finish`]
@@ -171,7 +198,7 @@ impl StreamingScalogram {
     /// Bytes this transform holds, whatever the signal's length.
     pub fn working_set_bytes(&self) -> usize {
         let complex = std::mem::size_of::<Complex64>();
-        let weights: usize = self.bands.iter().map(|b| b.weights.len()).sum();
+        let weights: usize = self.bank.bands.iter().map(|b| b.weights.len()).sum();
         8 * (self.pending.capacity() + self.mag.len() + weights)
             + complex * (self.spectrum.len() + self.work.len() + self.scratch.len())
     }
@@ -233,11 +260,12 @@ impl StreamingScalogram {
                 _ => zero,
             };
         }
-        self.forward
+        self.bank
+            .forward
             .process_with_scratch(&mut self.spectrum, &mut self.scratch);
         let n_fft = self.spectrum.len() as f64;
         let per_column = self.column_s_samples();
-        for (fi, band) in self.bands.iter().enumerate() {
+        for (fi, band) in self.bank.bands.iter().enumerate() {
             let m = band.inverse.len();
             let work = &mut self.work[..m];
             work.iter_mut().for_each(|w| *w = zero);
@@ -338,6 +366,20 @@ mod tests {
         let sc = s.finish().expect("ok");
         assert_eq!((sc.n_times(), sc.n_freqs()), (500, 72));
         assert!((sc.t_s()[1] - 0.08).abs() < 1e-12, "40 s over 500 columns");
+    }
+
+    #[test]
+    fn a_sibling_shares_the_setup_and_gives_the_same_transform() {
+        let freqs = log_spaced_hz(20.0, 3000.0, 24);
+        let opts = MorletOptions::default();
+        let x = signal(80_000);
+        let mut a = StreamingScalogram::new(FS_HZ, &freqs, &opts, 80_000, 400).expect("setup");
+        // The sibling is made after `a` has started: it must not inherit its state.
+        a.push(x[0]);
+        let mut b = a.sibling();
+        x[1..].iter().for_each(|&v| a.push(v));
+        x.iter().for_each(|&v| b.push(v));
+        assert_eq!(a.finish().expect("a"), b.finish().expect("b"));
     }
 
     #[test]
