@@ -68,7 +68,8 @@ enum Command {
         /// Wall period = simulated period x this, for bench and TCU (e.g. 40 in a slow VM).
         #[arg(long)]
         time_scale: Option<f64>,
-        /// External TCU on this SocketCAN interface (no built-in TCU).
+        /// External TCU on this SocketCAN interface (no built-in TCU); with --clock virtual
+        /// also `unix:NAME`, a host-only datagram pair to `dct-tcu --iface unix:NAME`.
         #[arg(long)]
         iface: Option<String>,
         /// Cycle of the built-in TCU, ms of simulated time.
@@ -350,6 +351,9 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
         return Ok(end.outcome);
     }
     let tcu = match iface {
+        Some(i) if i.starts_with(dct_sil::unix_bus::PREFIX) => bail!(
+            "--iface {i}: a Unix datagram pair carries the step protocol only; add --clock virtual (or use a CAN interface such as vcan0)"
+        ),
         Some(i) => {
             if faults.tcu_silent_from_s.is_some() {
                 println!(

@@ -1,30 +1,30 @@
 //! End to end over SocketCAN: `dct-bench run --iface vcan0` and `dct-tcu --iface vcan0` as
 //! two separate processes; the verdicts in junit.xml and the run's `candump -L` log (both
 //! directions' IDs) are checked. Needs a vcan0 interface: `scripts/test-all` runs these in
-//! the qemu VM (docs/vcan-vm.md), with `DCT_IN_VM=1` (the bench then relaxes its timing
-//! verdicts and says so) and `DCT_TIME_SCALE` (40: TCG runs floating point ~40x slower).
+//! the qemu VM (docs/vcan-vm.md). Without vcan0 the tests print `SKIPPED: ...` and fail,
+//! unless `DCT_ALLOW_NO_VCAN=1`.
 //!
-//! Without vcan0 the tests print `SKIPPED: ...` and fail, unless `DCT_ALLOW_NO_VCAN=1`.
+//! - `vcan_bench_and_dct_tcu_processes_shift_to_2nd`: the one wall-clock run, a smoke test of
+//!   the real-time path (launch and the 1-2 shift), at `DCT_TIME_SCALE` (50 in the VM: TCG
+//!   runs floating point ~37x slower) with `DCT_IN_VM=1` (timing verdicts relaxed, and said).
+//! - Everything else runs in virtual time (docs/bus.md, "Virtual time"): no time scale, no
+//!   wall clock on the simulation path, so a loaded VM cannot corrupt the run.
+//!   - `vcan_virtual_time_runs_repeat_and_step_as_in_process`: two runs over vcan0 give the
+//!     same journal (every tick's digest) and candump log, and both equal the same run with the
+//!     built-in TCU on the in-process virtual bus.
+//!   - `vcan_full_runup_a_and_b_reach_4th_and_rattle_as_in_lockstep`: the paper's 10 s
+//!     run-up with strategy (a), then (b): each shifts 1-2, 2-3, 3-4, ends in 4th (bench and
+//!     TCU), passes every criterion, never enters the safe state, never loses the bench; its
+//!     rattle impact energy (Σ over the phases of rattle_index_w × duration, the figure
+//!     tests/paper_results.rs prints) is within a factor of 2 of the lockstep run's (the TCU's
+//!     frames arrive one 1 ms step later than in lockstep, and rattle is chaotic).
+//!   - `vcan_virtual_time_c_example_tcu_runs_to_the_final_step`: the C example TCU.
 //!
-//! `vcan_full_runup_a_and_b_reach_4th_and_rattle_as_in_lockstep` is the paper's run-up over
-//! the bus: the full 10 s run-up with strategy (a), then (b), each must shift 1-2, 2-3, 3-4 as
-//! in lockstep and end in 4th (bench and TCU), pass every criterion, never enter the safe
-//! state and never have dct-tcu time out on the bench's frames before the run ends; then each
-//! run's rattle impact energy (Σ over the phases of rattle_index_w × duration, the figure
-//! tests/paper_results.rs prints) must be within a factor of 2 of the same scenario's lockstep
-//! run. Rattle is chaotic: a real-time run's frames arrive a tick or two later than in
-//! lockstep, so the figures differ run to run (natively, run-up (a): lockstep 3.56 J, real
-//! time 4.09 J; (b): 3.87 J, 3.37 J). With the final-drive inertias of Table A1 the two
-//! strategies rattle alike over the run-up, so (b) < (a) is no longer something to assert.
-//!
-//! Wall time: ~8.4 min per run-up at DCT_TIME_SCALE=50 (test-all's), ~17 min for the test;
-//! ~7 min per run-up at 40. Lower scales do not hold: the bench lags in bursts in the nearly
-//! saturated VM, by more than the TCU's 6 ms x scale timeout, and dct-tcu drops to its safe state (scale 20: lag up to 1.9 s, 4
-//! link losses, final gear 6 instead of 4); at 40 run-up (a) was right in 2 of 4 runs, at 50
-//! (a) and (b) in 1 of 1 each (lag 226 / 212 ms, timeout 300 ms; the test 1013 s). docs/vcan-vm.md has the figures; a failure says
-//! by how much the bench lagged.
-//! By hand: `scripts/vcan-vm/nextest -p dct-bench -- --run-ignored only -E 'test(/vcan_full/)'`.
+//! By hand: `scripts/vcan-vm/nextest -p dct-bench --test vcan_e2e -- --run-ignored only`.
 
+mod common;
+
+use common::sil::{self, configs, runup};
 use dct_bench::summary::RunSummary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
@@ -57,44 +57,6 @@ fn time_scale() -> f64 {
         .and_then(|v| v.parse::<f64>().ok())
         .filter(|x| x.is_finite() && *x >= 1.0)
         .unwrap_or(1.0)
-}
-
-fn configs() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs")
-}
-
-/// The run-up scenario (strategy `strategy`) cut to `duration_s`, judged on reaching
-/// `min_gear`, in `dir` with the files it names.
-fn runup(dir: &Path, strategy: &str, duration_s: f64, min_gear: u8) -> PathBuf {
-    let sc = dir.join("scenarios");
-    std::fs::create_dir_all(&sc).expect("mkdir");
-    for f in ["dct_paper.toml", "tcu_reference.toml"] {
-        std::fs::copy(configs().join(f), dir.join(f)).expect("copy config");
-    }
-    let text = std::fs::read_to_string(configs().join(format!("scenarios/runup_{strategy}.toml")))
-        .expect("read the run-up");
-    let text = text
-        .replace("duration_s = 10.0", &format!("duration_s = {duration_s}"))
-        .replace(
-            "name = \"reaches 4th gear\"\nkind = \"min_gear_reached\"\nlimit = 4",
-            &format!("name = \"reaches gear {min_gear}\"\nkind = \"min_gear_reached\"\nlimit = {min_gear}"),
-        );
-    // The upshifts up to `min_gear` are the events of the shortened run.
-    let shifts: Vec<String> = (1..min_gear)
-        .map(|g| format!("\"{g}-{}\"", g + 1))
-        .collect();
-    let text = text.replace(
-        "sequence = [\"1-2\", \"2-3\", \"3-4\"]",
-        &format!("sequence = [{}]", shifts.join(", ")),
-    );
-    assert!(
-        text.contains(&format!("name = \"reaches gear {min_gear}\""))
-            && text.contains(&format!("sequence = [{}]", shifts.join(", "))),
-        "the run-up's gear or shift-sequence criterion has changed: update this test"
-    );
-    let p = sc.join(format!("vcan_runup_{strategy}.toml"));
-    std::fs::write(&p, text).expect("write scenario");
-    p
 }
 
 struct Tcu(Child);
@@ -184,13 +146,16 @@ fn check_timing_relaxed_in_vm(stdout: &str, junit: &str) {
 
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
+/// The wall-clock smoke test: the real-time path over vcan0 (the only run here on the wall
+/// clock; everything else is in virtual time).
 fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
     if !vcan_available() {
         return;
     }
     let d = tempfile::tempdir().expect("temp dir");
-    // 3 s of the run-up: launch and the 1-2 shift (~2.3 s); 2 min of wall time at scale 40.
-    let sc = runup(d.path(), "a", 3.0, 2);
+    // 2.5 s of the run-up: launch and the 1-2 shift (done by ~2.3 s); ~2 min of wall time
+    // at scale 50.
+    let sc = runup(d.path(), "a", 2.5, 2);
     let (code, stdout, out) = bench_against_tcu(d.path(), &sc, "a");
     let junit = std::fs::read_to_string(out.join("junit.xml")).expect("junit.xml");
     assert!(junit.contains("name=\"reaches gear 2\""), "{junit}");
@@ -215,13 +180,13 @@ fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
 struct RunUp {
     strategy: &'static str,
     wall_s: f64,
+    steps_per_s: f64,
     /// Σ rattle_index_w × duration over all phases (J): the figure tests/paper_results.rs prints.
     rattle_energy_j: f64,
     /// The same scenario's lockstep run (J).
     lockstep_rattle_energy_j: f64,
     /// The same over the shift phases only (synchronising, preselect, crossing, inertia).
     shift_rattle_energy_j: f64,
-    max_lag_ms: f64,
 }
 
 /// The lockstep run of the scenario file `sc` (the same plant, TCU and driver).
@@ -241,28 +206,45 @@ fn rattle_energy(s: &RunSummary, keep: impl Fn(&str) -> bool) -> f64 {
         .sum()
 }
 
-/// The paper's 10 s run-up with strategy `strategy`, bench and dct-tcu over vcan0: it must
-/// be the lockstep run's shift sequence (1-2, 2-3, 3-4, ending in 4th in the bench and in the
-/// TCU), with every criterion passed, no safe state and no TCU timeout on the bench's frames.
+/// The paper's 10 s run-up with strategy `strategy`, bench and dct-tcu over vcan0 in virtual
+/// time: it must be the lockstep run's shift sequence (1-2, 2-3, 3-4, ending in 4th in the
+/// bench and in the TCU), with every criterion passed, no safe state and no lost bench.
 fn full_runup(strategy: &'static str) -> RunUp {
     let d = tempfile::tempdir().expect("temp dir");
     let sc = runup(d.path(), strategy, 10.0, 4);
     let t0 = std::time::Instant::now();
-    let (code, stdout, out) = bench_against_tcu(d.path(), &sc, strategy);
+    let p = sil::pair(d.path(), "run", &sc, IFACE, strategy);
     let wall_s = t0.elapsed().as_secs_f64();
-    let junit = std::fs::read_to_string(out.join("junit.xml")).expect("junit.xml");
+    let junit = sil::read(&p.out, "junit.xml");
     assert!(junit.contains("name=\"reaches gear 4\""), "{junit}");
     assert!(
         !junit.contains("<failure"),
         "({strategy}) a criterion failed over {IFACE}:\n{junit}"
     );
-    assert_eq!(code, 0, "({strategy}) {stdout}");
-    check_candump(&out);
-    check_timing_relaxed_in_vm(&stdout, &junit);
+    assert_eq!(
+        p.bench.status.code(),
+        Some(0),
+        "({strategy}) {}",
+        p.stdout()
+    );
+    assert!(p.tcu_ok, "({strategy}) dct-tcu ends 0: {}", p.tcu);
+    assert_eq!(p.tcu["outcome"], "final", "({strategy}) {}", p.tcu);
+    assert_eq!(
+        p.tcu["tcu"]["final_gear"].as_u64(),
+        Some(4),
+        "({strategy}) dct-tcu ends in 4th: {}",
+        p.tcu
+    );
+    // In virtual time the TCU's supervision runs on simulated time: any link loss is a fault.
+    assert_eq!(
+        p.tcu["tcu"]["counts"]["lost_events"], 0,
+        "({strategy}) {}",
+        p.tcu
+    );
+    check_candump(&p.out);
 
-    let text = std::fs::read_to_string(out.join("summary.json")).expect("summary.json");
+    let text = sil::read(&p.out, "summary.json");
     let s: RunSummary = serde_json::from_str(&text).expect("summary.json parses");
-    let raw: serde_json::Value = serde_json::from_str(&text).expect("summary.json parses");
     let shifts: Vec<(u8, u8)> = s.shifts.iter().map(|x| (x.from, x.to)).collect();
     assert_eq!(
         shifts,
@@ -270,73 +252,31 @@ fn full_runup(strategy: &'static str) -> RunUp {
         "({strategy}) the lockstep run-up's shifts"
     );
     assert_eq!(s.final_gear, 4, "({strategy}) the bench ends in 4th");
-    let wd = raw
-        .get("watchdog")
-        .expect("summary.json has a watchdog section");
+    let raw: serde_json::Value = serde_json::from_str(&text).expect("summary.json parses");
     assert_eq!(
-        wd.pointer("/stop_reason/kind").and_then(|k| k.as_str()),
+        raw.pointer("/watchdog/stop_reason/kind")
+            .and_then(|k| k.as_str()),
         Some("completed"),
-        "({strategy}) {wd}"
+        "({strategy}) {}",
+        raw["watchdog"]
     );
     assert!(
-        wd.get("safe_state_tick").is_some_and(|t| t.is_null()),
-        "({strategy}) the bench's watchdog entered the safe state: {wd}"
+        raw.pointer("/watchdog/safe_state_tick")
+            .is_some_and(|t| t.is_null()),
+        "({strategy}) the bench's watchdog entered the safe state: {}",
+        raw["watchdog"]
     );
-    let timing: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(out.join("timing.json")).expect("timing.json"),
-    )
-    .expect("timing.json parses");
-    let max_lag_ms = timing
-        .get("max_lag_us")
-        .and_then(|x| x.as_f64())
-        .unwrap_or(f64::NAN)
-        / 1e3;
-
-    let tcu: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(d.path().join("tcu.json")).expect("tcu.json"),
-    )
-    .expect("tcu.json parses");
-    assert_eq!(
-        tcu.pointer("/tcu/final_gear").and_then(|g| g.as_u64()),
-        Some(4),
-        "({strategy}) dct-tcu ends in 4th: {tcu}"
-    );
-    // The bench stops sending when its run ends, before dct-tcu gets SIGTERM: that last
-    // timeout is the end of the run. Any other one is the TCU losing the bench mid-run.
-    let lost = tcu
-        .pointer("/tcu/counts/lost_events")
-        .and_then(|g| g.as_u64())
-        .expect("tcu.json has counts.lost_events");
-    let lost_at_end = tcu.pointer("/tcu/link").and_then(|l| l.as_str()) == Some("lost");
-    let lost_mid_run = lost.saturating_sub(u64::from(lost_at_end));
-    // The shortest receive timeout of the TCU's supervision (BENCH_ClutchFb's), simulated ms.
-    let timeout_ms = tcu
-        .pointer("/tcu/supervision/messages")
-        .and_then(|m| m.as_array())
-        .into_iter()
-        .flatten()
-        .filter_map(|m| m.get("timeout_ms").and_then(|t| t.as_f64()))
-        .fold(f64::INFINITY, f64::min);
-    eprintln!(
-        "({strategy}) dct-tcu: {lost} link loss(es), {} at the end of the run; bench lag max {max_lag_ms:.0} ms wall (the TCU's shortest timeout: {timeout_ms} ms x {} = {:.0} ms wall)",
-        u64::from(lost_at_end),
-        time_scale(),
-        timeout_ms * time_scale()
-    );
-    assert_eq!(
-        lost_mid_run,
-        0,
-        "({strategy}) dct-tcu timed out on the bench's frames mid-run (the bench lagged by up to {max_lag_ms:.0} ms of wall time; a larger DCT_TIME_SCALE?): {}",
-        tcu.pointer("/tcu/counts").unwrap_or(&tcu)
-    );
+    let step = &raw["step"];
+    assert_eq!(step["steps"], 10_000, "({strategy}) {step}");
+    assert_eq!(step["counter_errors"], 0, "({strategy}) {step}");
     let shift_phase = |k: &str| matches!(k, "synchronising" | "preselect" | "crossing" | "inertia");
     let r = RunUp {
         strategy,
         wall_s,
+        steps_per_s: step["steps_per_s"].as_f64().unwrap_or(f64::NAN),
         rattle_energy_j: rattle_energy(&s, |_| true),
         lockstep_rattle_energy_j: rattle_energy(&lockstep_summary(&sc), |_| true),
         shift_rattle_energy_j: rattle_energy(&s, shift_phase),
-        max_lag_ms,
     };
     r.print();
     r
@@ -345,19 +285,20 @@ fn full_runup(strategy: &'static str) -> RunUp {
 impl RunUp {
     fn print(&self) {
         eprintln!(
-            "run-up ({}) over {IFACE}: {:.0} s wall at time scale {}, bench lag max {:.0} ms; rattle impact energy {:.2} J, in the shift phases {:.2} J",
+            "run-up ({}) over {IFACE} in virtual time: {:.0} s wall ({:.0} steps/s); rattle impact energy {:.2} J (lockstep {:.2} J), in the shift phases {:.2} J",
             self.strategy,
             self.wall_s,
-            time_scale(),
-            self.max_lag_ms,
+            self.steps_per_s,
             self.rattle_energy_j,
+            self.lockstep_rattle_energy_j,
             self.shift_rattle_energy_j
         );
     }
 }
 
-/// The paper's run-up over SocketCAN, as in lockstep: strategy (a), then (b), each a full
-/// 10 s run-up to 4th with dct-tcu as a separate process, rattling as its lockstep run does.
+/// The paper's run-up over SocketCAN in virtual time, as in lockstep: strategy (a), then
+/// (b), each a full 10 s run-up to 4th with dct-tcu as a separate process, rattling as its
+/// lockstep run does.
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
 fn vcan_full_runup_a_and_b_reach_4th_and_rattle_as_in_lockstep() {
@@ -368,11 +309,6 @@ fn vcan_full_runup_a_and_b_reach_4th_and_rattle_as_in_lockstep() {
     for r in &runs {
         r.print();
     }
-    let [a, b] = &runs;
-    eprintln!(
-        "rattle impact energy over the run-up (Σ phase rattle_index_w × duration, as tests/paper_results.rs): (a) {:.2} J (lockstep {:.2}), (b) {:.2} J (lockstep {:.2})",
-        a.rattle_energy_j, a.lockstep_rattle_energy_j, b.rattle_energy_j, b.lockstep_rattle_energy_j
-    );
     for r in &runs {
         assert!(
             r.rattle_energy_j > 0.0,
@@ -391,41 +327,38 @@ fn vcan_full_runup_a_and_b_reach_4th_and_rattle_as_in_lockstep() {
     }
 }
 
-/// `dct-bench run --clock virtual` against `dct-tcu --clock virtual` over vcan0: stepped in
-/// simulated time, the 1-2 shift as in the lockstep run, both processes end on the bench's
-/// final step. Needs the bench side of virtual time (`dct-bench run --clock virtual`).
+/// Determinism over a real CAN socket: `dct-bench run --clock virtual` against `dct-tcu
+/// --clock virtual` over vcan0, twice, then the same scenario with the built-in TCU on the
+/// in-process virtual bus. All three journals (every TCU frame applied at its tick, every
+/// tick's digest) and candump logs (simulated-time stamps; the wall-timed Ready frames left
+/// out) are identical. The run-up's first 3 s: the launch and the 1-2 shift, every
+/// criterion passed.
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
-fn vcan_virtual_time_bench_and_dct_tcu_shift_to_2nd() {
+fn vcan_virtual_time_runs_repeat_and_step_as_in_process() {
     if !vcan_available() {
         return;
     }
     let d = tempfile::tempdir().expect("temp dir");
     let sc = runup(d.path(), "a", 3.0, 2);
-    let tcu = Command::new(env!("CARGO_BIN_EXE_dct-tcu"))
-        .args(["--iface", IFACE, "--strategy", "a", "--clock", "virtual"])
-        .arg("--config")
-        .arg(configs().join("tcu_reference.toml"))
-        .arg("--report")
-        .arg(d.path().join("tcu.json"))
-        .spawn()
-        .expect("dct-tcu starts");
-    let out = d.path().join("out");
-    let o = bench_virtual(&sc, &out);
-    let tcu_status = tcu.wait_with_output().expect("dct-tcu ends").status;
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    eprintln!("{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    let junit = std::fs::read_to_string(out.join("junit.xml")).expect("junit.xml");
-    assert!(!junit.contains("<failure"), "{junit}");
-    assert_eq!(o.status.code(), Some(0), "{stdout}");
-    assert!(tcu_status.success(), "dct-tcu ends 0 on the final step");
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(d.path().join("tcu.json")).expect("tcu.json"),
-    )
-    .expect("tcu.json parses");
-    assert_eq!(report["outcome"], "final", "{report}");
-    assert_eq!(report["tcu"]["counts"]["lost_events"], 0, "{report}");
-    assert!(report["tcu"]["final_gear"].as_u64() >= Some(2), "{report}");
+    let runs = ["first", "second"].map(|name| sil::pair(d.path(), name, &sc, IFACE, "a"));
+    for p in &runs {
+        assert_eq!(p.bench.status.code(), Some(0), "{}", p.stdout());
+        assert!(p.tcu_ok, "dct-tcu ends 0 on the final step: {}", p.tcu);
+        assert_eq!(p.tcu["outcome"], "final", "{}", p.tcu);
+        assert_eq!(p.tcu["tcu"]["counts"]["lost_events"], 0, "{}", p.tcu);
+        check_candump(&p.out);
+    }
+    sil::assert_same_run(&runs[0].out, &runs[1].out);
+    let in_process = d.path().join("in-process");
+    let o = sil::bench(&sc, &in_process, None);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    sil::assert_same_run(&runs[0].out, &in_process);
 }
 
 /// The C example TCU (examples/c-tcu, built with make) as its own process against
@@ -453,7 +386,7 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
         .spawn()
         .expect("the C TCU starts");
     let out = d.path().join("out");
-    let o = bench_virtual(&sc, &out);
+    let o = sil::bench(&sc, &out, Some(IFACE));
     let t = tcu.wait_with_output().expect("the C TCU ends");
     let tcu_out = String::from_utf8_lossy(&t.stdout);
     eprintln!("{}\n{tcu_out}", String::from_utf8_lossy(&o.stdout));
@@ -468,17 +401,4 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
         (495..=505).contains(&steps),
         "0.5 s of 1 ms steps: {tcu_out}"
     );
-}
-
-/// `dct-bench run SCENARIO --clock virtual` over vcan0 into `out`.
-fn bench_virtual(sc: &Path, out: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_dct-bench"))
-        .arg("run")
-        .arg(sc)
-        .args(["--iface", IFACE, "--clock", "virtual"])
-        .args(["--no-rt", "--no-plots", "--quiet"])
-        .arg("--out")
-        .arg(out)
-        .output()
-        .expect("dct-bench starts")
 }

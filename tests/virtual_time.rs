@@ -3,6 +3,8 @@
 //! a virtual-time run, and every protocol fault with a scripted TCU peer on the in-process
 //! virtual bus. Nothing here asserts a speed: the benchmark is examples/bench_virtual_time.rs.
 
+mod common;
+
 use dct_bench::realtime::{self, RealtimeOptions};
 use dct_bench::replay;
 use dct_bench::virtual_time::protocol::{self, Answer};
@@ -93,12 +95,10 @@ fn two_in_process_runs_of_the_runup_are_identical_and_replay() {
         assert!(r.summary.journal.frames > 1500);
     }
     // Per-tick digests (the journal) and both directions of the bus, bit for bit.
-    let (ja, jb) = (read(a.path(), "journal.txt"), read(b.path(), "journal.txt"));
-    assert_eq!(ja.lines().count(), jb.lines().count());
-    assert!(ja == jb, "the journals differ");
-    let (ca, cb) = (read(a.path(), "candump.log"), read(b.path(), "candump.log"));
+    // (Apart from the Ready frames: their number is wall-timed, docs/bus.md.)
+    common::sil::assert_same_run(a.path(), b.path());
+    let ca = read(a.path(), "candump.log");
     assert!(ca.lines().count() > 4000);
-    assert!(ca == cb, "the candump logs differ");
     // Stamped with simulated time: the last line is within the run's 2 s.
     let last = dct_can::candump::parse_line(ca.lines().last().unwrap()).unwrap();
     assert!(last.timestamp_ns <= 2_001_000_000, "{}", last.timestamp_ns);
@@ -157,8 +157,7 @@ fn a_tcu_falling_silent_mid_shift_reproduces_exactly() {
         ra.summary.watchdog.safe_state_tick,
         rb.summary.watchdog.safe_state_tick
     );
-    assert!(read(a.path(), "journal.txt") == read(b.path(), "journal.txt"));
-    assert!(read(a.path(), "candump.log") == read(b.path(), "candump.log"));
+    common::sil::assert_same_run(a.path(), b.path());
 }
 
 /// A scripted TCU: Ready, then for each TimeSync(k) the frames `answer(k, counter)` gives
@@ -324,9 +323,10 @@ fn counter_errors_are_counted_and_judged_as_e2e_errors() {
     assert!(r.error.is_none(), "{:?}", r.error);
     let facts = dct_bench::verdicts::bus_run_facts(&r.summary, 0, None);
     let step = r.summary.step.unwrap();
-    // Ready had counter 0, step 0's 5 (a jump), then 5 repeated nine times.
-    assert_eq!(step.counter_errors, 10);
-    assert!(facts.e2e_errors >= 10);
+    // Ready's counter is not checked (every Ready is the same frame repeated); step 0's 5
+    // starts the StepDone sequence, then 5 is repeated nine times.
+    assert_eq!(step.counter_errors, 9);
+    assert!(facts.e2e_errors >= 9);
 }
 
 #[test]

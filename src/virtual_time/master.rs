@@ -191,8 +191,9 @@ impl<'a, B: BenchSide> Master<'a, B> {
             self.log.write(0, &rx.frame);
             self.seen("tcu", 0, &rx.frame);
             if protocol::is_step_done(&rx.frame) {
+                // Ready's alive counter is not checked: every Ready is the same frame
+                // repeated (docs/bus.md); the check starts with StepDone(0).
                 if let Ok(d) = protocol::decode_step_done(&rx.frame) {
-                    self.counter.check(d.counter);
                     if d.answer == Answer::Ready {
                         return Ok(());
                     }
@@ -294,10 +295,13 @@ impl<'a, B: BenchSide> Master<'a, B> {
             why,
             frame: frame_text(f),
         })?;
-        if !matches!(
-            self.counter.check(d.counter),
-            CounterStatus::Ok | CounterStatus::Initial
-        ) {
+        let is_done = matches!(d.answer, Answer::Done { .. });
+        if is_done
+            && !matches!(
+                self.counter.check(d.counter),
+                CounterStatus::Ok | CounterStatus::Initial
+            )
+        {
             self.report.counter_errors += 1;
         }
         Ok(d.answer)

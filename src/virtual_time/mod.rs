@@ -6,7 +6,8 @@
 //!
 //! - [`protocol`]: the two frames, encoded and decoded;
 //! - [`master`]: the bench's step loop over the bus it owns;
-//! - [`sil_tcu`]: the built-in TCU's side, for the in-process run;
+//! - the built-in TCU's side of an in-process run is `dct-tcu --clock virtual`'s own loop
+//!   ([`dct_tcu::can_tcu::sil_node`] over the [`dct_sil`] client), on a virtual-bus node;
 //! - [`errors`], [`report`]: what can go wrong, and the step report;
 //! - [`finish`]: summary.json, step.json and the rest once the loop has ended.
 
@@ -16,7 +17,6 @@ pub mod finish;
 pub mod master;
 pub mod protocol;
 pub mod report;
-pub mod sil_tcu;
 
 pub use errors::StepError;
 pub use report::StepReport;
@@ -29,6 +29,7 @@ use dct_can::{Bus, VirtualBus, VirtualNode};
 use dct_rt::{RtConfig, RtShared, StopReason};
 use dct_scenario::{Scenario, TcuClock};
 use dct_tcu::can_tcu::node::NodeReport;
+use dct_tcu::can_tcu::sil_node;
 use master::{Master, SimLog};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -54,9 +55,51 @@ pub enum VirtualTcu {
 }
 
 /// The built-in TCU under the step protocol (`bench_timeout`: how long it waits for the
-/// bench's next TimeSync).
+/// bench's next TimeSync): the very loop `dct-tcu --clock virtual` runs, on a node of the
+/// in-process virtual bus, so an in-process run and a run over an interface step the TCU
+/// the same way (tests/virtual_time.rs compares their journals).
 pub fn builtin_peer(tcu: dct_tcu::can_tcu::CanTcu, bench_timeout: Duration) -> SilPeer {
-    Box::new(move |node: VirtualNode| sil_tcu::run_sil_tcu(&node, tcu, bench_timeout).map(Some))
+    Box::new(move |node: VirtualNode| {
+        let config = dct_sil::SilConfig {
+            bench_timeout_wall_s: bench_timeout.as_secs_f64(),
+            startup_timeout_wall_s: bench_timeout.as_secs_f64(),
+            ..dct_sil::SilConfig::default()
+        };
+        let never = std::sync::atomic::AtomicBool::new(false);
+        let fd = node.fd_capable();
+        let r = sil_node::run_sil_node(Arc::new(node), tcu, &config, None, &never);
+        match r.outcome {
+            sil_node::SilOutcome::Final => Ok(Some(node_report(r, fd))),
+            _ => Err(r.error.unwrap_or_else(|| format!("{:?}", r.outcome))),
+        }
+    })
+}
+
+/// The in-process TCU's report in the shape summary.json's `bus.tcu` has for every TCU node.
+fn node_report(r: sil_node::SilNodeReport, fd: bool) -> NodeReport {
+    let counts = dct_can::link::LinkCounts {
+        rx_frames: r.sil.frames_received,
+        tx_frames: r.sil.frames_sent + r.sil.ready_sent + r.sil.step_done_sent,
+        ..Default::default()
+    };
+    NodeReport {
+        tcu: r.tcu,
+        link: dct_can::LinkReport {
+            iface: r.iface,
+            fd,
+            counts,
+            outages: vec![],
+            down_total_s: 0.0,
+            down_at_end: false,
+            periods: vec![],
+        },
+        // 0: virtual time, the TCU's time is the bench's SilTime.
+        time_scale: 0.0,
+        tcu_time_s: r.tcu_time_s,
+        wall_s: r.wall_s,
+        late_wakeups: r.late_steps,
+        tx_refused: 0,
+    }
 }
 
 /// How a virtual-time run is made: the real-time run's options (output, duration, series,
@@ -144,7 +187,7 @@ where
 }
 
 /// The in-process virtual bus with the peer's thread on its own node, or the interface.
-fn open_bus(tcu: VirtualTcu) -> anyhow::Result<(Box<dyn Bus>, Option<PeerThread>)> {
+fn open_bus(tcu: VirtualTcu) -> anyhow::Result<(Arc<dyn Bus>, Option<PeerThread>)> {
     match tcu {
         VirtualTcu::InProcess(peer) => {
             // Timestamps of the virtual bus are not used: the log is stamped in simulated time.
@@ -155,12 +198,14 @@ fn open_bus(tcu: VirtualTcu) -> anyhow::Result<(Box<dyn Bus>, Option<PeerThread>
                 .name("dct-sil-tcu".into())
                 .spawn(move || peer(tcu_node))
                 .context("cannot start the TCU thread")?;
-            Ok((Box::new(bench_node), Some(t)))
+            Ok((Arc::new(bench_node), Some(t)))
         }
         VirtualTcu::Interface(iface) => {
-            let bus = dct_can::SocketCanBus::open(&iface)
-                .with_context(|| format!("cannot open CAN interface {iface}"))?;
-            Ok((Box::new(bus), None))
+            // `unix:NAME`: the host-only datagram pair of dct_sil (a TCU process on a host
+            // without CAN in the kernel); anything else is a SocketCAN interface.
+            let bus = dct_sil::open_end(&iface, dct_sil::unix_bus::Side::Bench)
+                .with_context(|| format!("cannot open interface {iface}"))?;
+            Ok((bus, None))
         }
     }
 }

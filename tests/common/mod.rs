@@ -1,6 +1,8 @@
 //! Helpers shared by the bus tests: the repo root, shipped scenarios, the plant and the codec.
 #![allow(dead_code)]
 
+pub mod sil;
+
 use dct_model::DriveLine;
 use dct_scenario::{PlantSpec, Scenario};
 use dct_signals::Codec;

@@ -25,13 +25,33 @@ enum Sock {
     Fd(CanFdSocket),
 }
 
+/// `rx_timeout_us` when the socket is non-blocking (a zero-timeout poll).
+const RX_NONBLOCKING: u64 = u64::MAX;
+
+impl Sock {
+    fn set_nonblocking(&self, on: bool) -> std::io::Result<()> {
+        match self {
+            Sock::Classic(s) => s.set_nonblocking(on),
+            Sock::Fd(s) => s.set_nonblocking(on),
+        }
+    }
+
+    fn set_read_timeout(&self, t: Duration) -> std::io::Result<()> {
+        match self {
+            Sock::Classic(s) => s.set_read_timeout(t),
+            Sock::Fd(s) => s.set_read_timeout(t),
+        }
+    }
+}
+
 /// A SocketCAN interface (`can0`, `vcan0`, ...).
 pub struct SocketCanBus {
     iface: String,
     sock: RwLock<Option<Sock>>,
     fd: AtomicBool,
     kernel_timestamps: AtomicBool,
-    /// Receive timeout currently set on the socket, µs (avoids a syscall per read).
+    /// Receive timeout currently set on the socket, µs (avoids a syscall per read); 0 on a
+    /// fresh socket, [`RX_NONBLOCKING`] when it is non-blocking.
     rx_timeout_us: AtomicU64,
     /// Error and remote frames received and ignored.
     ignored_frames: AtomicU64,
@@ -120,18 +140,29 @@ impl SocketCanBus {
     }
 
     fn set_timeout(&self, sock: &Sock, timeout: Duration) -> Result<(), BusError> {
-        // Zero would mean "block forever" to SO_RCVTIMEO.
-        let us = (timeout.as_micros() as u64).max(1);
-        if self.rx_timeout_us.load(Ordering::Relaxed) == us {
+        // A zero timeout is a poll: the socket goes non-blocking. SO_RCVTIMEO reads 0 as
+        // "forever" and rounds a tiny timeout up to a scheduler tick (4 ms at HZ=250): every
+        // empty poll would sleep that long (a virtual-time step polls once).
+        let want = if timeout.is_zero() {
+            RX_NONBLOCKING
+        } else {
+            (timeout.as_micros() as u64).clamp(1, RX_NONBLOCKING - 1)
+        };
+        let have = self.rx_timeout_us.load(Ordering::Relaxed);
+        if have == want {
             return Ok(());
         }
-        let t = Duration::from_micros(us);
-        let r = match sock {
-            Sock::Classic(s) => s.set_read_timeout(t),
-            Sock::Fd(s) => s.set_read_timeout(t),
+        let set = || -> std::io::Result<()> {
+            if want == RX_NONBLOCKING {
+                return sock.set_nonblocking(true);
+            }
+            if have == RX_NONBLOCKING {
+                sock.set_nonblocking(false)?;
+            }
+            sock.set_read_timeout(Duration::from_micros(want))
         };
-        r.map_err(|e| BusError::from_io(&self.iface, e))?;
-        self.rx_timeout_us.store(us, Ordering::Relaxed);
+        set().map_err(|e| BusError::from_io(&self.iface, e))?;
+        self.rx_timeout_us.store(want, Ordering::Relaxed);
         Ok(())
     }
 

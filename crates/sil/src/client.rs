@@ -256,7 +256,11 @@ impl SilClient {
             step_done_kind: StepDoneKind::Ready,
             ..TcuStepDone::default()
         };
-        self.send_step_done(&ready)?;
+        // Every Ready is the same frame repeated, alive counter 0: how many were sent
+        // depends on wall time, and must not shift the StepDone sequence (which starts at 0
+        // with StepDone(0)), or two runs' logs would differ.
+        let frame = ready.encode(0);
+        self.bus.send(&frame).map_err(|e| self.bus_error(e))?;
         self.counts.ready_sent += 1;
         Ok(())
     }

@@ -40,8 +40,13 @@ use dct_can::{Bus, BusError, SocketCanBus};
 /// Opens the TCU's end of `iface`: a SocketCAN interface (`vcan0`, `can0`), or
 /// `unix:NAME` for the host-only [`unix_bus`] pair.
 pub fn open_iface(iface: &str) -> Result<Arc<dyn Bus>, BusError> {
+    open_end(iface, unix_bus::Side::Tcu)
+}
+
+/// Opens `side`'s end of `iface` (the bench opens [`unix_bus::Side::Bench`]).
+pub fn open_end(iface: &str, side: unix_bus::Side) -> Result<Arc<dyn Bus>, BusError> {
     Ok(match iface.strip_prefix(unix_bus::PREFIX) {
-        Some(name) => Arc::new(unix_bus::UnixDatagramBus::open(name, unix_bus::Side::Tcu)?),
+        Some(name) => Arc::new(unix_bus::UnixDatagramBus::open(name, side)?),
         None => Arc::new(SocketCanBus::open(iface)?),
     })
 }

@@ -113,11 +113,15 @@ impl Bus for UnixDatagramBus {
     }
 
     fn recv(&self, timeout: Duration) -> Result<Option<RxFrame>, BusError> {
-        // A zero timeout means "block forever" to SO_RCVTIMEO.
-        let timeout = timeout.max(Duration::from_micros(1));
-        self.socket
-            .set_read_timeout(Some(timeout))
-            .map_err(|e| self.io(e))?;
+        // A zero timeout is a poll: non-blocking. (SO_RCVTIMEO reads 0 as "forever" and
+        // rounds a tiny one up to a scheduler tick, ~4 ms: a step would then wait for it.)
+        let poll = timeout.is_zero();
+        self.socket.set_nonblocking(poll).map_err(|e| self.io(e))?;
+        if !poll {
+            self.socket
+                .set_read_timeout(Some(timeout))
+                .map_err(|e| self.io(e))?;
+        }
         let mut buf = [0u8; HEADER + 64];
         loop {
             match self.socket.recv(&mut buf) {
