@@ -335,7 +335,7 @@ mod tests {
             )
         };
         let tooth = tooth_rad(&m);
-        let mut theta = -3.7e4;
+        let mut theta: f64 = -3.7e4;
         while theta < 3.7e4 {
             for t in [theta, -theta, theta.round() * tooth, -1e-300, -1e-17, 1e-17] {
                 let (a, b) = (m.stiffness_at(t), reference(t));
