@@ -37,8 +37,10 @@ impl StreamingRecorder {
             .map(|every| SeriesCsv::create(&dir.join("series.csv"), every))
             .transpose()?;
         let first = plots::scalogram_stream(scenario, ticks)?;
-        let mut scalograms: Vec<StreamingScalogram> =
-            SCALOGRAM_GEARS[1..].iter().map(|_| first.sibling()).collect();
+        let mut scalograms: Vec<StreamingScalogram> = SCALOGRAM_GEARS[1..]
+            .iter()
+            .map(|_| first.sibling())
+            .collect();
         scalograms.insert(0, first);
         Ok(StreamingRecorder {
             dir: dir.to_path_buf(),

@@ -310,13 +310,14 @@ fn finish(
     Ok(if f + e > 0 { 1 } else { 0 })
 }
 
+/// Cases by id, each with the shard directory it came from.
+type ShardCases = BTreeMap<String, (CaseResult, PathBuf)>;
+
 /// The shards' campaign record (the same in all) and their cases by id, each with the shard
 /// directory it came from; refused when shards differ or a case is in two of them.
-fn gather_shards(
-    shard_dirs: &[PathBuf],
-) -> anyhow::Result<(CampaignRecord, BTreeMap<String, (CaseResult, PathBuf)>)> {
+fn gather_shards(shard_dirs: &[PathBuf]) -> anyhow::Result<(CampaignRecord, ShardCases)> {
     let mut record: Option<CampaignRecord> = None;
-    let mut by_id: BTreeMap<String, (CaseResult, PathBuf)> = BTreeMap::new();
+    let mut by_id: ShardCases = BTreeMap::new();
     let mut duplicates = Vec::new();
     for dir in shard_dirs {
         let r = store::read_record(dir)?.with_context(|| {
