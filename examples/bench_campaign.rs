@@ -13,6 +13,7 @@
 //! cargo run --release --example bench_campaign [-- --cases N] [--full]
 
 use dct_bench::campaign::{resolve, run, spec};
+use dct_bench::memory::{peak_rss_mb, process_cpu_s as cpu_s};
 use std::path::Path;
 use std::time::Instant;
 
@@ -20,31 +21,6 @@ fn load() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
         .unwrap_or_default()
-}
-
-/// CPU time of this process so far (user + system), s.
-fn cpu_s() -> f64 {
-    // /proc/self/stat fields 14 and 15: utime, stime in clock ticks (100 Hz on Linux).
-    std::fs::read_to_string("/proc/self/stat")
-        .ok()
-        .and_then(|s| {
-            let after = s.rsplit_once(')')?.1.to_string();
-            let f: Vec<&str> = after.split_whitespace().collect();
-            Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
-        })
-        .unwrap_or(f64::NAN)
-}
-
-fn peak_rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|kb| kb.parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
 /// Runs `cases` on `jobs` workers; (cases/s, CPU share of the workers, CPU seconds).

@@ -11,34 +11,11 @@
 //! tick, about 8 GB) thins only the file: the memory does not depend on it.
 
 use dct_bench::lockstep::{self, NoSeries};
+use dct_bench::memory::{peak_rss_mb, process_cpu_s as cpu_s};
 use dct_bench::streaming::StreamingRecorder;
 use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
-
-fn status_kb(key: &str) -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with(key))
-                .and_then(|l| l.split_whitespace().nth(1))
-                .and_then(|kb| kb.parse::<f64>().ok())
-        })
-        .unwrap_or(f64::NAN)
-}
-
-/// CPU time of this process so far (user + system), s.
-fn cpu_s() -> f64 {
-    std::fs::read_to_string("/proc/self/stat")
-        .ok()
-        .and_then(|s| {
-            let after = s.rsplit_once(')')?.1.to_string();
-            let f: Vec<&str> = after.split_whitespace().collect();
-            Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
-        })
-        .unwrap_or(f64::NAN)
-}
 
 fn load() -> String {
     std::fs::read_to_string("/proc/loadavg")
@@ -69,7 +46,7 @@ fn child(duration_s: f64, series_every: Option<usize>) {
     let _ = std::fs::remove_dir_all(&dir);
     println!(
         "result peak_rss_mb {:.1} wall_s {wall:.1} cpu_s {cpu:.1} series_mb {series_mb:.0} shifts {}",
-        status_kb("VmHWM:") / 1024.0,
+        peak_rss_mb(),
         summary.shifts.len()
     );
 }

@@ -38,6 +38,32 @@ pub fn available_bytes() -> Option<u64> {
     }
 }
 
+/// CPU time of this process so far (user + system, s; NaN off Linux): for the benchmarks.
+pub fn process_cpu_s() -> f64 {
+    // /proc/self/stat fields 14 and 15: utime, stime in clock ticks (100 Hz on Linux).
+    std::fs::read_to_string("/proc/self/stat")
+        .ok()
+        .and_then(|s| {
+            let after = s.rsplit_once(')')?.1.to_string();
+            let f: Vec<&str> = after.split_whitespace().collect();
+            Some((f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / 100.0)
+        })
+        .unwrap_or(f64::NAN)
+}
+
+/// Peak resident memory of this process so far (VmHWM, MB; NaN off Linux).
+pub fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
 /// Bytes as "8.2 MB", "15.3 GB".
 pub fn human_bytes(b: f64) -> String {
     let units = ["B", "kB", "MB", "GB", "TB", "PB", "EB"];
