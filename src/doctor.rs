@@ -130,12 +130,8 @@ fn rt_config(a: &DoctorArgs) -> RtConfig {
     cfg
 }
 
-/// Runs the check; returns the exit code (0: the rate holds, 1: it does not).
-pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
-    let root = SysRoot::system();
-    if a.restore {
-        return Ok(restore(&root));
-    }
+/// The executive's settings the options ask for, with the probe lengths checked.
+fn checked_rt_config(a: &DoctorArgs) -> anyhow::Result<RtConfig> {
     anyhow::ensure!(
         a.probe_s.is_finite() && a.probe_s > 0.0 && a.probe_s <= 60.0,
         "--probe-s must be within (0, 60]"
@@ -146,27 +142,17 @@ pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
     );
     let cfg = rt_config(a);
     cfg.validate().map_err(anyhow::Error::msg)?;
-    // Ctrl-C / SIGTERM: finish the phase in progress, restore, report what was measured.
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, stop.clone()).context("signal handler")?;
-    }
-    let cpu = doctor::candidate_cpu(&cfg);
-    let mut tuning = if a.apply {
-        Some(tune::Tuning::apply(&root, cpu).map_err(anyhow::Error::msg)?)
-    } else {
-        None
-    };
-    let load_average = root.read("proc/loadavg").unwrap_or_default();
-    let facts = Facts::gather(&root, cpu);
-    let mut checks = checks::all(&facts, &doctor::plan_for(&cfg));
-    checks.extend(doctor::stale_tuning(&root));
-    let timeout = tcu_timeout_us();
-    let spin_floor = if a.floor_s > 0.0 && !stop.load(Ordering::Relaxed) {
-        Some(dct_rt::doctor::probe::spin_floor(&cfg, a.floor_s).map_err(anyhow::Error::msg)?)
-    } else {
-        None
-    };
+    Ok(cfg)
+}
+
+/// Probes the asked rate, then the fallback rate if the first does not hold (and none was
+/// interrupted by `stop`): the probes and their verdicts, in that order.
+fn probe_rates(
+    a: &DoctorArgs,
+    cfg: &RtConfig,
+    stop: &AtomicBool,
+    timeout: Option<f64>,
+) -> anyhow::Result<(Vec<doctor::Probe>, Vec<doctor::RateVerdict>)> {
     let mut probes = Vec::new();
     let mut verdicts = Vec::new();
     let mut rates = vec![a.rate_hz];
@@ -188,6 +174,38 @@ pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
         verdicts.push(doctor::judge(&p, timeout));
         probes.push(p);
     }
+    Ok((probes, verdicts))
+}
+
+/// Runs the check; returns the exit code (0: the rate holds, 1: it does not).
+pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
+    let root = SysRoot::system();
+    if a.restore {
+        return Ok(restore(&root));
+    }
+    let cfg = checked_rt_config(a)?;
+    // Ctrl-C / SIGTERM: finish the phase in progress, restore, report what was measured.
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).context("signal handler")?;
+    }
+    let cpu = doctor::candidate_cpu(&cfg);
+    let mut tuning = if a.apply {
+        Some(tune::Tuning::apply(&root, cpu).map_err(anyhow::Error::msg)?)
+    } else {
+        None
+    };
+    let load_average = root.read("proc/loadavg").unwrap_or_default();
+    let facts = Facts::gather(&root, cpu);
+    let mut checks = checks::all(&facts, &doctor::plan_for(&cfg));
+    checks.extend(doctor::stale_tuning(&root));
+    let timeout = tcu_timeout_us();
+    let spin_floor = if a.floor_s > 0.0 && !stop.load(Ordering::Relaxed) {
+        Some(dct_rt::doctor::probe::spin_floor(&cfg, a.floor_s).map_err(anyhow::Error::msg)?)
+    } else {
+        None
+    };
+    let (probes, verdicts) = probe_rates(a, &cfg, &stop, timeout)?;
     let tuning = tuning.as_mut().map(|t| t.restore());
     let holds = verdicts.first().is_some_and(|v| v.holds);
     let mut verdict_line = doctor::verdict_line(&verdicts);

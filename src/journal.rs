@@ -269,96 +269,136 @@ impl Journal {
                 path: String::new(),
                 source,
             })?;
-            let bad = |msg: String| JournalError::Parse { line: n, msg };
             if n == 1 {
-                let magic = line.trim();
-                if magic != JOURNAL_MAGIC {
-                    if magic.starts_with(MAGIC_PREFIX) {
-                        return Err(JournalError::OldFormat {
-                            found: magic.to_string(),
-                        });
-                    }
-                    return Err(bad(format!("expected {JOURNAL_MAGIC:?}, got {line:?}")));
-                }
-                continue;
-            }
-            if j.end.is_some() {
-                return Err(bad("text after the end line".into()));
-            }
-            let mut parts = line.split_whitespace();
-            let kind = parts.next().unwrap_or("");
-            let tick = |t: Option<&str>| -> Result<u64, JournalError> {
-                t.and_then(|t| t.parse().ok())
-                    .ok_or_else(|| bad(format!("{kind}: tick missing or not a number")))
-            };
-            match kind {
-                "F" => {
-                    let t = tick(parts.next())?;
-                    if let Some(&(last, _)) = j.frames.last() {
-                        if t < last {
-                            return Err(bad(format!("frame at tick {t} after tick {last}")));
-                        }
-                    }
-                    let body = parts.next().ok_or_else(|| bad("F: frame missing".into()))?;
-                    j.frames.push((t, parse_frame(body).map_err(bad)?));
-                }
-                "S" => {
-                    if j.safe_state_tick.is_some() {
-                        return Err(bad("second safe-state line".into()));
-                    }
-                    j.safe_state_tick = Some(tick(parts.next())?);
-                }
-                "D" => {
-                    let first = tick(parts.next())?;
-                    if first != j.digests.len() as u64 {
-                        return Err(bad(format!(
-                            "digests from tick {first}, expected tick {}",
-                            j.digests.len()
-                        )));
-                    }
-                    for h in parts.by_ref() {
-                        let d = u64::from_str_radix(h, 16)
-                            .map_err(|_| bad(format!("digest {h:?} is not hex")))?;
-                        j.digests.push(d);
-                    }
-                }
-                "fields" => {
-                    let count = tick(parts.next())?;
-                    j.field_names = parts.by_ref().map(String::from).collect();
-                    if j.field_names.len() as u64 != count {
-                        return Err(bad(format!(
-                            "fields: {count} announced, {} named",
-                            j.field_names.len()
-                        )));
-                    }
-                }
-                "P" => {
-                    let first = tick(parts.next())?;
-                    let width = j.field_names.len();
-                    if first * width as u64 != j.fingerprints.len() as u64 {
-                        return Err(bad(format!("fingerprints from tick {first} out of order")));
-                    }
-                    for h in parts.by_ref() {
-                        let bytes = hex_bytes(h).filter(|b| b.len() == width).ok_or_else(|| {
-                            bad(format!("fingerprints {h:?}: not {width} hex bytes"))
-                        })?;
-                        j.fingerprints.extend(bytes);
-                    }
-                }
-                "E" => {
-                    let ticks = tick(parts.next())?;
-                    let dropped = tick(parts.next())?;
-                    j.end = Some(JournalEnd { ticks, dropped });
-                }
-                "" => continue,
-                other => return Err(bad(format!("unknown line kind {other:?}"))),
-            }
-            if parts.next().is_some() && !matches!(kind, "D" | "P" | "fields") {
-                return Err(bad("trailing fields".into()));
+                check_magic(&line)?;
+            } else {
+                j.apply_line(&line)
+                    .map_err(|msg| JournalError::Parse { line: n, msg })?;
             }
         }
         Ok(j)
     }
+
+    /// Adds one line after the magic to what has been read.
+    fn apply_line(&mut self, line: &str) -> Result<(), String> {
+        if self.end.is_some() {
+            return Err("text after the end line".into());
+        }
+        let mut parts = line.split_whitespace();
+        let kind = parts.next().unwrap_or("");
+        let tick = |t: Option<&str>| -> Result<u64, String> {
+            t.and_then(|t| t.parse().ok())
+                .ok_or_else(|| format!("{kind}: tick missing or not a number"))
+        };
+        match kind {
+            "F" => {
+                let t = tick(parts.next())?;
+                self.push_frame(t, parts.next())?;
+            }
+            "S" => {
+                if self.safe_state_tick.is_some() {
+                    return Err("second safe-state line".into());
+                }
+                self.safe_state_tick = Some(tick(parts.next())?);
+            }
+            "D" => {
+                let first = tick(parts.next())?;
+                self.push_digests(first, &mut parts)?;
+            }
+            "fields" => {
+                let count = tick(parts.next())?;
+                self.field_names = parts.by_ref().map(String::from).collect();
+                if self.field_names.len() as u64 != count {
+                    return Err(format!(
+                        "fields: {count} announced, {} named",
+                        self.field_names.len()
+                    ));
+                }
+            }
+            "P" => {
+                let first = tick(parts.next())?;
+                self.push_fingerprints(first, &mut parts)?;
+            }
+            "E" => {
+                let ticks = tick(parts.next())?;
+                let dropped = tick(parts.next())?;
+                self.end = Some(JournalEnd { ticks, dropped });
+            }
+            "" => return Ok(()),
+            other => return Err(format!("unknown line kind {other:?}")),
+        }
+        if parts.next().is_some() && !matches!(kind, "D" | "P" | "fields") {
+            return Err("trailing fields".into());
+        }
+        Ok(())
+    }
+
+    /// An `F` line: a frame applied at tick `t` (ticks never go back).
+    fn push_frame(&mut self, t: u64, body: Option<&str>) -> Result<(), String> {
+        if let Some(&(last, _)) = self.frames.last() {
+            if t < last {
+                return Err(format!("frame at tick {t} after tick {last}"));
+            }
+        }
+        let body = body.ok_or_else(|| "F: frame missing".to_string())?;
+        self.frames.push((t, parse_frame(body)?));
+        Ok(())
+    }
+
+    /// A `D` line: the digests (hex) of the ticks from `first`, which must follow the last.
+    fn push_digests<'a>(
+        &mut self,
+        first: u64,
+        hex: impl Iterator<Item = &'a str>,
+    ) -> Result<(), String> {
+        if first != self.digests.len() as u64 {
+            return Err(format!(
+                "digests from tick {first}, expected tick {}",
+                self.digests.len()
+            ));
+        }
+        for h in hex {
+            let d = u64::from_str_radix(h, 16).map_err(|_| format!("digest {h:?} is not hex"))?;
+            self.digests.push(d);
+        }
+        Ok(())
+    }
+
+    /// A `P` line: the field fingerprints of the ticks from `first`, one hex word a tick.
+    fn push_fingerprints<'a>(
+        &mut self,
+        first: u64,
+        hex: impl Iterator<Item = &'a str>,
+    ) -> Result<(), String> {
+        let width = self.field_names.len();
+        if first * width as u64 != self.fingerprints.len() as u64 {
+            return Err(format!("fingerprints from tick {first} out of order"));
+        }
+        for h in hex {
+            let bytes = hex_bytes(h)
+                .filter(|b| b.len() == width)
+                .ok_or_else(|| format!("fingerprints {h:?}: not {width} hex bytes"))?;
+            self.fingerprints.extend(bytes);
+        }
+        Ok(())
+    }
+}
+
+/// The first line: this format's magic, or a clear word that the journal is of an older one.
+fn check_magic(line: &str) -> Result<(), JournalError> {
+    let magic = line.trim();
+    if magic == JOURNAL_MAGIC {
+        return Ok(());
+    }
+    if magic.starts_with(MAGIC_PREFIX) {
+        return Err(JournalError::OldFormat {
+            found: magic.to_string(),
+        });
+    }
+    Err(JournalError::Parse {
+        line: 1,
+        msg: format!("expected {JOURNAL_MAGIC:?}, got {line:?}"),
+    })
 }
 
 #[cfg(test)]

@@ -5,11 +5,11 @@ use crate::driver_trace::DriverTrace;
 use crate::phase_tracker::PhaseTracker;
 pub use crate::recording::{Recording, RigRecording};
 use crate::summary::{EnergySummary, RunSummary, WholeRunMeshes};
-use dct_model::driveline::{CL1, CL2};
+use dct_model::driveline::{EnergyLedger, CL1, CL2};
 use dct_model::rattle::MeshStats;
 use dct_model::{DriveLine, DriveLineInputs, DriveLineOutputs, Rig, SynchroCommand};
 use dct_scenario::{Driver, DriverSample, PlantSpec, Scenario};
-use dct_tcu::{SyncFeedback, Tcu, TcuInputs, TcuOutputs};
+use dct_tcu::{SyncFeedback, Tcu, TcuConfig, TcuInputs, TcuOutputs};
 use std::collections::BTreeMap;
 
 /// Maps the plant's outputs and the driver to what the TCU reads.
@@ -91,80 +91,122 @@ pub fn run_driveline(
         return Err(format!("{}: not a driveline scenario", scenario.name));
     };
     let started = std::time::Instant::now();
-    let mut plant = DriveLine::new(params, initial);
-    let mut controller = Tcu::new((**tcu).clone());
+    let mut run = DrivelineLoop::new(scenario, DriveLine::new(params, initial), tcu, record);
     let dt = scenario.tick_s();
     let ticks = scenario.ticks();
-    let mut rec = if record {
-        Recording::with_capacity(ticks as usize)
-    } else {
-        Recording::default()
-    };
-    let mut tracker = PhaseTracker::new(
-        scenario.rattle,
-        scenario.quality,
-        dt,
-        plant.mesh_equivalent_masses_kg(),
-    );
-    let mut whole = WholeRunMeshes::default();
-    let mut driver = Driver::new(&scenario.driver);
-    let tolerance = scenario
-        .driver
-        .speed_trace
-        .as_ref()
-        .map_or(0.0, |s| s.tolerance_km_h);
-    let mut driver_trace = DriverTrace::new(dt, tolerance, record);
-    let start_energy = plant.outputs().energy;
     let report_every = (ticks / 200).max(1);
     for k in 0..ticks {
-        let t = k as f64 * dt;
-        let seen_m_s = plant.outputs().vehicle_speed_m_s;
-        let d = driver.sample(t, seen_m_s);
-        driver_trace.push(k, t, &d, seen_m_s * 3.6);
-        let ti = tcu_inputs(plant.outputs(), &d);
-        let cmd = *controller.step(&ti);
-        let o = plant.step(&plant_inputs(&cmd, &d), dt);
-        check_finite(o.time_s, &o.speed_rad_s)?;
-        whole.add(o);
-        tracker.tick(t, dt, &cmd, o);
-        if record {
-            rec.push(o, &cmd);
-        }
+        run.tick(k, k as f64 * dt, dt)?;
         if k % report_every == 0 {
             progress(k as f64 / ticks as f64);
         }
     }
-    let end = ticks as f64 * dt;
-    let crate::phase_tracker::Tracked {
-        phases,
-        shifts,
-        launches,
-    } = tracker.finish(end);
-    let final_out = plant.outputs();
-    let summary = RunSummary {
-        scenario: scenario.name.clone(),
-        duration_s: end,
-        wall_s: started.elapsed().as_secs_f64(),
-        rate_hz: scenario.rate_hz,
-        meshes: whole.summary(end),
-        phases,
-        shifts,
-        launches,
-        final_gear: controller
-            .step(&tcu_inputs(final_out, &scenario.driver.sample(end)))
-            .current_gear,
-        final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
-        energy: EnergySummary::between(&start_energy, &final_out.energy),
-        stats_window_s: None,
-        driver: driver_trace.tracking(),
-        modes: crate::summary::driveline_modes(&plant),
-    };
+    let run = run.finish(scenario, ticks as f64 * dt, started);
     progress(1.0);
-    Ok(LockstepRun {
-        summary,
-        recording: rec,
-        driver_trace,
-    })
+    Ok(run)
+}
+
+/// The state of a lockstep driveline run: the plant, the TCU, the driver and what watches them.
+struct DrivelineLoop {
+    plant: DriveLine,
+    controller: Tcu,
+    driver: Driver,
+    driver_trace: DriverTrace,
+    tracker: PhaseTracker,
+    whole: WholeRunMeshes,
+    /// Per-tick rows; empty unless `record`.
+    rec: Recording,
+    record: bool,
+    start_energy: EnergyLedger,
+}
+
+impl DrivelineLoop {
+    fn new(scenario: &Scenario, plant: DriveLine, tcu: &TcuConfig, record: bool) -> DrivelineLoop {
+        let dt = scenario.tick_s();
+        let rec = if record {
+            Recording::with_capacity(scenario.ticks() as usize)
+        } else {
+            Recording::default()
+        };
+        let tracker = PhaseTracker::new(
+            scenario.rattle,
+            scenario.quality,
+            dt,
+            plant.mesh_equivalent_masses_kg(),
+        );
+        let tolerance_km_h = scenario
+            .driver
+            .speed_trace
+            .as_ref()
+            .map_or(0.0, |s| s.tolerance_km_h);
+        DrivelineLoop {
+            start_energy: plant.outputs().energy,
+            plant,
+            controller: Tcu::new(tcu.clone()),
+            driver: Driver::new(&scenario.driver),
+            driver_trace: DriverTrace::new(dt, tolerance_km_h, record),
+            tracker,
+            whole: WholeRunMeshes::default(),
+            rec,
+            record,
+        }
+    }
+
+    /// Tick `k` at time `t` (s): the driver and the TCU see the previous tick's plant outputs.
+    fn tick(&mut self, k: u64, t: f64, dt: f64) -> Result<(), String> {
+        let seen_m_s = self.plant.outputs().vehicle_speed_m_s;
+        let d = self.driver.sample(t, seen_m_s);
+        self.driver_trace.push(k, t, &d, seen_m_s * 3.6);
+        let ti = tcu_inputs(self.plant.outputs(), &d);
+        let cmd = *self.controller.step(&ti);
+        let o = self.plant.step(&plant_inputs(&cmd, &d), dt);
+        check_finite(o.time_s, &o.speed_rad_s)?;
+        self.whole.add(o);
+        self.tracker.tick(t, dt, &cmd, o);
+        if self.record {
+            self.rec.push(o, &cmd);
+        }
+        Ok(())
+    }
+
+    /// The run's summary at its end time `end_s`.
+    fn finish(
+        mut self,
+        scenario: &Scenario,
+        end_s: f64,
+        started: std::time::Instant,
+    ) -> LockstepRun {
+        let crate::phase_tracker::Tracked {
+            phases,
+            shifts,
+            launches,
+        } = self.tracker.finish(end_s);
+        let final_out = self.plant.outputs();
+        let summary = RunSummary {
+            scenario: scenario.name.clone(),
+            duration_s: end_s,
+            wall_s: started.elapsed().as_secs_f64(),
+            rate_hz: scenario.rate_hz,
+            meshes: self.whole.summary(end_s),
+            phases,
+            shifts,
+            launches,
+            final_gear: self
+                .controller
+                .step(&tcu_inputs(final_out, &scenario.driver.sample(end_s)))
+                .current_gear,
+            final_vehicle_speed_km_h: final_out.vehicle_speed_m_s * 3.6,
+            energy: EnergySummary::between(&self.start_energy, &final_out.energy),
+            stats_window_s: None,
+            driver: self.driver_trace.tracking(),
+            modes: crate::summary::driveline_modes(&self.plant),
+        };
+        LockstepRun {
+            summary,
+            recording: self.rec,
+            driver_trace: self.driver_trace,
+        }
+    }
 }
 
 /// Runs the single-pair rig; statistics cover the rig's configured window.

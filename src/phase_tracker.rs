@@ -162,7 +162,7 @@ impl PhaseTracker {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     //! Hand-made ticks: the TCU's phase and the plant's synchroniser feedback decide the
     //! phases; impacts with known speeds and masses decide the rattle index. The 20 ms-trend
     //! oscillation is not tested here (its definition is being reworked).
@@ -182,7 +182,8 @@ mod tests {
         }
     }
 
-    fn tcu(phase: ShiftPhase, gear: u8, target: u8) -> TcuOutputs {
+    /// The TCU's outputs in `phase`, in `gear`, heading for `target`.
+    pub(crate) fn tcu(phase: ShiftPhase, gear: u8, target: u8) -> TcuOutputs {
         TcuOutputs {
             phase,
             current_gear: gear,

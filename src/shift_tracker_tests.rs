@@ -1,16 +1,8 @@
 //! Hand-made TCU phases: which shift records they make.
 use super::*;
+use crate::phase_tracker::tests::tcu;
 
 const DT: f64 = 1e-4;
-
-fn tcu(phase: ShiftPhase, gear: u8, target: u8) -> TcuOutputs {
-    TcuOutputs {
-        phase,
-        current_gear: gear,
-        target_gear: target,
-        ..TcuOutputs::default()
-    }
-}
 
 /// Runs the (phase, gear, target, ticks) steps; gives (from, to, start tick, end tick,
 /// completed) of each shift, and the launches.

@@ -316,14 +316,7 @@ mod tests {
     use dct_scenario::{BenchFault, CriterionKind, CriterionSpec};
 
     fn spec(kind: CriterionKind, limit: f64) -> CriterionSpec {
-        CriterionSpec {
-            name: format!("{kind:?}"),
-            kind,
-            limit: Some(limit),
-            phase: None,
-            sequence: None,
-            optional: false,
-        }
+        CriterionSpec::with_limit(kind, limit)
     }
 
     fn criteria() -> Vec<CriterionSpec> {

@@ -95,14 +95,7 @@ fn run_with_lag(lag_us: u64) -> StallLog {
 }
 
 fn criteria() -> Vec<CriterionSpec> {
-    let spec = |kind, limit| CriterionSpec {
-        name: format!("{kind:?}"),
-        kind,
-        limit: Some(limit),
-        phase: None,
-        sequence: None,
-        optional: false,
-    };
+    let spec = CriterionSpec::with_limit;
     vec![
         spec(CriterionKind::MaxE2eErrors, 0.0),
         spec(CriterionKind::MinGearReached, 1.0),

@@ -43,11 +43,7 @@ fn the_run_up_passes_its_criteria_and_a_strict_one_fails_in_junit() {
     // A shift-time limit no DCT meets: that verdict fails, and says where.
     sc.criteria.push(CriterionSpec {
         name: "shift within 10 ms".into(),
-        kind: CriterionKind::MaxShiftTimeS,
-        limit: Some(0.01),
-        phase: None,
-        sequence: None,
-        optional: false,
+        ..CriterionSpec::with_limit(CriterionKind::MaxShiftTimeS, 0.01)
     });
     let verdicts = write_verdicts(dir.path(), &sc, &facts).expect("verdicts written");
     let failed: Vec<_> = verdicts.iter().filter(|v| v.fails_scenario()).collect();

@@ -24,7 +24,7 @@ use clap::{Parser, ValueEnum};
 use dct_can::{Bus, FaultConfig, SocketCanBus};
 use dct_signals::Codec;
 use dct_sil::SilConfig;
-use dct_tcu::can_tcu::node::{run_node, NodeOptions};
+use dct_tcu::can_tcu::node::{run_node, NodeOptions, NodeReport};
 use dct_tcu::can_tcu::sil_node::{run_sil_node, SilOutcome};
 use dct_tcu::can_tcu::{silent_from, CanTcu, CanTcuConfig};
 use dct_tcu::{ShiftStrategy, TcuConfig};
@@ -145,6 +145,27 @@ fn open_iface(iface: &str, clock: ClockMode) -> Result<Arc<dyn Bus>, Failure> {
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {
+    check_time_options(&cli)?;
+    let tcu = build_tcu(&cli)?;
+    let bus = open_iface(&cli.iface, cli.clock)?;
+    let log = open_candump(cli.candump.as_deref())?;
+    let stop = stop_on_signals()?;
+    if cli.clock == ClockMode::Virtual {
+        return run_virtual(&cli, bus, tcu, log, &stop);
+    }
+    let opts = NodeOptions {
+        time_scale: cli.time_scale,
+        duration_s: cli.duration_s,
+        ..NodeOptions::default()
+    };
+    tracing::info!(iface = %cli.iface, time_scale = cli.time_scale, "dct-tcu running");
+    let report = run_node(bus, tcu, &opts, log, &stop).map_err(|e| usage(e.to_string()))?;
+    print_node_report(&report);
+    write_report(cli.report.as_deref(), &report)
+}
+
+/// `--time-scale` and `--duration-s`: wall clock only, and a usable scale.
+fn check_time_options(cli: &Cli) -> Result<(), Failure> {
     if cli.clock == ClockMode::Virtual && (cli.time_scale != 1.0 || cli.duration_s.is_some()) {
         return Err(usage(
             "--time-scale and --duration-s apply to --clock wall only: in virtual time the \
@@ -158,6 +179,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             cli.time_scale
         )));
     }
+    Ok(())
+}
+
+/// The TCU node: calibration, DBC, the faults on its own frames and `--silent-from-s`.
+fn build_tcu(cli: &Cli) -> Result<CanTcu, Failure> {
     let tcu_cfg = load_tcu(&cli.config, cli.strategy)?;
     let codec = match &cli.dbc {
         Some(p) => Codec::from_path(p),
@@ -176,7 +202,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
         }
         faults.faults.extend(silent_from(&codec, t).faults);
     }
-    let tcu = CanTcu::new(
+    CanTcu::new(
         Arc::new(codec),
         tcu_cfg,
         CanTcuConfig {
@@ -185,16 +211,23 @@ fn run(cli: Cli) -> Result<(), Failure> {
             ..CanTcuConfig::default()
         },
     )
-    .map_err(|e| usage(e.to_string()))?;
-    let bus = open_iface(&cli.iface, cli.clock)?;
-    let log: Option<Box<dyn Write + Send>> = match &cli.candump {
+    .map_err(|e| usage(e.to_string()))
+}
+
+/// The candump log of the bus (`--candump`), if asked for.
+fn open_candump(path: Option<&Path>) -> Result<Option<Box<dyn Write + Send>>, Failure> {
+    Ok(match path {
         Some(p) => {
             let f = File::create(p)
                 .map_err(|e| usage(format!("cannot create {}: {e}", p.display())))?;
             Some(Box::new(BufWriter::new(f)))
         }
         None => None,
-    };
+    })
+}
+
+/// A flag that SIGINT and SIGTERM set: the node stops cleanly at its next cycle.
+fn stop_on_signals() -> Result<Arc<AtomicBool>, Failure> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone()).map_err(|e| Failure {
@@ -202,16 +235,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             message: format!("cannot install the signal handler: {e}"),
         })?;
     }
-    if cli.clock == ClockMode::Virtual {
-        return run_virtual(&cli, bus, tcu, log, &stop);
-    }
-    let opts = NodeOptions {
-        time_scale: cli.time_scale,
-        duration_s: cli.duration_s,
-        ..NodeOptions::default()
-    };
-    tracing::info!(iface = %cli.iface, time_scale = cli.time_scale, "dct-tcu running");
-    let report = run_node(bus, tcu, &opts, log, &stop).map_err(|e| usage(e.to_string()))?;
+    Ok(stop)
+}
+
+/// The one-line summary of a wall-clock run.
+fn print_node_report(report: &NodeReport) {
     let t = &report.tcu;
     println!(
         "dct-tcu: {:.3} s TCU time in {:.3} s wall on {}; link {:?}, phase {} in gear {}; \
@@ -226,7 +254,6 @@ fn run(cli: Cli) -> Result<(), Failure> {
         t.counts.frames_rejected,
         t.counts.lost_events,
     );
-    write_report(cli.report.as_deref(), &report)
 }
 
 fn write_report(path: Option<&Path>, report: &impl serde::Serialize) -> Result<(), Failure> {

@@ -43,106 +43,156 @@ fn piston_lever(crank_rad: f64, crank_radius_m: f64, lambda: f64) -> f64 {
     crank_radius_m * s * (1.0 + lambda * c / (1.0 - lambda * lambda * s * s).sqrt())
 }
 
+/// Steps per crank degree of the one-cylinder cycle integrated at build.
+const STEPS_PER_DEG: usize = 8;
+/// Points of the one-cylinder grid over 720° of crank.
+const CYCLE_POINTS: usize = 720 * STEPS_PER_DEG;
+/// Heat released per cycle of the fired reference cycle (J); rescaled to the rated torque.
+const UNIT_HEAT_J: f64 = 1000.0;
+/// Crank angles (deg) of the four cylinders' cycles, 180° apart.
+const CYLINDER_OFFSETS_DEG: [usize; 4] = [0, 180, 360, 540];
+
+/// The crank train of one cylinder: volume and lever against crank angle.
+struct CrankTrain {
+    crank_radius_m: f64,
+    /// Crank radius over conrod length.
+    lambda: f64,
+    piston_area_m2: f64,
+    clearance_m3: f64,
+}
+
+impl CrankTrain {
+    fn new(p: &EngineParams) -> CrankTrain {
+        let piston_area_m2 = PI * p.bore_m * p.bore_m / 4.0;
+        let swept_m3 = piston_area_m2 * p.stroke_m;
+        CrankTrain {
+            crank_radius_m: p.stroke_m / 2.0,
+            lambda: p.conrod_ratio,
+            piston_area_m2,
+            clearance_m3: swept_m3 / (p.compression_ratio - 1.0),
+        }
+    }
+
+    fn volume_m3(&self, crank_rad: f64) -> f64 {
+        self.clearance_m3
+            + self.piston_area_m2 * piston_travel(crank_rad, self.crank_radius_m, self.lambda)
+    }
+
+    fn lever_m(&self, crank_rad: f64) -> f64 {
+        piston_lever(crank_rad, self.crank_radius_m, self.lambda)
+    }
+
+    /// s'(φ) s''(φ) (m²/rad²), s'' by a central difference: reciprocating inertia is
+    /// `−m ω² ·` this.
+    fn inertia_lever_m2(&self, crank_rad: f64) -> f64 {
+        let h = 1e-4;
+        let s1 = self.lever_m(crank_rad);
+        let s2 = (self.lever_m(crank_rad + h) - self.lever_m(crank_rad - h)) / (2.0 * h);
+        s1 * s2
+    }
+}
+
+/// The grid step of the one-cylinder cycle (rad).
+fn cycle_step_rad() -> f64 {
+    (720.0f64 / CYCLE_POINTS as f64).to_radians()
+}
+
+/// One cylinder's pressure (Pa) over 720° releasing `heat_j` per cycle; crank angle 0 =
+/// gas-exchange TDC, 360° = firing TDC.
+fn cylinder_pressure_pa(p: &EngineParams, crank: &CrankTrain, heat_j: f64) -> Vec<f64> {
+    let dphi = cycle_step_rad();
+    let mut pressure = vec![p.intake_pressure_pa; CYCLE_POINTS];
+    let start = (360.0 - p.wiebe_start_deg_btdc).to_radians();
+    let duration = p.wiebe_duration_deg.to_radians();
+    let burnt = |phi: f64| -> f64 {
+        if phi <= start {
+            0.0
+        } else {
+            1.0 - (-p.wiebe_a * ((phi - start) / duration).powf(p.wiebe_m + 1.0)).exp()
+        }
+    };
+    let n = p.polytropic_exponent;
+    let i0 = 180 * STEPS_PER_DEG;
+    let i1 = 540 * STEPS_PER_DEG;
+    let mut pr = p.intake_pressure_pa;
+    for (i, slot) in pressure.iter_mut().enumerate().take(i1).skip(i0) {
+        *slot = pr;
+        // Closed cycle: dp = −n p dV/V + (n−1) dQ/V (explicit midpoint in φ).
+        let phi = i as f64 * dphi;
+        let v0 = crank.volume_m3(phi);
+        let v1 = crank.volume_m3(phi + dphi);
+        let vm = 0.5 * (v0 + v1);
+        let dq = heat_j * (burnt(phi + dphi) - burnt(phi));
+        let dp = |pp: f64| -n * pp * (v1 - v0) / vm + (n - 1.0) * dq / vm;
+        let half = pr + 0.5 * dp(pr);
+        pr += dp(half);
+    }
+    // Exhaust stroke at crankcase (ambient) pressure after blow-down.
+    for slot in pressure.iter_mut().skip(i1) {
+        *slot = p.crankcase_pressure_pa;
+    }
+    pressure
+}
+
+/// One cylinder's gas torque (N m) on the 720° grid from its pressure above `reference_pa`.
+fn cylinder_torque_nm(crank: &CrankTrain, pressure_pa: &[f64], reference_pa: f64) -> Vec<f64> {
+    let dphi = cycle_step_rad();
+    pressure_pa
+        .iter()
+        .enumerate()
+        .map(|(i, &pr)| (pr - reference_pa) * crank.piston_area_m2 * crank.lever_m(i as f64 * dphi))
+        .collect()
+}
+
+/// A one-cylinder table at a crank angle (deg within 0..720), linearly interpolated.
+fn sample_cylinder(table: &[f64], crank_deg: f64) -> f64 {
+    let pos = crank_deg * STEPS_PER_DEG as f64;
+    let i = pos.floor() as usize % CYCLE_POINTS;
+    let j = (i + 1) % CYCLE_POINTS;
+    let f = pos - pos.floor();
+    table[i] * (1.0 - f) + table[j] * f
+}
+
+/// The four cylinders summed onto the 180° period: motored torque (N m), torque of the unit
+/// heat release (N m) and the inertia lever (m²/rad²), `points + 1` values each.
+fn four_cylinder_tables(
+    crank: &CrankTrain,
+    motored_cyl_nm: &[f64],
+    heat_cyl_nm: &[f64],
+    points: usize,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let mut motored_nm = Vec::with_capacity(points + 1);
+    let mut heat_nm = Vec::with_capacity(points + 1);
+    let mut inertia_m2 = Vec::with_capacity(points + 1);
+    for k in 0..=points {
+        let deg = 180.0 * k as f64 / points as f64;
+        let mut tm = 0.0;
+        let mut th = 0.0;
+        let mut ti = 0.0;
+        for off in CYLINDER_OFFSETS_DEG {
+            let d = (deg + off as f64) % 720.0;
+            tm += sample_cylinder(motored_cyl_nm, d);
+            th += sample_cylinder(heat_cyl_nm, d);
+            ti += crank.inertia_lever_m2(d.to_radians());
+        }
+        motored_nm.push(tm);
+        heat_nm.push(th);
+        inertia_m2.push(ti);
+    }
+    (motored_nm, heat_nm, inertia_m2)
+}
+
 impl Engine {
     pub fn new(p: &EngineParams) -> Engine {
-        let crank_radius_m = p.stroke_m / 2.0;
-        let lambda = p.conrod_ratio;
-        let area_m2 = PI * p.bore_m * p.bore_m / 4.0;
-        let swept_m3 = area_m2 * p.stroke_m;
-        let clearance_m3 = swept_m3 / (p.compression_ratio - 1.0);
-        let volume = |phi: f64| clearance_m3 + area_m2 * piston_travel(phi, crank_radius_m, lambda);
-        // One cylinder over 720° at a fine step; crank angle 0 = gas-exchange TDC, 360° = firing TDC.
-        let steps_per_deg = 8usize;
-        let n720 = 720 * steps_per_deg;
-        let dphi = (720.0f64 / n720 as f64).to_radians();
-        let cycle = |heat_j: f64| -> Vec<f64> {
-            let mut pressure = vec![p.intake_pressure_pa; n720];
-            let start = (360.0 - p.wiebe_start_deg_btdc).to_radians();
-            let duration = p.wiebe_duration_deg.to_radians();
-            let burnt = |phi: f64| -> f64 {
-                if phi <= start {
-                    0.0
-                } else {
-                    1.0 - (-p.wiebe_a * ((phi - start) / duration).powf(p.wiebe_m + 1.0)).exp()
-                }
-            };
-            let n = p.polytropic_exponent;
-            let i0 = 180 * steps_per_deg;
-            let i1 = 540 * steps_per_deg;
-            let mut pr = p.intake_pressure_pa;
-            for (i, slot) in pressure.iter_mut().enumerate().take(i1).skip(i0) {
-                *slot = pr;
-                // Closed cycle: dp = −n p dV/V + (n−1) dQ/V (explicit midpoint in φ).
-                let phi = i as f64 * dphi;
-                let v0 = volume(phi);
-                let v1 = volume(phi + dphi);
-                let vm = 0.5 * (v0 + v1);
-                let dq = heat_j * (burnt(phi + dphi) - burnt(phi));
-                let dp = |pp: f64| -n * pp * (v1 - v0) / vm + (n - 1.0) * dq / vm;
-                let half = pr + 0.5 * dp(pr);
-                pr += dp(half);
-            }
-            // Exhaust stroke at crankcase (ambient) pressure after blow-down.
-            for slot in pressure.iter_mut().skip(i1) {
-                *slot = p.crankcase_pressure_pa;
-            }
-            pressure
-        };
-        let cylinder_torque = |pressure: &[f64], with_ambient: bool| -> Vec<f64> {
-            pressure
-                .iter()
-                .enumerate()
-                .map(|(i, &pr)| {
-                    let phi = i as f64 * dphi;
-                    let net = if with_ambient {
-                        pr - p.crankcase_pressure_pa
-                    } else {
-                        pr
-                    };
-                    net * area_m2 * piston_lever(phi, crank_radius_m, lambda)
-                })
-                .collect()
-        };
-        let p_motored = cycle(0.0);
-        let unit_heat_j = 1000.0;
-        let p_fired = cycle(unit_heat_j);
+        let crank = CrankTrain::new(p);
+        let p_motored = cylinder_pressure_pa(p, &crank, 0.0);
+        let p_fired = cylinder_pressure_pa(p, &crank, UNIT_HEAT_J);
         let p_heat: Vec<f64> = p_fired.iter().zip(&p_motored).map(|(a, b)| a - b).collect();
-        let t_motored_cyl = cylinder_torque(&p_motored, true);
-        let t_heat_cyl = cylinder_torque(&p_heat, false);
-        // Sum the four cylinders, 180° apart, onto a 180° period table.
+        let t_motored_cyl = cylinder_torque_nm(&crank, &p_motored, p.crankcase_pressure_pa);
+        let t_heat_cyl = cylinder_torque_nm(&crank, &p_heat, 0.0);
         let n = p.table_points_per_180_deg;
-        let cyl_offsets = [0usize, 180, 360, 540];
-        let sample = |cyl: &[f64], deg: f64| -> f64 {
-            let pos = deg * steps_per_deg as f64;
-            let i = pos.floor() as usize % n720;
-            let j = (i + 1) % n720;
-            let f = pos - pos.floor();
-            cyl[i] * (1.0 - f) + cyl[j] * f
-        };
-        let mut motored_nm = Vec::with_capacity(n + 1);
-        let mut heat_nm = Vec::with_capacity(n + 1);
-        let mut inertia_m2 = Vec::with_capacity(n + 1);
-        for k in 0..=n {
-            let deg = 180.0 * k as f64 / n as f64;
-            let mut tm = 0.0;
-            let mut th = 0.0;
-            let mut ti = 0.0;
-            for off in cyl_offsets {
-                let d = (deg + off as f64) % 720.0;
-                tm += sample(&t_motored_cyl, d);
-                th += sample(&t_heat_cyl, d);
-                let phi = d.to_radians();
-                let h = 1e-4;
-                let s1 = piston_lever(phi, crank_radius_m, lambda);
-                let s2 = (piston_lever(phi + h, crank_radius_m, lambda)
-                    - piston_lever(phi - h, crank_radius_m, lambda))
-                    / (2.0 * h);
-                ti += s1 * s2;
-            }
-            motored_nm.push(tm);
-            heat_nm.push(th);
-            inertia_m2.push(ti);
-        }
+        let (motored_nm, heat_nm, inertia_m2) =
+            four_cylinder_tables(&crank, &t_motored_cyl, &t_heat_cyl, n);
         let mean = |v: &[f64]| v[..n].iter().sum::<f64>() / n as f64;
         let mean_motored_nm = mean(&motored_nm);
         let mean_heat = mean(&heat_nm);

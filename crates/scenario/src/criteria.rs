@@ -99,6 +99,65 @@ fn sound(t: f64, valid_until: Option<f64>) -> bool {
     valid_until.is_none_or(|u| t <= u)
 }
 
+/// The worst `value` of the completed shifts that ended in the evidence (before `until`).
+fn worst_shift(
+    f: &RunFacts,
+    until: Option<f64>,
+    value: fn(&ShiftFacts) -> f64,
+) -> Option<(f64, String)> {
+    worst(
+        f.shifts
+            .iter()
+            .filter(|s| s.completed && sound(s.t_end_s, until))
+            .map(|s| {
+                (
+                    value(s),
+                    format!("shift {}-{} at {:.2} s", s.from, s.to, s.t_start_s),
+                )
+            }),
+    )
+}
+
+/// The worst shift-quality `value` of the completed shifts (and launches, if `launches`).
+/// Shift quality covers the shuffle watch after the event: judged where that was sound.
+fn worst_event_quality(
+    f: &RunFacts,
+    valid_until: Option<f64>,
+    value: fn(&ShiftQuality) -> Option<f64>,
+    launches: bool,
+) -> Option<(f64, String)> {
+    let shifts = f
+        .shifts
+        .iter()
+        .filter(|s| s.completed && sound(s.quality.watched_to_s, valid_until))
+        .filter_map(|s| {
+            value(&s.quality).map(|v| {
+                let at = format!("shift {}-{} at {:.2} s", s.from, s.to, s.t_start_s);
+                (v, at)
+            })
+        });
+    let launch = f
+        .launches
+        .iter()
+        .filter(|l| launches && l.completed)
+        .filter(|l| sound(l.quality.watched_to_s, valid_until))
+        .filter_map(|l| value(&l.quality).map(|v| (v, format!("launch at {:.2} s", l.t_start_s))));
+    worst(shifts.chain(launch))
+}
+
+/// The largest clutch heat (J) of the completed launches that ended in the sound part.
+fn worst_launch_slip_energy(f: &RunFacts, valid_until: Option<f64>) -> Option<(f64, String)> {
+    worst(
+        f.launches
+            .iter()
+            .filter(|l| l.completed && sound(l.t_end_s, valid_until))
+            .map(|l| {
+                let at = format!("launch at {:.2} s", l.t_start_s);
+                (l.clutch_slip_energy_j, at)
+            }),
+    )
+}
+
 /// "FROM-TO" to (from, to).
 fn parse_shift(s: &str) -> Option<(u8, u8)> {
     let (a, b) = s.split_once('-')?;
@@ -107,6 +166,19 @@ fn parse_shift(s: &str) -> Option<(u8, u8)> {
 }
 
 impl CriterionSpec {
+    /// A criterion of `kind` against `limit`, named after its kind, over every phase, not
+    /// optional: what a scenario writes as `{ name, kind, limit }`.
+    pub fn with_limit(kind: CriterionKind, limit: f64) -> CriterionSpec {
+        CriterionSpec {
+            name: format!("{kind:?}"),
+            kind,
+            limit: Some(limit),
+            phase: None,
+            sequence: None,
+            optional: false,
+        }
+    }
+
     pub fn validate(&self, at: &str) -> Result<(), (String, String)> {
         let err = |key: &str, msg: String| Err((format!("{at}.{key}"), msg));
         match (self.kind, self.limit) {
@@ -217,6 +289,14 @@ impl CriterionSpec {
             detail: m.detail,
             reason: None,
         };
+        self.qualify(&mut v, f, valid_until, stands);
+        v
+    }
+
+    /// Skips `v` where the criterion does not apply or is relaxed, makes it INVALID where a
+    /// bench fault came before its evidence was complete (unless `stands`), and says why a
+    /// criterion had nothing to judge.
+    fn qualify(&self, v: &mut Verdict, f: &RunFacts, valid_until: Option<f64>, stands: bool) {
         if f.faults_not_injected {
             v.outcome = Outcome::Skipped;
             v.reason = Some(
@@ -260,7 +340,6 @@ impl CriterionSpec {
                     .into()
             });
         }
-        v
     }
 
     /// An upper limit over the worst of `values` in the sound part of the run.
@@ -301,40 +380,9 @@ impl CriterionSpec {
     /// `valid_until`: the first bench fault; `until`: the end of the evidence (that fault or
     /// the safe state, whichever came first).
     fn measure(&self, f: &RunFacts, valid_until: Option<f64>, until: Option<f64>) -> Measured {
-        let per_shift = |value: fn(&ShiftFacts) -> f64| {
-            worst(
-                f.shifts
-                    .iter()
-                    .filter(|s| s.completed && sound(s.t_end_s, until))
-                    .map(|s| {
-                        (
-                            value(s),
-                            format!("shift {}-{} at {:.2} s", s.from, s.to, s.t_start_s),
-                        )
-                    }),
-            )
-        };
-        // Shift quality covers the shuffle watch after the event: judged where that was sound.
+        let per_shift = |value: fn(&ShiftFacts) -> f64| worst_shift(f, until, value);
         let per_event = |value: fn(&ShiftQuality) -> Option<f64>, launches: bool| {
-            let shifts = f
-                .shifts
-                .iter()
-                .filter(|s| s.completed && sound(s.quality.watched_to_s, valid_until))
-                .filter_map(|s| {
-                    value(&s.quality).map(|v| {
-                        let at = format!("shift {}-{} at {:.2} s", s.from, s.to, s.t_start_s);
-                        (v, at)
-                    })
-                });
-            let launch = f
-                .launches
-                .iter()
-                .filter(|l| launches && l.completed)
-                .filter(|l| sound(l.quality.watched_to_s, valid_until))
-                .filter_map(|l| {
-                    value(&l.quality).map(|v| (v, format!("launch at {:.2} s", l.t_start_s)))
-                });
-            worst(shifts.chain(launch))
+            worst_event_quality(f, valid_until, value, launches)
         };
         let limit = self.limit();
         match self.kind {
@@ -362,15 +410,7 @@ impl CriterionSpec {
                 "clutch slip time [s]",
             ),
             CriterionKind::MaxLaunchSlipEnergyJ => self.upper(
-                worst(
-                    f.launches
-                        .iter()
-                        .filter(|l| l.completed && sound(l.t_end_s, valid_until))
-                        .map(|l| {
-                            let at = format!("launch at {:.2} s", l.t_start_s);
-                            (l.clutch_slip_energy_j, at)
-                        }),
-                ),
+                worst_launch_slip_energy(f, valid_until),
                 "launch clutch slip energy [J]",
             ),
             CriterionKind::MaxShiftTimeS => {
@@ -384,16 +424,9 @@ impl CriterionSpec {
                 "clutch slip energy [J]",
             ),
             CriterionKind::MaxTieUpNm => self.upper(per_shift(|s| s.tie_up_nm), "tie-up [N m]"),
-            CriterionKind::MaxRattleIndexW => self.upper(
-                worst(
-                    f.phases
-                        .iter()
-                        .filter(|p| self.phase.as_ref().is_none_or(|k| &p.kind == k))
-                        .filter(|p| sound(p.t1_s, until))
-                        .map(|p| (p.rattle_index_w, format!("phase `{}`", p.name))),
-                ),
-                "rattle index [W]",
-            ),
+            CriterionKind::MaxRattleIndexW => {
+                self.upper(self.worst_rattle_index_w(f, until), "rattle index [W]")
+            }
             CriterionKind::MaxDeadlineMisses => self.count(
                 f.deadline_misses,
                 false,
@@ -415,24 +448,41 @@ impl CriterionSpec {
                     f.tcu_detected_faults
                 ),
             ),
-            CriterionKind::MinGearReached => {
-                let gear = f
-                    .phases
-                    .iter()
-                    .filter(|p| sound(p.t0_s, until))
-                    .map(|p| p.gear)
-                    .chain(until.is_none().then_some(f.max_gear))
-                    .max()
-                    .unwrap_or(0);
-                Measured {
-                    passed: Some(f64::from(gear) >= limit),
-                    value: Some(f64::from(gear)),
-                    detail: format!("highest gear {gear}, at least {limit} expected"),
-                    stands: f64::from(gear) >= limit,
-                }
-            }
+            CriterionKind::MinGearReached => self.min_gear(f, until),
             CriterionKind::SafeState => self.safe_state(f, valid_until),
             CriterionKind::ShiftSequence => self.shift_sequence(f, valid_until, until),
+        }
+    }
+
+    /// The largest rattle index (W) of the phases (of kind `phase`, if set) that ended in the
+    /// evidence.
+    fn worst_rattle_index_w(&self, f: &RunFacts, until: Option<f64>) -> Option<(f64, String)> {
+        worst(
+            f.phases
+                .iter()
+                .filter(|p| self.phase.as_ref().is_none_or(|k| &p.kind == k))
+                .filter(|p| sound(p.t1_s, until))
+                .map(|p| (p.rattle_index_w, format!("phase `{}`", p.name))),
+        )
+    }
+
+    /// The highest gear of the phases that began in the evidence (the run's maximum when all
+    /// of it is evidence).
+    fn min_gear(&self, f: &RunFacts, until: Option<f64>) -> Measured {
+        let limit = self.limit();
+        let gear = f
+            .phases
+            .iter()
+            .filter(|p| sound(p.t0_s, until))
+            .map(|p| p.gear)
+            .chain(until.is_none().then_some(f.max_gear))
+            .max()
+            .unwrap_or(0);
+        Measured {
+            passed: Some(f64::from(gear) >= limit),
+            value: Some(f64::from(gear)),
+            detail: format!("highest gear {gear}, at least {limit} expected"),
+            stands: f64::from(gear) >= limit,
         }
     }
 

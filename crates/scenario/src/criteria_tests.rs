@@ -56,14 +56,7 @@ fn facts() -> RunFacts {
 }
 
 fn spec(kind: CriterionKind, limit: f64) -> CriterionSpec {
-    CriterionSpec {
-        name: format!("{kind:?}"),
-        kind,
-        limit: Some(limit),
-        phase: None,
-        sequence: None,
-        optional: false,
-    }
+    CriterionSpec::with_limit(kind, limit)
 }
 
 fn sequence(shifts: &[&str]) -> CriterionSpec {

@@ -4,7 +4,7 @@
 use crate::driver::DriverProfile;
 use crate::load::{load_toml_from, parse_toml, ConfigError, FileSources, Sources};
 use dct_model::rattle::RattleThresholds;
-use dct_model::{DriveLineParams, InitialState, RigParams};
+use dct_model::{DriveLineParams, InitialState, ParamError, RigParams};
 use dct_tcu::{ShiftStrategy, TcuConfig};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -151,119 +151,8 @@ impl Scenario {
         path: &Path,
         sources: &dyn Sources,
     ) -> Result<Scenario, ConfigError> {
-        let bad = |key: &str, msg: String| ConfigError::invalid(path, key, msg);
-        let dir = path.parent().unwrap_or(Path::new("."));
-        if !(f.duration_s.is_finite() && f.duration_s > 0.0) {
-            return Err(bad(
-                "duration_s",
-                format!("must be a positive number of seconds, got {}", f.duration_s),
-            ));
-        }
-        if !(f.rate_hz.is_finite() && f.rate_hz >= 100.0 && f.rate_hz <= 100_000.0) {
-            return Err(bad(
-                "rate_hz",
-                format!("must be within 100..100000 Hz, got {}", f.rate_hz),
-            ));
-        }
-        f.driver.validate().map_err(|(k, m)| bad(&k, m))?;
-        for (i, c) in f.criteria.iter().enumerate() {
-            c.validate(&format!("criteria[{i}]"))
-                .map_err(|(k, m)| bad(&k, m))?;
-        }
-        if let Some(faults) = &f.faults {
-            faults.validate().map_err(|(k, m)| bad(&k, m))?;
-        }
-        if let Some(rt) = &f.rt {
-            rt.validate().map_err(|e| bad("rt", e.to_string()))?;
-        }
-        f.quality.validate(f.rate_hz).map_err(|(k, m)| bad(&k, m))?;
-        let t = &f.rattle;
-        if !(t.rattle_impacts_per_s > 0.0
-            && (0.0..=1.0).contains(&t.loaded_contact_fraction)
-            && t.rattle_min_impact_speed_m_s >= 0.0)
-        {
-            return Err(bad(
-                "rattle",
-                "thresholds: impacts/s > 0, loaded fraction within 0..1, impact speed >= 0, window > 0, persistence within 0..1".into(),
-            ));
-        }
-        let plant = match (&f.plant, &f.rig) {
-            (Some(_), Some(_)) => {
-                return Err(bad(
-                    "rig",
-                    "a scenario names either `plant` or `rig`, not both".into(),
-                ))
-            }
-            (None, None) => return Err(bad(
-                "plant",
-                "missing: name the driveline file (`plant = ...`) or the rig file (`rig = ...`)"
-                    .into(),
-            )),
-            (None, Some(rig)) => {
-                let file = dir.join(rig);
-                let params: RigParams = load_toml_from(sources, &file)?;
-                params
-                    .validate()
-                    .map_err(|e| ConfigError::invalid(&file, e.key, e.message))?;
-                PlantSpec::Rig {
-                    params: Box::new(params),
-                }
-            }
-            (Some(plant), None) => {
-                let file = dir.join(plant);
-                let params: DriveLineParams = load_toml_from(sources, &file)?;
-                params
-                    .validate()
-                    .map_err(|e| ConfigError::invalid(&file, e.key, e.message))?;
-                let initial = f.initial.clone().ok_or_else(|| {
-                    bad(
-                        "initial",
-                        "missing: a driveline scenario needs [initial]".into(),
-                    )
-                })?;
-                initial
-                    .validate("initial")
-                    .map_err(|e| bad(&e.key, e.message))?;
-                let tcu_file = f.tcu_config.as_ref().ok_or_else(|| {
-                    bad(
-                        "tcu_config",
-                        "missing: name the TCU calibration file".into(),
-                    )
-                })?;
-                let tcu_path = dir.join(tcu_file);
-                let mut tcu: TcuConfig = load_toml_from(sources, &tcu_path)?;
-                let section = f.tcu.clone().ok_or_else(|| {
-                    bad(
-                        "tcu",
-                        "missing: [tcu] kind = \"builtin\" or \"external\"".into(),
-                    )
-                })?;
-                if let Some(s) = section.strategy {
-                    tcu.strategy = s;
-                }
-                tcu.validate("tcu").map_err(|e| {
-                    ConfigError::invalid(
-                        &tcu_path,
-                        e.key.trim_start_matches("tcu.").to_string(),
-                        e.message,
-                    )
-                })?;
-                if section.kind == TcuKind::External && section.interface.is_none() {
-                    return Err(bad(
-                        "tcu.interface",
-                        "an external TCU needs the CAN interface it is on".into(),
-                    ));
-                }
-                PlantSpec::DriveLine {
-                    params: Box::new(params),
-                    initial,
-                    tcu: Box::new(tcu),
-                    tcu_kind: section.kind,
-                    interface: section.interface,
-                    clock: section.clock,
-                }
-            }
-        };
+        f.validate_settings(path)?;
+        let plant = f.resolve_plant(path, sources)?;
         Ok(Scenario {
             name: f.name,
             description: f.description,
@@ -278,4 +167,162 @@ impl Scenario {
             criteria: f.criteria,
         })
     }
+}
+
+/// `ConfigError::invalid` for a key of the scenario file itself.
+fn invalid(path: &Path, key: &str, message: String) -> ConfigError {
+    ConfigError::invalid(path, key, message)
+}
+
+impl ScenarioFile {
+    /// Checks the keys of the scenario file itself (not the files it names), in file order.
+    fn validate_settings(&self, path: &Path) -> Result<(), ConfigError> {
+        let bad = |key: &str, msg: String| invalid(path, key, msg);
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return Err(bad(
+                "duration_s",
+                format!(
+                    "must be a positive number of seconds, got {}",
+                    self.duration_s
+                ),
+            ));
+        }
+        if !(self.rate_hz.is_finite() && self.rate_hz >= 100.0 && self.rate_hz <= 100_000.0) {
+            return Err(bad(
+                "rate_hz",
+                format!("must be within 100..100000 Hz, got {}", self.rate_hz),
+            ));
+        }
+        self.driver.validate().map_err(|(k, m)| bad(&k, m))?;
+        for (i, c) in self.criteria.iter().enumerate() {
+            c.validate(&format!("criteria[{i}]"))
+                .map_err(|(k, m)| bad(&k, m))?;
+        }
+        if let Some(faults) = &self.faults {
+            faults.validate().map_err(|(k, m)| bad(&k, m))?;
+        }
+        if let Some(rt) = &self.rt {
+            rt.validate().map_err(|e| bad("rt", e.to_string()))?;
+        }
+        self.quality
+            .validate(self.rate_hz)
+            .map_err(|(k, m)| bad(&k, m))?;
+        let t = &self.rattle;
+        if !(t.rattle_impacts_per_s > 0.0
+            && (0.0..=1.0).contains(&t.loaded_contact_fraction)
+            && t.rattle_min_impact_speed_m_s >= 0.0)
+        {
+            return Err(bad(
+                "rattle",
+                "thresholds: impacts/s > 0, loaded fraction within 0..1, impact speed >= 0, window > 0, persistence within 0..1".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Loads and validates the plant file the scenario names (`plant` or `rig`, exactly one).
+    fn resolve_plant(&self, path: &Path, sources: &dyn Sources) -> Result<PlantSpec, ConfigError> {
+        let dir = path.parent().unwrap_or(Path::new("."));
+        match (&self.plant, &self.rig) {
+            (Some(_), Some(_)) => Err(invalid(
+                path,
+                "rig",
+                "a scenario names either `plant` or `rig`, not both".into(),
+            )),
+            (None, None) => Err(invalid(
+                path,
+                "plant",
+                "missing: name the driveline file (`plant = ...`) or the rig file (`rig = ...`)"
+                    .into(),
+            )),
+            (None, Some(rig)) => {
+                let params = load_plant_file(sources, &dir.join(rig), RigParams::validate)?;
+                Ok(PlantSpec::Rig {
+                    params: Box::new(params),
+                })
+            }
+            (Some(plant), None) => self.resolve_driveline(path, sources, &dir.join(plant)),
+        }
+    }
+
+    /// A driveline scenario: the driveline file, `[initial]`, the TCU calibration and `[tcu]`.
+    fn resolve_driveline(
+        &self,
+        path: &Path,
+        sources: &dyn Sources,
+        plant_file: &Path,
+    ) -> Result<PlantSpec, ConfigError> {
+        let bad = |key: &str, msg: String| invalid(path, key, msg);
+        let params = load_plant_file(sources, plant_file, DriveLineParams::validate)?;
+        let initial = self.initial.clone().ok_or_else(|| {
+            bad(
+                "initial",
+                "missing: a driveline scenario needs [initial]".into(),
+            )
+        })?;
+        initial
+            .validate("initial")
+            .map_err(|e| bad(&e.key, e.message))?;
+        let (tcu, section) = self.resolve_tcu(path, sources)?;
+        Ok(PlantSpec::DriveLine {
+            params: Box::new(params),
+            initial,
+            tcu: Box::new(tcu),
+            tcu_kind: section.kind,
+            interface: section.interface,
+            clock: section.clock,
+        })
+    }
+
+    /// The TCU calibration file with `[tcu] strategy` applied, validated, and the `[tcu]` section.
+    fn resolve_tcu(
+        &self,
+        path: &Path,
+        sources: &dyn Sources,
+    ) -> Result<(TcuConfig, TcuSection), ConfigError> {
+        let bad = |key: &str, msg: String| invalid(path, key, msg);
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let tcu_file = self.tcu_config.as_ref().ok_or_else(|| {
+            bad(
+                "tcu_config",
+                "missing: name the TCU calibration file".into(),
+            )
+        })?;
+        let tcu_path = dir.join(tcu_file);
+        let mut tcu: TcuConfig = load_toml_from(sources, &tcu_path)?;
+        let section = self.tcu.clone().ok_or_else(|| {
+            bad(
+                "tcu",
+                "missing: [tcu] kind = \"builtin\" or \"external\"".into(),
+            )
+        })?;
+        if let Some(s) = section.strategy {
+            tcu.strategy = s;
+        }
+        tcu.validate("tcu").map_err(|e| {
+            ConfigError::invalid(
+                &tcu_path,
+                e.key.trim_start_matches("tcu.").to_string(),
+                e.message,
+            )
+        })?;
+        if section.kind == TcuKind::External && section.interface.is_none() {
+            return Err(bad(
+                "tcu.interface",
+                "an external TCU needs the CAN interface it is on".into(),
+            ));
+        }
+        Ok((tcu, section))
+    }
+}
+
+/// Loads a plant parameter file and validates it; errors name that file.
+fn load_plant_file<T: serde::de::DeserializeOwned>(
+    sources: &dyn Sources,
+    file: &Path,
+    validate: impl Fn(&T) -> Result<(), ParamError>,
+) -> Result<T, ConfigError> {
+    let params: T = load_toml_from(sources, file)?;
+    validate(&params).map_err(|e| ConfigError::invalid(file, e.key, e.message))?;
+    Ok(params)
 }

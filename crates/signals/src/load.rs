@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use can_dbc::{
-    AttributeDefinition, AttributeValue, AttributeValueType, ByteOrder, Dbc, MessageId,
+    AttributeDefinition, AttributeValue, AttributeValueType, ByteOrder, Dbc, Message, MessageId,
     MultiplexIndicator, NumericValue, ValueType,
 };
 
@@ -102,77 +102,9 @@ fn build(dbc: &Dbc) -> Result<Codec, LoadError> {
     let mut messages = Vec::with_capacity(dbc.messages.len());
     let mut by_key = Vec::with_capacity(dbc.messages.len());
     for (index, m) in dbc.messages.iter().enumerate() {
-        let (id, extended) = split_id(m.id);
-        let fail = |what: String| LoadError::Message {
-            message: m.name.clone(),
-            id,
-            what,
-        };
-        if !extended && id > 0x7FF {
-            return Err(fail("standard identifier above 0x7FF".into()));
-        }
-        let len = usize::try_from(m.size).unwrap_or(usize::MAX);
-        if len > MAX_FD_LEN || !is_valid_fd_len(len) {
-            return Err(fail(format!(
-                "length {} is not a CAN or CAN FD length",
-                m.size
-            )));
-        }
-        if messages.iter().any(|o: &MessageDef| o.name == m.name) {
-            return Err(fail("message name defined twice".into()));
-        }
-        if m.signals.len() > usize::from(u16::MAX) {
-            return Err(fail("more than 65535 signals".into()));
-        }
-
-        let mut signals = Vec::with_capacity(m.signals.len());
-        let mut used = [0u8; MAX_FD_LEN];
-        for s in &m.signals {
-            let sig =
-                build_signal(dbc, m.id, s, len, &mut used).map_err(|what| LoadError::Signal {
-                    message: m.name.clone(),
-                    signal: s.name.clone(),
-                    what,
-                })?;
-            if signals.iter().any(|o: &SignalDef| o.name == sig.name) {
-                return Err(fail(format!("signal {} defined twice", sig.name)));
-            }
-            signals.push(sig);
-        }
-
-        let cycle_time_ms = dbc
-            .resolved_message_attribute(m.id, ATTR_CYCLE_TIME)
-            .and_then(attr_number)
-            .filter(|&ms| ms > 0.0 && ms <= f64::from(u32::MAX))
-            .map(|ms| ms.round() as u32);
-        let send_type = match dbc.resolved_message_attribute(m.id, ATTR_SEND_TYPE) {
-            None => SendType::Unspecified,
-            Some(AttributeValue::String(s)) => send_type_of(s),
-            Some(v) => {
-                let name =
-                    attr_number(v).and_then(|i| send_type_names.as_ref()?.get(i as usize).cloned());
-                match name {
-                    Some(n) => send_type_of(&n),
-                    None => return Err(fail(format!("{ATTR_SEND_TYPE} value outside its enum"))),
-                }
-            }
-        };
-
-        let handle = MessageHandle(index as u16);
-        let e2e = build_e2e(dbc, m.id, handle, &signals).map_err(fail)?;
-        by_key.push((id_key(id, extended), index as u16));
-        messages.push(MessageDef {
-            name: m.name.clone(),
-            id,
-            extended,
-            len: len as u8,
-            transmitter: m.transmitter.clone(),
-            cycle_time_ms,
-            send_type,
-            signals,
-            e2e,
-            comment: dbc.message_comment(m.id).map(str::to_string),
-        });
+        let def = build_message(dbc, m, index as u16, send_type_names.as_deref(), &messages)?;
+        by_key.push((id_key(def.id, def.extended), index as u16));
+        messages.push(def);
     }
     by_key.sort_unstable();
     if let Some(w) = by_key.windows(2).find(|w| w[0].0 == w[1].0) {
@@ -188,6 +120,102 @@ fn build(dbc: &Dbc) -> Result<Codec, LoadError> {
         by_key,
         nodes: dbc.nodes.iter().map(|n| n.0.clone()).collect(),
         network_attributes: network_attributes(dbc)?,
+    })
+}
+
+/// One message of the DBC, checked against itself and the messages `before` it.
+/// `send_type_names`: the values of the send-type enum, if the DBC defines one.
+fn build_message(
+    dbc: &Dbc,
+    m: &Message,
+    index: u16,
+    send_type_names: Option<&[String]>,
+    before: &[MessageDef],
+) -> Result<MessageDef, LoadError> {
+    let (id, extended) = split_id(m.id);
+    let fail = |what: String| LoadError::Message {
+        message: m.name.clone(),
+        id,
+        what,
+    };
+    if !extended && id > 0x7FF {
+        return Err(fail("standard identifier above 0x7FF".into()));
+    }
+    let len = usize::try_from(m.size).unwrap_or(usize::MAX);
+    if len > MAX_FD_LEN || !is_valid_fd_len(len) {
+        return Err(fail(format!(
+            "length {} is not a CAN or CAN FD length",
+            m.size
+        )));
+    }
+    if before.iter().any(|o| o.name == m.name) {
+        return Err(fail("message name defined twice".into()));
+    }
+    if m.signals.len() > usize::from(u16::MAX) {
+        return Err(fail("more than 65535 signals".into()));
+    }
+    let signals = build_signals(dbc, m, len)?;
+    let cycle_time_ms = dbc
+        .resolved_message_attribute(m.id, ATTR_CYCLE_TIME)
+        .and_then(attr_number)
+        .filter(|&ms| ms > 0.0 && ms <= f64::from(u32::MAX))
+        .map(|ms| ms.round() as u32);
+    let send_type = message_send_type(dbc, m, send_type_names).map_err(fail)?;
+    let e2e = build_e2e(dbc, m.id, MessageHandle(index), &signals).map_err(fail)?;
+    Ok(MessageDef {
+        name: m.name.clone(),
+        id,
+        extended,
+        len: len as u8,
+        transmitter: m.transmitter.clone(),
+        cycle_time_ms,
+        send_type,
+        signals,
+        e2e,
+        comment: dbc.message_comment(m.id).map(str::to_string),
+    })
+}
+
+/// The signals of a message of `len` bytes: each checked, no two with one name, no bit used
+/// twice.
+fn build_signals(dbc: &Dbc, m: &Message, len: usize) -> Result<Vec<SignalDef>, LoadError> {
+    let mut signals = Vec::with_capacity(m.signals.len());
+    let mut used = [0u8; MAX_FD_LEN];
+    for s in &m.signals {
+        let sig = build_signal(dbc, m.id, s, len, &mut used).map_err(|what| LoadError::Signal {
+            message: m.name.clone(),
+            signal: s.name.clone(),
+            what,
+        })?;
+        if signals.iter().any(|o: &SignalDef| o.name == sig.name) {
+            let (id, _) = split_id(m.id);
+            return Err(LoadError::Message {
+                message: m.name.clone(),
+                id,
+                what: format!("signal {} defined twice", sig.name),
+            });
+        }
+        signals.push(sig);
+    }
+    Ok(signals)
+}
+
+/// The message's send type attribute, a string or an index into the enum's values.
+fn message_send_type(
+    dbc: &Dbc,
+    m: &Message,
+    send_type_names: Option<&[String]>,
+) -> Result<SendType, String> {
+    Ok(match dbc.resolved_message_attribute(m.id, ATTR_SEND_TYPE) {
+        None => SendType::Unspecified,
+        Some(AttributeValue::String(s)) => send_type_of(s),
+        Some(v) => {
+            let name = attr_number(v).and_then(|i| send_type_names?.get(i as usize).cloned());
+            match name {
+                Some(n) => send_type_of(&n),
+                None => return Err(format!("{ATTR_SEND_TYPE} value outside its enum")),
+            }
+        }
     })
 }
 

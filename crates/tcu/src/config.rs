@@ -93,17 +93,25 @@ pub struct TcuConfigError {
     pub message: String,
 }
 
+/// A broken key of the calibration (its name within the TCU section) and what is wrong.
+type KeyError = (&'static str, String);
+
 impl TcuConfig {
+    /// Checks every key; errors name the key under `at` (the section the calibration is in).
     pub fn validate(&self, at: &str) -> Result<(), TcuConfigError> {
-        let e = |k: &str, m: String| TcuConfigError {
-            key: format!("{at}.{k}"),
-            message: m,
-        };
+        self.validate_gears()
+            .and_then(|()| self.validate_shift_speeds())
+            .and_then(|()| self.validate_scalars())
+            .map_err(|(k, m)| TcuConfigError {
+                key: format!("{at}.{k}"),
+                message: m,
+            })
+    }
+
+    /// `top_gear` and `gear_ratios`.
+    fn validate_gears(&self) -> Result<(), KeyError> {
         if !(1..=6).contains(&self.top_gear) {
-            return Err(e(
-                "top_gear",
-                format!("must be 1..=6, got {}", self.top_gear),
-            ));
+            return Err(("top_gear", format!("must be 1..=6, got {}", self.top_gear)));
         }
         if self.gear_ratios.len() != 6
             || self
@@ -111,28 +119,34 @@ impl TcuConfig {
                 .iter()
                 .any(|r| !(r.is_finite() && *r > 0.0))
         {
-            return Err(e(
+            return Err((
                 "gear_ratios",
                 "needs 6 positive entries, one per gear".into(),
             ));
         }
+        Ok(())
+    }
+
+    /// The shift-speed tables (5 entries each, downshifts below upshifts) and the
+    /// pre-selection lead times.
+    fn validate_shift_speeds(&self) -> Result<(), KeyError> {
         for (name, v) in [
             ("upshift_rpm_full_pedal", &self.upshift_rpm_full_pedal),
             ("upshift_rpm_light_pedal", &self.upshift_rpm_light_pedal),
             ("downshift_rpm", &self.downshift_rpm),
         ] {
             if v.len() != 5 {
-                return Err(e(
+                return Err((
                     name,
                     format!("needs 5 entries (one per shift), got {}", v.len()),
                 ));
             }
             if let Some(bad) = v.iter().find(|x| !(x.is_finite() && **x > 0.0)) {
-                return Err(e(name, format!("entries must be positive, got {bad}")));
+                return Err((name, format!("entries must be positive, got {bad}")));
             }
         }
         if self.preselect_lead_s.len() != 5 {
-            return Err(e(
+            return Err((
                 "preselect_lead_s",
                 format!(
                     "needs one number or 5 entries (one per upshift), got {}",
@@ -145,7 +159,7 @@ impl TcuConfig {
             .iter()
             .find(|x| !(x.is_finite() && **x >= 0.0))
         {
-            return Err(e(
+            return Err((
                 "preselect_lead_s",
                 format!("entries must be zero or positive, got {bad}"),
             ));
@@ -154,12 +168,17 @@ impl TcuConfig {
             if self.downshift_rpm[i]
                 >= self.upshift_rpm_light_pedal[i].min(self.upshift_rpm_full_pedal[i])
             {
-                return Err(e(
+                return Err((
                     "downshift_rpm",
                     format!("entry {i} must be below the upshift speeds (hysteresis)"),
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Forces, times, speeds and pedal thresholds: positive, or zero or positive, or within 0..1.
+    fn validate_scalars(&self) -> Result<(), KeyError> {
         let positive = [
             ("fork_force_n", self.fork_force_n),
             ("clutch_closed_force_n", self.clutch_closed_force_n),
@@ -180,7 +199,7 @@ impl TcuConfig {
         ];
         for (k, v) in positive {
             if !(v.is_finite() && v > 0.0) {
-                return Err(e(k, format!("must be a positive number, got {v}")));
+                return Err((k, format!("must be a positive number, got {v}")));
             }
         }
         for (k, v) in [
@@ -191,11 +210,11 @@ impl TcuConfig {
             ("pedal_released", self.pedal_released),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(e(k, format!("must be zero or positive, got {v}")));
+                return Err((k, format!("must be zero or positive, got {v}")));
             }
         }
         if !(0.0..=1.0).contains(&self.kickdown_pedal) {
-            return Err(e(
+            return Err((
                 "kickdown_pedal",
                 format!("must be within 0..1, got {}", self.kickdown_pedal),
             ));

@@ -22,51 +22,11 @@ impl DriveLine {
             // V is no body of its own: it never moves.
             inv_inertia[V] = 0.0;
         }
-        let z = p.shafts.damping_ratio;
-        let s = &p.shafts;
-        let spring = |a, b, k| TorsionSpring::with_ratio(a, b, k, z, &inertia);
-        let shafts = [
-            spring(CL1, pinion(5), s.k5p_n_m_rad),
-            spring(pinion(5), pinion(3), s.k35_n_m_rad),
-            spring(pinion(3), pinion(1), s.k13_n_m_rad),
-            spring(CL2, pinion(6), s.k6p_n_m_rad),
-            spring(pinion(6), pinion(4), s.k46_n_m_rad),
-            spring(pinion(4), pinion(2), s.k24_n_m_rad),
-        ];
+        let shafts = shaft_springs(p, &inertia);
         let meshes = build_meshes(p, mu);
-        let mesh_discrete_gradient = meshes.each_ref().map(|m| {
-            let omega_h = (m.mean_stiffness_n_m / m.equivalent_mass_kg).sqrt() * p.solver.substep_s;
-            p.solver
-                .discrete_gradient_above_omega_h
-                .is_some_and(|limit| omega_h > limit)
-        });
-        let mut mesh_bodies = [(0, 0); MESH_COUNT];
-        for (g, mb) in mesh_bodies.iter_mut().enumerate().take(6) {
-            *mb = (pinion(g + 1), wheel(g + 1));
-        }
-        mesh_bodies[6] = (WO, D);
-        mesh_bodies[7] = (WE, D);
-        let sync_of = |gear: u8| -> SynchroniserParams {
-            let name = &p.gears[usize::from(gear) - 1].synchroniser;
-            // Validation guarantees every gear names an existing synchroniser.
-            p.synchronisers
-                .iter()
-                .find(|s| &s.name == name)
-                .cloned()
-                .unwrap_or_else(|| p.synchronisers[0].clone())
-        };
-        let synchro_params = SHAFT_GEARS.map(|gears| gears.map(sync_of));
-        let dog = std::array::from_fn(|g| {
-            let sp = sync_of(g as u8 + 1);
-            let out = SHAFT_OUTPUT[g % 2];
-            TorsionSpring::with_ratio(
-                wheel(g + 1),
-                out,
-                sp.dog_stiffness_n_m_rad,
-                sp.dog_damping_ratio,
-                &inertia,
-            )
-        });
+        let mesh_discrete_gradient = discrete_gradient_meshes(p, &meshes);
+        let synchro_params = SHAFT_GEARS.map(|gears| gears.map(|g| synchroniser_of(p, g)));
+        let dog = dog_springs(p, &inertia);
         let mut plant = DriveLine {
             inertia,
             inv_inertia,
@@ -74,7 +34,7 @@ impl DriveLine {
             omega: [0.0; BODY_COUNT],
             shafts,
             meshes,
-            mesh_bodies,
+            mesh_bodies: mesh_bodies(),
             mesh_flank: [Flank::Free; MESH_COUNT],
             mesh_discrete_gradient,
             clutches: [
@@ -145,6 +105,72 @@ impl DriveLine {
             }
         }
     }
+}
+
+/// The six shaft segments of the two input shafts, damped at the shafts' damping ratio.
+fn shaft_springs(p: &DriveLineParams, inertia: &[f64; BODY_COUNT]) -> [TorsionSpring; 6] {
+    let z = p.shafts.damping_ratio;
+    let s = &p.shafts;
+    let spring = |a, b, k| TorsionSpring::with_ratio(a, b, k, z, inertia);
+    [
+        spring(CL1, pinion(5), s.k5p_n_m_rad),
+        spring(pinion(5), pinion(3), s.k35_n_m_rad),
+        spring(pinion(3), pinion(1), s.k13_n_m_rad),
+        spring(CL2, pinion(6), s.k6p_n_m_rad),
+        spring(pinion(6), pinion(4), s.k46_n_m_rad),
+        spring(pinion(4), pinion(2), s.k24_n_m_rad),
+    ]
+}
+
+/// Which meshes are stiff enough against the substep (ω h above the solver's limit) to take
+/// the discrete-gradient contact update.
+fn discrete_gradient_meshes(
+    p: &DriveLineParams,
+    meshes: &[Mesh; MESH_COUNT],
+) -> [bool; MESH_COUNT] {
+    meshes.each_ref().map(|m| {
+        let omega_h = (m.mean_stiffness_n_m / m.equivalent_mass_kg).sqrt() * p.solver.substep_s;
+        p.solver
+            .discrete_gradient_above_omega_h
+            .is_some_and(|limit| omega_h > limit)
+    })
+}
+
+/// The (pinion, wheel) bodies of each mesh: the six gears, then Wo-D and We-D.
+fn mesh_bodies() -> [(usize, usize); MESH_COUNT] {
+    let mut mesh_bodies = [(0, 0); MESH_COUNT];
+    for (g, mb) in mesh_bodies.iter_mut().enumerate().take(6) {
+        *mb = (pinion(g + 1), wheel(g + 1));
+    }
+    mesh_bodies[6] = (WO, D);
+    mesh_bodies[7] = (WE, D);
+    mesh_bodies
+}
+
+/// The synchroniser that engages `gear` (1..=6).
+fn synchroniser_of(p: &DriveLineParams, gear: u8) -> SynchroniserParams {
+    let name = &p.gears[usize::from(gear) - 1].synchroniser;
+    // Validation guarantees every gear names an existing synchroniser.
+    p.synchronisers
+        .iter()
+        .find(|s| &s.name == name)
+        .cloned()
+        .unwrap_or_else(|| p.synchronisers[0].clone())
+}
+
+/// The dog-clutch spring between each gear's wheel and its shaft's output pinion.
+fn dog_springs(p: &DriveLineParams, inertia: &[f64; BODY_COUNT]) -> [TorsionSpring; 6] {
+    std::array::from_fn(|g| {
+        let sp = synchroniser_of(p, g as u8 + 1);
+        let out = SHAFT_OUTPUT[g % 2];
+        TorsionSpring::with_ratio(
+            wheel(g + 1),
+            out,
+            sp.dog_stiffness_n_m_rad,
+            sp.dog_damping_ratio,
+            inertia,
+        )
+    })
 }
 
 /// Every body's inertia (kg m²), indexed as in `layout.rs`.

@@ -295,6 +295,27 @@ impl DriveLineParams {
                 format!("the DCT has six speeds, got {} entries", self.gears.len()),
             ));
         }
+        self.validate_synchronisers()?;
+        for i in 0..self.gears.len() {
+            self.validate_gear(i)?;
+        }
+        self.validate_final_drive_and_shafts()?;
+        self.drag.validate("drag")?;
+        self.clutch1.validate("clutch1")?;
+        self.clutch2.validate("clutch2")?;
+        self.engine.validate("engine")?;
+        self.vehicle.validate("vehicle")?;
+        self.oil.validate("oil")?;
+        if let Some(a) = &self.axle {
+            positive("axle.vehicle_inertia_kg_m2", a.vehicle_inertia_kg_m2)?;
+            positive("axle.stiffness_n_m_rad", a.stiffness_n_m_rad)?;
+            non_negative("axle.damping_n_m_s_rad", a.damping_n_m_s_rad)?;
+        }
+        self.solver.validate("solver")
+    }
+
+    /// Each synchroniser valid, and no name twice.
+    fn validate_synchronisers(&self) -> Result<(), ParamError> {
         for (i, s) in self.synchronisers.iter().enumerate() {
             s.validate(&format!("synchronisers[{i}]"))?;
             if self.synchronisers[..i].iter().any(|o| o.name == s.name) {
@@ -304,54 +325,67 @@ impl DriveLineParams {
                 ));
             }
         }
-        for (i, g) in self.gears.iter().enumerate() {
-            let k = |f: &str| format!("gears[{i}].{f}");
-            let expected = format!("g{}", i + 1);
-            if g.name != expected {
-                return Err(err(
-                    k("name"),
-                    format!(
-                        "gears are listed in order g1..g6: expected `{expected}`, got `{}`",
-                        g.name
-                    ),
-                ));
-            }
-            let want_shaft = if i % 2 == 0 { Shaft::Odd } else { Shaft::Even };
-            if g.shaft != want_shaft {
-                return Err(err(
-                    k("shaft"),
-                    format!(
-                        "{} sits on the {:?} shaft in this layout",
-                        g.name, want_shaft
-                    )
-                    .to_lowercase(),
-                ));
-            }
-            if !self.synchronisers.iter().any(|s| s.name == g.synchroniser) {
-                return Err(err(
-                    k("synchroniser"),
-                    format!(
-                        "names no synchroniser: `{}` is not in [[synchronisers]]",
-                        g.synchroniser
-                    ),
-                ));
-            }
-            if self.gears[..i]
-                .iter()
-                .any(|o| o.synchroniser == g.synchroniser)
-            {
-                return Err(err(
-                    k("synchroniser"),
-                    format!("`{}` already serves another gear", g.synchroniser),
-                ));
-            }
-            at_least(&k("pinion_teeth"), g.pinion_teeth as u64, 5)?;
-            at_least(&k("wheel_teeth"), g.wheel_teeth as u64, 5)?;
-            positive(&k("pinion_inertia_kg_m2"), g.pinion_inertia_kg_m2)?;
-            positive(&k("wheel_inertia_kg_m2"), g.wheel_inertia_kg_m2)?;
-            positive(&k("pinion_pitch_radius_m"), g.pinion_pitch_radius_m)?;
-            positive(&k("wheel_pitch_radius_m"), g.wheel_pitch_radius_m)?;
+        Ok(())
+    }
+
+    /// Gear `i` (g1..g6 in order, on its shaft, with a synchroniser of its own) and its sizes.
+    fn validate_gear(&self, i: usize) -> Result<(), ParamError> {
+        let g = &self.gears[i];
+        let k = |f: &str| format!("gears[{i}].{f}");
+        let expected = format!("g{}", i + 1);
+        if g.name != expected {
+            return Err(err(
+                k("name"),
+                format!(
+                    "gears are listed in order g1..g6: expected `{expected}`, got `{}`",
+                    g.name
+                ),
+            ));
         }
+        let want_shaft = if i.is_multiple_of(2) {
+            Shaft::Odd
+        } else {
+            Shaft::Even
+        };
+        if g.shaft != want_shaft {
+            return Err(err(
+                k("shaft"),
+                format!(
+                    "{} sits on the {:?} shaft in this layout",
+                    g.name, want_shaft
+                )
+                .to_lowercase(),
+            ));
+        }
+        if !self.synchronisers.iter().any(|s| s.name == g.synchroniser) {
+            return Err(err(
+                k("synchroniser"),
+                format!(
+                    "names no synchroniser: `{}` is not in [[synchronisers]]",
+                    g.synchroniser
+                ),
+            ));
+        }
+        if self.gears[..i]
+            .iter()
+            .any(|o| o.synchroniser == g.synchroniser)
+        {
+            return Err(err(
+                k("synchroniser"),
+                format!("`{}` already serves another gear", g.synchroniser),
+            ));
+        }
+        at_least(&k("pinion_teeth"), g.pinion_teeth as u64, 5)?;
+        at_least(&k("wheel_teeth"), g.wheel_teeth as u64, 5)?;
+        positive(&k("pinion_inertia_kg_m2"), g.pinion_inertia_kg_m2)?;
+        positive(&k("wheel_inertia_kg_m2"), g.wheel_inertia_kg_m2)?;
+        positive(&k("pinion_pitch_radius_m"), g.pinion_pitch_radius_m)?;
+        positive(&k("wheel_pitch_radius_m"), g.wheel_pitch_radius_m)?;
+        Ok(())
+    }
+
+    /// `[final_drive]` and `[shafts]`.
+    fn validate_final_drive_and_shafts(&self) -> Result<(), ParamError> {
         let f = &self.final_drive;
         positive("final_drive.wo_inertia_kg_m2", f.wo_inertia_kg_m2)?;
         positive("final_drive.we_inertia_kg_m2", f.we_inertia_kg_m2)?;
@@ -370,18 +404,7 @@ impl DriveLineParams {
         positive("shafts.k5p_n_m_rad", s.k5p_n_m_rad)?;
         positive("shafts.k6p_n_m_rad", s.k6p_n_m_rad)?;
         non_negative("shafts.damping_ratio", s.damping_ratio)?;
-        self.drag.validate("drag")?;
-        self.clutch1.validate("clutch1")?;
-        self.clutch2.validate("clutch2")?;
-        self.engine.validate("engine")?;
-        self.vehicle.validate("vehicle")?;
-        self.oil.validate("oil")?;
-        if let Some(a) = &self.axle {
-            positive("axle.vehicle_inertia_kg_m2", a.vehicle_inertia_kg_m2)?;
-            positive("axle.stiffness_n_m_rad", a.stiffness_n_m_rad)?;
-            non_negative("axle.damping_n_m_s_rad", a.damping_n_m_s_rad)?;
-        }
-        self.solver.validate("solver")
+        Ok(())
     }
 }
 
