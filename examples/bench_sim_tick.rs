@@ -31,9 +31,13 @@ use crossbeam_channel::Sender;
 use dct_bench::frames::{BenchFrames, BenchState, BenchStatus};
 use dct_bench::realtime::{builtin_tcu, Record, TickRecord, RECORD_QUEUE};
 use dct_bench::replay::bench_frames_for;
-use dct_can::{link, Bus, Clock, Frame, LinkConfig, PeerHealth, SimPort, SystemClock, VirtualBus};
+use dct_can::{
+    link, Bus, Clock, Frame, LinkConfig, LinkHandle, PeerHealth, SimPort, SystemClock, VirtualBus,
+};
 use dct_model::DriveLine;
-use dct_rt::{MonotonicClock, RtConfig, RtShared, TickContext, TickOutcome, TickTask};
+use dct_rt::{
+    MonotonicClock, RtConfig, RtShared, TickContext, TickOutcome, TickTask, TimingReport,
+};
 use dct_scenario::{DriverProfile, PlantSpec, Scenario};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -172,50 +176,160 @@ fn main() -> anyhow::Result<()> {
     let period_ns = (dt_s * 1e9).round() as u64;
     let ticks = (args.duration_s / dt_s).round() as usize;
 
-    // The bus as `realtime::run` builds it: built-in TCU node, bench link threads.
-    let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
-    let bus_clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
-    let vbus = VirtualBus::with_clock("vbus0", bus_clock.clone());
-    let tcu_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
-    let bench_bus: Arc<dyn Bus> = Arc::new(vbus.node(dct_can::virtual_bus::DEFAULT_NODE_BUFFER));
-    let tcu_stop = Arc::new(AtomicBool::new(false));
-    let node = builtin_tcu(&scenario, 1.0)?;
-    let env = dct_bench::realtime::TcuNodeEnv {
-        bus: tcu_bus,
-        time_scale: 1.0,
-        clock: bus_clock.clone(),
-        stop: tcu_stop.clone(),
+    let bus = BusRig::start(&scenario)?;
+    let mut relay = TxRelay::start(&bus.port, args.tx_poll);
+    let (rec_tx, writer) = start_writer(args.writer_poll);
+    let bench: BenchFrames = bench_frames_for(&scenario).map_err(anyhow::Error::msg)?;
+    let shared = RtShared::new();
+    let work = Work {
+        plant: DriveLine::new(params, initial),
+        health: bench.health(),
+        bench,
+        driver: scenario.driver.clone(),
+        port: bus.port.clone(),
+        tx_frames: relay.queue.take(),
+        records: rec_tx,
+        shared: shared.clone(),
+        clock: MonotonicClock::new(),
+        dt_s,
+        period_ns,
+        end_tick: ticks as u64,
+        samples: Samples::new(ticks),
+        dropped: 0,
+        refused: 0,
+        frames_in: 0,
+        digest_acc: 0,
     };
-    let tcu = std::thread::spawn(move || node(env));
-    let (port, link_handle) = link::start(
-        bench_bus,
-        codec,
-        bus_clock,
-        &LinkConfig::default(),
-        Some(Box::new(std::io::sink())),
-    )?;
+    let (work, exec_report) = run_paced(work, &args, shared, ticks as u64)?;
+    bus.tcu_stop.store(true, Ordering::Release);
+    let Work {
+        records,
+        mut samples,
+        dropped,
+        refused,
+        frames_in,
+        digest_acc,
+        ..
+    } = work;
+    drop(records);
+    let writer_acc = writer
+        .join()
+        .map_err(|_| anyhow::anyhow!("writer panicked"))?;
+    relay.stop();
+    bus.stop();
+    std::hint::black_box((digest_acc, writer_acc));
 
-    let port = Arc::new(port);
-    let relay_stop = Arc::new(AtomicBool::new(false));
-    let (tx_frames, relay) = if args.tx_poll {
+    print_setup(&args, ticks);
+    println!(
+        "frames in {frames_in}, records dropped {dropped}, tx refused {refused}, \
+         size_of::<Record>() = {} B, size_of::<DriveLineOutputs>() = {} B",
+        std::mem::size_of::<Record>(),
+        std::mem::size_of::<dct_model::DriveLineOutputs>()
+    );
+    samples.print();
+    if let Some(r) = exec_report {
+        print_executive(&r);
+    }
+    Ok(())
+}
+
+/// The bus as `realtime::run` builds it: the built-in TCU node on a virtual bus, the bench's
+/// link threads on another node of it.
+struct BusRig {
+    port: Arc<SimPort>,
+    link: LinkHandle,
+    tcu: std::thread::JoinHandle<()>,
+    tcu_stop: Arc<AtomicBool>,
+}
+
+impl BusRig {
+    fn start(scenario: &Scenario) -> anyhow::Result<BusRig> {
+        let codec = Arc::new(dct_signals::Codec::embedded().context("the embedded DBC")?);
+        let bus_clock: Arc<dyn Clock> = Arc::new(SystemClock::new());
+        let vbus = VirtualBus::with_clock("vbus0", bus_clock.clone());
+        let node_buffer = dct_can::virtual_bus::DEFAULT_NODE_BUFFER;
+        let tcu_bus: Arc<dyn Bus> = Arc::new(vbus.node(node_buffer));
+        let bench_bus: Arc<dyn Bus> = Arc::new(vbus.node(node_buffer));
+        let tcu_stop = Arc::new(AtomicBool::new(false));
+        let node = builtin_tcu(scenario, 1.0)?;
+        let env = dct_bench::realtime::TcuNodeEnv {
+            bus: tcu_bus,
+            time_scale: 1.0,
+            clock: bus_clock.clone(),
+            stop: tcu_stop.clone(),
+        };
+        let tcu = std::thread::spawn(move || {
+            // The node's report is none of this benchmark's figures.
+            let _ = node(env);
+        });
+        let (port, link) = link::start(
+            bench_bus,
+            codec,
+            bus_clock,
+            &LinkConfig::default(),
+            Some(Box::new(std::io::sink())),
+        )?;
+        Ok(BusRig {
+            port: Arc::new(port),
+            link,
+            tcu,
+            tcu_stop,
+        })
+    }
+
+    fn stop(self) {
+        let _ = self.link.stop();
+        let _ = self.tcu.join();
+    }
+}
+
+/// `--tx poll`: a thread that relays the bench frames to the link every 100 us.
+struct TxRelay {
+    /// The relay's queue; None without `--tx poll` (frames go straight to the link).
+    queue: Option<Sender<Frame>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl TxRelay {
+    fn start(port: &Arc<SimPort>, tx_poll: bool) -> TxRelay {
+        let stop = Arc::new(AtomicBool::new(false));
+        if !tx_poll {
+            return TxRelay {
+                queue: None,
+                thread: None,
+                stop,
+            };
+        }
         let (to_relay, from_sim) = crossbeam_channel::bounded::<Frame>(1024);
-        let (port, stop) = (port.clone(), relay_stop.clone());
+        let (port, flag) = (port.clone(), stop.clone());
         let t = std::thread::spawn(move || {
-            while !stop.load(Ordering::Acquire) {
+            while !flag.load(Ordering::Acquire) {
                 while let Ok(f) = from_sim.try_recv() {
                     let _ = port.try_send(f);
                 }
                 std::thread::sleep(std::time::Duration::from_micros(100));
             }
         });
-        (Some(to_relay), Some(t))
-    } else {
-        (None, None)
-    };
+        TxRelay {
+            queue: Some(to_relay),
+            thread: Some(t),
+            stop,
+        }
+    }
 
-    // The writer: drains and digests, as the real one does (minus the file).
+    fn stop(self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(t) = self.thread {
+            let _ = t.join();
+        }
+    }
+}
+
+/// The writer: drains and digests, as the real one does (minus the file). Returns the XOR of
+/// the digests, so that the work is not optimised away.
+fn start_writer(poll: bool) -> (Sender<Record>, std::thread::JoinHandle<u64>) {
     let (rec_tx, rec_rx) = crossbeam_channel::bounded::<Record>(RECORD_QUEUE);
-    let poll = args.writer_poll;
     let writer = std::thread::spawn(move || {
         let mut acc = 0u64;
         let mut handle = |r: Record| {
@@ -243,93 +357,59 @@ fn main() -> anyhow::Result<()> {
         }
         acc
     });
+    (rec_tx, writer)
+}
 
-    let bench: BenchFrames = bench_frames_for(&scenario).map_err(anyhow::Error::msg)?;
-    let shared = RtShared::new();
-    let mut work = Work {
-        plant: DriveLine::new(params, initial),
-        health: bench.health(),
-        bench,
-        driver: scenario.driver.clone(),
-        port: port.clone(),
-        tx_frames,
-        records: rec_tx,
-        shared: shared.clone(),
-        clock: MonotonicClock::new(),
-        dt_s,
-        period_ns,
-        end_tick: ticks as u64,
-        samples: Samples::new(ticks),
-        dropped: 0,
-        refused: 0,
-        frames_in: 0,
-        digest_acc: 0,
+/// Runs `ticks` ticks of `work` paced as `--pace` says; with `--pace executive`, also the
+/// executive's timing report.
+fn run_paced(
+    mut work: Work,
+    args: &Args,
+    shared: Arc<RtShared>,
+    ticks: u64,
+) -> anyhow::Result<(Work, Option<TimingReport>)> {
+    let cfg = RtConfig {
+        sched_fifo_priority: args.priority,
+        mlockall: args.priority > 0,
+        pin_cpu: args.cpu.is_some(),
+        cpu: args.cpu,
+        ..RtConfig::default()
     };
-    let mut exec_report = None;
     if args.pace == Pace::Executive {
         let cfg = RtConfig {
-            sched_fifo_priority: args.priority,
-            mlockall: args.priority > 0,
-            pin_cpu: args.cpu.is_some(),
-            cpu: args.cpu,
             spin_margin_us: args.spin_margin_us,
-            ..RtConfig::default()
+            ..cfg
         };
         let out = dct_rt::run(work, MonotonicClock::new(), &cfg, shared)?;
-        work = out.task;
-        exec_report = Some(out.report);
-    } else {
-        // This thread is the "sim thread": the privileges the executive would ask for.
-        if args.cpu.is_some() || args.priority > 0 {
-            let cfg = RtConfig {
-                sched_fifo_priority: args.priority,
-                mlockall: args.priority > 0,
-                pin_cpu: args.cpu.is_some(),
-                cpu: args.cpu,
-                ..RtConfig::default()
-            };
-            let g = dct_rt::sched::apply_to_current_thread(&cfg);
-            eprintln!(
-                "sim thread: fifo {} mlockall {} cpu {:?}",
-                g.sched_fifo.granted, g.mlockall.granted, g.cpu
-            );
-        }
-        let clock = MonotonicClock::new();
-        let start = clock.now_ns() + period_ns;
-        for k in 0..ticks as u64 {
-            let release = start + k * period_ns;
-            match args.pace {
-                Pace::Sleep => clock.sleep_until_ns(release),
-                Pace::Spin => {
-                    clock.spin_until_ns(release);
-                }
-                Pace::None | Pace::Executive => {}
+        return Ok((out.task, Some(out.report)));
+    }
+    // This thread is the "sim thread": the privileges the executive would ask for.
+    if args.cpu.is_some() || args.priority > 0 {
+        let g = dct_rt::sched::apply_to_current_thread(&cfg);
+        eprintln!(
+            "sim thread: fifo {} mlockall {} cpu {:?}",
+            g.sched_fifo.granted, g.mlockall.granted, g.cpu
+        );
+    }
+    let clock = MonotonicClock::new();
+    let period_ns = work.period_ns;
+    let start = clock.now_ns() + period_ns;
+    for k in 0..ticks {
+        let release = start + k * period_ns;
+        match args.pace {
+            Pace::Sleep => clock.sleep_until_ns(release),
+            Pace::Spin => {
+                clock.spin_until_ns(release);
             }
-            work.step(k);
+            Pace::None | Pace::Executive => {}
         }
+        work.step(k);
     }
-    tcu_stop.store(true, Ordering::Release);
-    let Work {
-        records,
-        mut samples,
-        dropped,
-        refused,
-        frames_in,
-        digest_acc,
-        ..
-    } = work;
-    drop(records);
-    let writer_acc = writer
-        .join()
-        .map_err(|_| anyhow::anyhow!("writer panicked"))?;
-    relay_stop.store(true, Ordering::Release);
-    if let Some(t) = relay {
-        let _ = t.join();
-    }
-    let _ = link_handle.stop();
-    let _ = tcu.join();
-    std::hint::black_box((digest_acc, writer_acc));
+    Ok((work, None))
+}
 
+/// The line that says how the figures were taken.
+fn print_setup(args: &Args, ticks: usize) {
     let pace = match args.pace {
         Pace::Sleep => "sleep (clock_nanosleep to each release)",
         Pace::Spin => "spin (busy-wait to each release)",
@@ -352,28 +432,22 @@ fn main() -> anyhow::Result<()> {
         args.cpu,
         args.priority
     );
+}
+
+/// The executive's own figures, to compare with the parts.
+fn print_executive(r: &TimingReport) {
     println!(
-        "frames in {frames_in}, records dropped {dropped}, tx refused {refused}, \
-         size_of::<Record>() = {} B, size_of::<DriveLineOutputs>() = {} B",
-        std::mem::size_of::<Record>(),
-        std::mem::size_of::<dct_model::DriveLineOutputs>()
+        "executive: exec_us p50 {:.2} p99 {:.2} p99.9 {:.2} max {:.1}; wake p99.9 {:.1} us; \
+         misses {} ({:.2e}); spin margin {} us",
+        r.exec_us.p50,
+        r.exec_us.p99,
+        r.exec_us.p999,
+        r.exec_us.max,
+        r.wake_latency_us.p999,
+        r.deadline_misses,
+        r.miss_rate,
+        r.spin_margin_us
     );
-    samples.print();
-    if let Some(r) = exec_report {
-        println!(
-            "executive: exec_us p50 {:.2} p99 {:.2} p99.9 {:.2} max {:.1}; wake p99.9 {:.1} us; \
-             misses {} ({:.2e}); spin margin {} us",
-            r.exec_us.p50,
-            r.exec_us.p99,
-            r.exec_us.p999,
-            r.exec_us.max,
-            r.wake_latency_us.p999,
-            r.deadline_misses,
-            r.miss_rate,
-            r.spin_margin_us
-        );
-    }
-    Ok(())
 }
 
 /// The sim thread's work of one tick, as `realtime::SimTask::tick` does it, timed by part.

@@ -325,28 +325,11 @@ pub fn morlet_scalogram_with(
     let pad = ((PAD_SIGMAS * sigma_t_max_s * fs_hz).ceil() as usize).min(n);
     let n_fft = next_smooth(n + pad);
 
-    let mean = signal.iter().sum::<f64>() / n as f64;
     let floor = ROUND_OFF_FLOOR * signal.iter().fold(0.0, |a: f64, x| a.max(x.abs()));
-    let mut spectrum: Vec<Complex64> = signal
-        .iter()
-        .map(|&x| Complex64::new(x - mean, 0.0))
-        .chain(std::iter::repeat(Complex64::new(0.0, 0.0)))
-        .take(n_fft)
-        .collect();
     let mut planner = FftPlanner::<f64>::new();
-    planner.plan_fft_forward(n_fft).process(&mut spectrum);
-
-    // Complex output rate: the analytic band [0, f_top) must fit below it.
+    let spectrum = centred_spectrum(signal, n_fft, &mut planner);
     let df_hz = fs_hz / n_fft as f64;
-    let f_top_hz = f_max * (1.0 + BAND_HALF_WIDTH_SIGMAS / omega0);
-    let exact_rate_hz = match options.output_rate_hz {
-        Some(r) if r > f_top_hz => r,
-        _ => f_top_hz,
-    };
-    let m = next_smooth(((exact_rate_hz / df_hz).ceil() as usize).max(2)).min(n_fft);
-    let dt_s = n_fft as f64 / (m as f64 * fs_hz);
-    // Output samples that lie on the signal, not on the padding.
-    let n_out = (((n as f64 / fs_hz) / dt_s).ceil() as usize).clamp(1, m);
+    let OutputGrid { m, dt_s, n_out } = output_grid(n, fs_hz, n_fft, f_max, options);
 
     let inverse = planner.plan_fft_inverse(m);
     let mut scratch = vec![Complex64::new(0.0, 0.0); inverse.get_inplace_scratch_len()];
@@ -379,23 +362,63 @@ pub fn morlet_scalogram_with(
         }));
     }
 
-    let mut t_s: Vec<f64> = (0..n_out)
+    let t_s: Vec<f64> = (0..n_out)
         .map(|j| options.t_start_s + j as f64 * dt_s)
         .collect();
-    if let Some(rate) = options.output_rate_hz {
-        if rate < 1.0 / dt_s {
-            let (pooled, t_pooled) = max_pool(&mag, freqs_hz.len(), &t_s, dt_s, rate);
-            mag = pooled;
-            t_s = t_pooled;
-        }
-    }
-
+    let (mag, t_s) = match options.output_rate_hz {
+        Some(rate) if rate < 1.0 / dt_s => max_pool(&mag, freqs_hz.len(), &t_s, dt_s, rate),
+        _ => (mag, t_s),
+    };
     Ok(Scalogram {
         freqs_hz: freqs_hz.to_vec(),
         t_s,
         mag,
         omega0,
     })
+}
+
+/// The spectrum of `signal` less its mean, zero-padded to `n_fft` points.
+fn centred_spectrum(signal: &[f64], n_fft: usize, planner: &mut FftPlanner<f64>) -> Vec<Complex64> {
+    let mean = signal.iter().sum::<f64>() / signal.len() as f64;
+    let mut spectrum: Vec<Complex64> = signal
+        .iter()
+        .map(|&x| Complex64::new(x - mean, 0.0))
+        .chain(std::iter::repeat(Complex64::new(0.0, 0.0)))
+        .take(n_fft)
+        .collect();
+    planner.plan_fft_forward(n_fft).process(&mut spectrum);
+    spectrum
+}
+
+/// The decimated complex output of every band.
+struct OutputGrid {
+    /// Points of the inverse FFT.
+    m: usize,
+    /// Output sample spacing (s).
+    dt_s: f64,
+    /// Output samples that lie on the signal, not on the padding.
+    n_out: usize,
+}
+
+/// The output rate: the analytic band [0, f_top) of the highest frequency must fit below it
+/// (or the asked `output_rate_hz`, if higher).
+fn output_grid(
+    n: usize,
+    fs_hz: f64,
+    n_fft: usize,
+    f_max: f64,
+    options: &MorletOptions,
+) -> OutputGrid {
+    let df_hz = fs_hz / n_fft as f64;
+    let f_top_hz = f_max * (1.0 + BAND_HALF_WIDTH_SIGMAS / options.omega0);
+    let exact_rate_hz = match options.output_rate_hz {
+        Some(r) if r > f_top_hz => r,
+        _ => f_top_hz,
+    };
+    let m = next_smooth(((exact_rate_hz / df_hz).ceil() as usize).max(2)).min(n_fft);
+    let dt_s = n_fft as f64 / (m as f64 * fs_hz);
+    let n_out = (((n as f64 / fs_hz) / dt_s).ceil() as usize).clamp(1, m);
+    OutputGrid { m, dt_s, n_out }
 }
 
 /// Spectrum of the (admissibility-corrected) Morlet wavelet centred on `f_c_hz`, at `f_hz`:
