@@ -14,7 +14,7 @@ use dct_bench::lockstep::{plant_inputs, tcu_inputs};
 use dct_can::{
     Bus, FaultConfig, FaultKind, FaultSpec, ManualClock, SupervisionConfig, VirtualBus, VirtualNode,
 };
-use dct_model::DriveLine;
+use dct_model::{DriveLine, DriveLineOutputs};
 use dct_scenario::Scenario;
 use dct_signals::Codec;
 use dct_tcu::can_tcu::{silent_from, BenchLink, CanTcu, CanTcuConfig};
@@ -261,17 +261,7 @@ fn a_silent_tcu_is_noticed_and_the_bench_goes_safe() {
     let hold_s = fallback.hold_ms * 1e-3;
     assert!((safe_at - silent_at - hold_s).abs() <= 2e-4, "{safe_at}");
     // The plant followed: both clutches open, both sleeves out of gear.
-    let o = x.plant.outputs();
-    assert!(
-        o.clutch.iter().all(|c| c.clamp_force_n < 1.0),
-        "{:?}",
-        o.clutch
-    );
-    assert!(
-        o.synchro.iter().all(|s| s.engaged_gear == 0),
-        "{:?}",
-        o.synchro
-    );
+    assert_plant_safe(x.plant.outputs());
     let s = x.bench.summary();
     assert_eq!((s.fallback.hold_events, s.fallback.safe_events), (1, 1));
     assert!(s.supervision.silent_now);
@@ -304,7 +294,15 @@ fn a_tcu_falling_silent_mid_shift_brings_the_bench_to_its_safe_state() {
     eprintln!("TCU silent from {silent_s} s: noticed {silent_at:.4} s, safe {safe_at:.4} s");
     assert!(silent_at - silent_s <= 0.0075);
     assert!(safe_at - silent_at <= FallbackConfig::default().hold_ms * 1e-3 + 2e-4);
-    let o = x.plant.outputs();
+    assert_plant_safe(x.plant.outputs());
+    // The TCU itself kept running: only its frames were dropped.
+    let tcu = x.tcu.summary();
+    assert!(tcu.tx.dropped_by_fault > 100, "{:?}", tcu.tx);
+    assert_eq!(tcu.link, BenchLink::Ok);
+}
+
+/// The plant in the bench's safe state: both clutches open, both sleeves out of gear.
+fn assert_plant_safe(o: &DriveLineOutputs) {
     assert!(
         o.clutch.iter().all(|c| c.clamp_force_n < 1.0),
         "{:?}",
@@ -315,10 +313,6 @@ fn a_tcu_falling_silent_mid_shift_brings_the_bench_to_its_safe_state() {
         "{:?}",
         o.synchro
     );
-    // The TCU itself kept running: only its frames were dropped.
-    let tcu = x.tcu.summary();
-    assert!(tcu.tx.dropped_by_fault > 100, "{:?}", tcu.tx);
-    assert_eq!(tcu.link, BenchLink::Ok);
 }
 
 /// (time s, phase, gear, target gear) at each change of the TCU's decisions.
