@@ -370,3 +370,61 @@ fn a_frame_count_mismatch_names_what_was_expected_and_seen() {
         "{msg}"
     );
 }
+
+/// Rattle impact energy of a run: Σ over the phases of rattle_index_w × duration, J (the
+/// figure tests/paper_results.rs prints).
+fn rattle_energy_j(phases: &[dct_bench::summary::PhaseRecord]) -> f64 {
+    phases
+        .iter()
+        .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
+        .sum()
+}
+
+/// The full 10 s run-ups (a) and (b) in virtual time, built-in TCU in process: the lockstep
+/// run's shifts, and its rattle impact energy within a factor of 2 (the TCU's frames arrive
+/// one 1 ms step later than in lockstep, and rattle is chaotic). The same runs over vcan0
+/// (tests/vcan_e2e.rs, in the VM) step exactly as these (the journals are compared there).
+#[test]
+fn virtual_time_runups_shift_and_rattle_as_in_lockstep() {
+    for name in ["runup_a", "runup_b"] {
+        let s = scenario(name);
+        let d = tempfile::tempdir().unwrap();
+        let r = run_with(
+            d.path(),
+            &s,
+            10.0,
+            builtin(&s, None),
+            Duration::from_secs(30),
+        );
+        assert!(r.error.is_none(), "{name}: {:?}", r.error);
+        let lockstep = dct_bench::lockstep::run_driveline(&s, false, &mut |_| {})
+            .unwrap()
+            .summary;
+        let shifts = |v: &[dct_bench::summary::ShiftRecord]| -> Vec<(u8, u8)> {
+            v.iter().map(|x| (x.from, x.to)).collect()
+        };
+        assert_eq!(
+            shifts(&r.summary.run.shifts),
+            [(1, 2), (2, 3), (3, 4)],
+            "{name}"
+        );
+        assert_eq!(
+            shifts(&r.summary.run.shifts),
+            shifts(&lockstep.shifts),
+            "{name}"
+        );
+        let (e, e_lockstep) = (
+            rattle_energy_j(&r.summary.run.phases),
+            rattle_energy_j(&lockstep.phases),
+        );
+        eprintln!(
+            "{name}: rattle impact energy {e:.2} J in virtual time, {e_lockstep:.2} J in lockstep"
+        );
+        assert!(e > 0.0, "{name}");
+        let ratio = e / e_lockstep;
+        assert!(
+            (0.5..=2.0).contains(&ratio),
+            "{name}: {e:.2} J in virtual time against {e_lockstep:.2} J in lockstep (ratio {ratio:.2}, allowed 0.5..2)"
+        );
+    }
+}
