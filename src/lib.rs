@@ -20,6 +20,8 @@ pub mod journal;
 pub mod lockstep;
 /// Whether a recording lockstep run fits in memory, checked before it starts.
 pub mod memory;
+/// `dct-bench paper`: the paper's figures and claims against this bench's runs, in paper.md.
+pub mod paper;
 /// Phases (the rattle map's rows) and shifts of a run, tick by tick.
 pub mod phase_tracker;
 /// The plant and the bench side stepped by tick index: shared by real time and replay.

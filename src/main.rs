@@ -123,6 +123,10 @@ enum Command {
     /// Merge the output directories of a sharded campaign (`sweep --shard K/N`) into OUT:
     /// every case exactly once, every shard the same campaign. Exit codes as `sweep`.
     Merge(dct_bench::campaign::MergeArgs),
+    /// Reproduce the paper figure by figure (docs/paper.md): run-ups (a) and (b), the rig,
+    /// smaller sweeps of the paper campaigns; writes OUT/paper.md and its plots. Exits 0
+    /// when written and every row's explanation holds, 1 when a row needs review, 2 on error.
+    Paper(dct_bench::paper::PaperArgs),
 }
 
 fn progress_bar(quiet: bool) -> ProgressBar {
@@ -588,5 +592,6 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Doctor(a) => std::process::exit(dct_bench::doctor::main(&a)?),
         Command::Sweep(a) => std::process::exit(dct_bench::campaign::sweep_cmd(&a)),
         Command::Merge(a) => std::process::exit(dct_bench::campaign::merge_cmd(&a)),
+        Command::Paper(a) => std::process::exit(dct_bench::paper::paper_cmd(&a)),
     }
 }
