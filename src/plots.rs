@@ -58,7 +58,9 @@ pub fn time_plots(
     let f = column(&r.speed_rad_s, F, RAD_S_TO_RPM);
     let c1 = column(&r.speed_rad_s, CL1, RAD_S_TO_RPM);
     let c2 = column(&r.speed_rad_s, CL2, RAD_S_TO_RPM);
-    plots::speeds_png(
+    // The shift quality's source signal under the same shift windows, in a panel of its own
+    // (the speed plot's scale in rpm would flatten it).
+    plots::speeds_and_panel_png(
         &dir.join("speeds.png"),
         &format!(
             "{}: flywheel and clutch speeds (paper Figs. 9-10)",
@@ -71,16 +73,11 @@ pub fn time_plots(
             ("clutch 2 (even shaft)", &c2),
         ],
         "speed [rpm]",
-        &windows,
-    )?;
-    // The shift quality's source signal, under the same shift windows (a PNG of its own:
-    // the speed plot's scale in rpm would flatten it).
-    plots::speeds_png(
-        &dir.join("vehicle_acceleration.png"),
-        &format!("{}: vehicle acceleration", s.scenario),
-        &r.t_s,
-        &[("vehicle", &r.vehicle_acceleration_m_s2)],
-        "acceleration [m/s^2]",
+        (
+            "vehicle acceleration",
+            &[("vehicle", &r.vehicle_acceleration_m_s2)],
+            "acceleration [m/s^2]",
+        ),
         &windows,
     )?;
     let xs: Vec<Vec<f64>> = (0..6)

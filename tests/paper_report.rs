@@ -2,10 +2,10 @@
 //! run-up, the vehicle run and the rig in full): every claim paper.md makes is checked here.
 //! Reduced: only the sweeps; the figure rows and the timeline are the full command's.
 
+use dct_bench::campaign::store::CaseStatus;
 use dct_bench::paper::figures::Row;
 use dct_bench::paper::timeline::{End, PAPER_EVENTS, TOLERANCE_S};
 use dct_bench::paper::{reproduce, PaperOptions, PaperReport, SweepSize};
-use dct_bench::campaign::store::CaseStatus;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -35,7 +35,12 @@ fn report() -> &'static Done {
 
 fn show(rows: &[&Row]) -> String {
     rows.iter()
-        .map(|r| format!("{} {}: paper {} / ours {} / {}", r.figure, r.what, r.paper, r.ours, r.difference))
+        .map(|r| {
+            format!(
+                "{} {}: paper {} / ours {} / {}",
+                r.figure, r.what, r.paper, r.ours, r.difference
+            )
+        })
         .collect::<Vec<_>>()
         .join("\n")
 }
@@ -50,7 +55,10 @@ fn every_row_gives_the_outcome_its_explanation_was_written_for() {
 
 /// The figures a row covers: "Fig. 4" -> [4], "Figs. 9-12" -> 9..=12, "Figs. 9, 12" -> [9, 12].
 fn figures_of(label: &str) -> Vec<u32> {
-    let Some(rest) = label.strip_prefix("Figs. ").or_else(|| label.strip_prefix("Fig. ")) else {
+    let Some(rest) = label
+        .strip_prefix("Figs. ")
+        .or_else(|| label.strip_prefix("Fig. "))
+    else {
         return vec![];
     };
     let numbers = rest.split(',').next().unwrap_or("");
@@ -74,8 +82,16 @@ fn figures_of(label: &str) -> Vec<u32> {
 fn every_asked_figure_and_the_40_percent_claim_have_a_row_in_paper_md() {
     let d = report();
     let md = std::fs::read_to_string(d.dir.path().join("paper.md")).expect("paper.md written");
-    assert_eq!(md, d.report.markdown, "paper.md is what the report returned");
-    let covered: Vec<u32> = d.report.rows.iter().flat_map(|r| figures_of(&r.figure)).collect();
+    assert_eq!(
+        md, d.report.markdown,
+        "paper.md is what the report returned"
+    );
+    let covered: Vec<u32> = d
+        .report
+        .rows
+        .iter()
+        .flat_map(|r| figures_of(&r.figure))
+        .collect();
     for fig in [4, 5, 6, 7, 9, 10, 11, 12, 13, 14, 15] {
         assert!(covered.contains(&fig), "no row for Fig. {fig}: {covered:?}");
     }
@@ -87,10 +103,17 @@ fn every_asked_figure_and_the_40_percent_claim_have_a_row_in_paper_md() {
         .expect("a row for section 7.2's ~40 %");
     assert!(claim.paper.contains("40 %"), "{claim:?}");
     for r in &d.report.rows {
-        assert!(md.contains(&r.ours.replace('|', "/")), "paper.md lacks {r:?}");
+        assert!(
+            md.contains(&r.ours.replace('|', "/")),
+            "paper.md lacks {r:?}"
+        );
         assert!(!r.paper.is_empty() && !r.difference.is_empty(), "{r:?}");
     }
-    for heading in ["## Figure by figure", "## Timeline (Figs. 9-12)", "## Sensitivities"] {
+    for heading in [
+        "## Figure by figure",
+        "## Timeline (Figs. 9-12)",
+        "## Sensitivities",
+    ] {
         assert!(md.contains(heading), "paper.md lacks {heading}");
     }
 }
@@ -99,27 +122,55 @@ fn every_asked_figure_and_the_40_percent_claim_have_a_row_in_paper_md() {
 fn plots_of_every_run_are_pngs() {
     let d = report();
     let runs = d.dir.path().join("runs");
-    for run in ["runup_a", "runup_b", "runup_a_paper_timeline", "runup_b_paper_timeline"] {
-        for png in ["speeds.png", "relative_motion.png", "rattle_map.png", "scalogram_g2.png", "scalogram_g3.png", "scalogram_g4.png"] {
+    for run in [
+        "runup_a",
+        "runup_b",
+        "runup_a_paper_timeline",
+        "runup_b_paper_timeline",
+    ] {
+        for png in [
+            "speeds.png",
+            "relative_motion.png",
+            "rattle_map.png",
+            "scalogram_g2.png",
+            "scalogram_g3.png",
+            "scalogram_g4.png",
+        ] {
             let p = runs.join(run).join(png);
             let bytes = std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            assert!(bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000, "{}", p.display());
+            assert!(
+                bytes.starts_with(b"\x89PNG") && bytes.len() > 10_000,
+                "{}",
+                p.display()
+            );
         }
     }
-    for s in ["paper_crossing_duration", "paper_preselect_timing", "paper_lubrication_sweep"] {
+    for s in [
+        "paper_crossing_duration",
+        "paper_preselect_timing",
+        "paper_lubrication_sweep",
+    ] {
         let p = d.dir.path().join("sweeps").join(s);
-        assert!(p.join("report.md").is_file() && p.join("results.csv").is_file(), "{}", p.display());
+        assert!(
+            p.join("report.md").is_file() && p.join("results.csv").is_file(),
+            "{}",
+            p.display()
+        );
     }
 }
 
 fn phase_instant(summary: &serde_json::Value, name: &str, end: End) -> Option<f64> {
-    summary["phases"].as_array()?.iter().find(|p| p["name"] == name).and_then(|p| {
-        p[match end {
-            End::Start => "t0_s",
-            End::End => "t1_s",
-        }]
-        .as_f64()
-    })
+    summary["phases"]
+        .as_array()?
+        .iter()
+        .find(|p| p["name"] == name)
+        .and_then(|p| {
+            p[match end {
+                End::Start => "t0_s",
+                End::End => "t1_s",
+            }]
+            .as_f64()
+        })
 }
 
 #[test]
@@ -133,7 +184,10 @@ fn the_paper_timeline_calibration_puts_every_instant_within_the_tolerance() {
             serde_json::from_slice(&std::fs::read(&path).expect("summary.json")).expect("json");
         let t = phase_instant(&s, e.phase, e.end)
             .unwrap_or_else(|| panic!("{run}: no phase `{}`", e.phase));
-        eprintln!("({}) {} {:?}: paper {:.2} s, ours {t:.3} s", e.strategy, e.phase, e.end, e.paper_s);
+        eprintln!(
+            "({}) {} {:?}: paper {:.2} s, ours {t:.3} s",
+            e.strategy, e.phase, e.end, e.paper_s
+        );
         assert!(
             (t - e.paper_s).abs() <= TOLERANCE_S,
             "({}) {} {:?}: paper {} s, ours {t:.3} s",
@@ -151,10 +205,20 @@ fn the_paper_timeline_calibration_puts_every_instant_within_the_tolerance() {
     );
     assert!(!t.tuned.is_empty(), "no tuned key declared");
     let md = &d.report.markdown;
-    assert!(md.contains("tuned: these TCU keys, to match the timeline"), "declaration missing");
+    assert!(
+        md.contains("tuned: these TCU keys, to match the timeline"),
+        "declaration missing"
+    );
     for k in &t.tuned {
-        assert!(md.contains(&format!("`{}`", k.key)), "tuned key {} not declared", k.key);
-        assert!(k.key != "strategy", "the strategy is the scenario's, not a timeline key");
+        assert!(
+            md.contains(&format!("`{}`", k.key)),
+            "tuned key {} not declared",
+            k.key
+        );
+        assert!(
+            k.key != "strategy",
+            "the strategy is the scenario's, not a timeline key"
+        );
     }
 }
 
@@ -167,9 +231,23 @@ fn the_sensitivity_sweeps_ran_the_shipped_axes_and_agree_with_the_direct_run() {
     assert_eq!(counts, [2, 2, 4], "the reduced sweeps' sizes");
     for s in sweeps {
         for c in &s.cases {
-            assert!(c.status != CaseStatus::Error, "{}: {:?} gave no result: {}", s.name, c.values, c.reason);
-            assert_eq!(c.shifts, 3, "{}: {:?}: the run-up's three upshifts", s.name, c.values);
-            assert!(c.metrics.iter().all(|m| m.is_some_and(f64::is_finite)), "{}: {c:?}", s.name);
+            assert!(
+                c.status != CaseStatus::Error,
+                "{}: {:?} gave no result: {}",
+                s.name,
+                c.values,
+                c.reason
+            );
+            assert_eq!(
+                c.shifts, 3,
+                "{}: {:?}: the run-up's three upshifts",
+                s.name, c.values
+            );
+            assert!(
+                c.metrics.iter().all(|m| m.is_some_and(f64::is_finite)),
+                "{}: {c:?}",
+                s.name
+            );
         }
     }
     // The lubrication sweep's full meatus at 50.7 degC is run-up (a) itself: the campaign
@@ -196,9 +274,17 @@ fn the_sensitivity_sweeps_ran_the_shipped_axes_and_agree_with_the_direct_run() {
                 .sum()
         })
         .expect("a line");
-    assert_eq!(nominal.metrics[0], Some(direct), "rattle energy: sweep vs direct run-up (a)");
+    assert_eq!(
+        nominal.metrics[0],
+        Some(direct),
+        "rattle energy: sweep vs direct run-up (a)"
+    );
     // Three temperatures are three viscosities; 50.7 degC is Table A3's 0.02 Pa s.
-    let mu = |t: f64| lub.case(&[2e-3, t]).and_then(|c| c.viscosity_pa_s).expect("viscosity");
+    let mu = |t: f64| {
+        lub.case(&[2e-3, t])
+            .and_then(|c| c.viscosity_pa_s)
+            .expect("viscosity")
+    };
     assert!((mu(50.7) - 0.02).abs() < 5e-4, "{}", mu(50.7));
     assert!(mu(20.0) > 3.0 * mu(50.7), "{} vs {}", mu(20.0), mu(50.7));
     for s in sweeps {
@@ -222,5 +308,8 @@ fn a_missing_configs_directory_is_a_clean_error() {
         .expect("dct-bench runs");
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{err}");
-    assert!(err.contains("nowhere") && !err.contains("panicked"), "{err}");
+    assert!(
+        err.contains("nowhere") && !err.contains("panicked"),
+        "{err}"
+    );
 }

@@ -2,12 +2,11 @@
 //! Figs. 4-7, strategy (b) against (a), and rattle energy at the mesh frequency (Figs. 13-15).
 
 use dct_bench::lockstep::{run_driveline, LockstepRun};
+use dct_bench::paper::events;
 use dct_bench::quality::BandRms;
 use dct_bench::summary::{PhaseRecord, RunSummary};
-use dct_model::driveline::{pinion, CL1, F};
-use dct_report::wavelet;
+use dct_model::driveline::CL1;
 use dct_scenario::{PlantSpec, Scenario};
-use std::f64::consts::PI;
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -216,22 +215,9 @@ fn we_rattles_in_first_gear_with_the_vehicle_preset_and_not_with_the_rigid_vehic
     );
 }
 
-/// The odd shaft's pre-selection of 3rd in a run-up's recording, the same definition for both
-/// strategies: from the last tick before 3rd's dog engages at which the odd shaft's fork was
-/// still in neutral or in 1st, to that engagement (fork travel and cone slip: what the paper's
-/// "3rd gear pre-selection" does to the odd shaft). Gives the tick range.
+/// The odd shaft's pre-selection of 3rd (the report's definition, `dct_bench::paper::events`).
 fn third_preselection(r: &LockstepRun) -> std::ops::Range<usize> {
-    let rec = &r.recording;
-    let engaged3 = rec
-        .engaged_gear
-        .iter()
-        .position(|e| e[0] == 3)
-        .expect("3rd engages in the run-up");
-    let start = (0..engaged3)
-        .rev()
-        .find(|&k| rec.engaged_gear[k][0] != 0 || rec.fork_mm[k][0].abs() < 0.05)
-        .expect("the odd fork was in 1st or neutral before");
-    start..engaged3
+    events::third_preselection(&r.recording).expect("3rd engages in the run-up")
 }
 
 #[test]
@@ -304,87 +290,22 @@ fn gear_2_ridge_sits_at_teeth_times_shaft_speed_in_the_1_2_shift() {
         phase(s, "synchronising 2").t0_s,
         phase(s, "inertia 1-2").t1_s,
     );
-    let rec = &r.recording;
-    let x_um: Vec<f64> = rec.mesh_x_m.iter().map(|x| x[1] * 1e6).collect();
-    // 1.7 % bins: finer than the ridge's width, so that "within one bin" is a sharp check.
-    let freqs = wavelet::log_spaced_hz(50.0, 3000.0, 240);
-    let bin = (freqs[1] / freqs[0]).ln();
-    let opts = wavelet::MorletOptions {
-        omega0: 12.0,
-        output_rate_hz: Some(200.0),
-        t_start_s: 0.0,
-    };
-    let scal = wavelet::morlet_scalogram_with(&x_um, sc.rate_hz, &freqs, &opts).expect("scalogram");
-    let rev_hz = |k: usize, body: usize| rec.speed_rad_s[k][body].abs() / (2.0 * PI);
-    let (mut checked, mut within, mut skipped) = (0usize, 0usize, 0usize);
-    let mut worst_bins: f64 = 0.0;
-    let (i0, i1) = (
-        scal.time_index(t0 + 0.02).expect("in range"),
-        scal.time_index(t1 - 0.02).expect("in range"),
-    );
-    // The scalogram's output sample `t` is the maximum over [t, t + 5 ms): compare with the
-    // mesh frequency over the same interval (the shaft speeds up fast in the synchronisation).
-    let pool_s = 1.0 / 200.0;
-    for ti in i0..=i1 {
-        let t = scal.t_s()[ti];
-        let k0 = ((t * sc.rate_hz) as usize).min(rec.t_s.len() - 1);
-        let k1 = (((t + pool_s) * sc.rate_hz) as usize).min(rec.t_s.len() - 1);
-        let range = |body: usize, scale: f64| {
-            (k0..=k1)
-                .map(|k| scale * rev_hz(k, body))
-                .fold((f64::INFINITY, 0.0f64), |(lo, hi), f| {
-                    (lo.min(f), hi.max(f))
-                })
-        };
-        let (mesh_lo, mesh_hi) = range(pinion(2), teeth);
-        let (crank_lo, crank_hi) = range(F, 1.0);
-        if mesh_lo < 4.0 * freqs[0] {
-            skipped += 1;
-            continue;
-        }
-        // Distance (in bins) from a frequency to the interval [lo, hi].
-        let bins_from = |f: f64, lo: f64, hi: f64| (lo / f).ln().max((f / hi).ln()).max(0.0) / bin;
-        let order = (0.5 * mesh_lo / crank_hi).floor().max(1.0) * 2.0;
-        let coincides = [order, order + 2.0].iter().any(|&o| {
-            bins_from(o * crank_lo, mesh_lo, mesh_hi) < 2.0
-                || bins_from(o * crank_hi, mesh_lo, mesh_hi) < 2.0
-        });
-        if coincides {
-            skipped += 1;
-            continue;
-        }
-        // The ridge above the engine's 4th order and the wheel's slow drift across its backlash.
-        let lowest = freqs
-            .iter()
-            .position(|&f| f >= (4.0 * crank_lo).min(0.5 * mesh_lo))
-            .unwrap_or(0);
-        let ridge = (lowest..freqs.len())
-            .max_by(|&i, &j| {
-                scal.magnitude(i, ti)
-                    .unwrap_or(0.0)
-                    .total_cmp(&scal.magnitude(j, ti).unwrap_or(0.0))
-            })
-            .map(|i| freqs[i])
-            .unwrap_or(0.0);
-        let off = bins_from(ridge, mesh_lo, mesh_hi);
-        checked += 1;
-        within += usize::from(off <= 1.0);
-        if off > 1.0 {
-            eprintln!("  {t:.3} s: ridge {ridge:.0} Hz, mesh {mesh_lo:.0}-{mesh_hi:.0} Hz");
-        }
-        worst_bins = worst_bins.max(off);
-    }
+    let c = events::ridge_against_mesh_frequency(r, sc.rate_hz, 2, teeth, t0, t1)
+        .unwrap_or_else(|e| panic!("{e}"));
     eprintln!(
-        "1-2 shift {t0:.3}-{t1:.3} s: {checked} instants checked, {within} with the g2 ridge within one bin ({:.1} %) of 19 x shaft speed, {skipped} skipped (an engine order within two bins, or below the band); worst {worst_bins:.1} bins",
-        100.0 * bin
+        "1-2 shift {t0:.3}-{t1:.3} s: {} instants checked, {} with the g2 ridge within one bin ({:.1} %) of 19 x shaft speed, {} skipped (an engine order within two bins, or below the band); worst {:.1} bins",
+        c.checked, c.within, 100.0 * c.bin, c.skipped, c.worst_bins
     );
     assert!(
-        checked >= 20,
-        "at least 0.1 s of the shift checked: {checked} instants"
+        c.checked >= 20,
+        "at least 0.1 s of the shift checked: {} instants",
+        c.checked
     );
     assert!(
-        within as f64 >= 0.9 * checked as f64,
-        "the ridge sits at the mesh frequency at only {within} of {checked} instants"
+        c.within as f64 >= 0.9 * c.checked as f64,
+        "the ridge sits at the mesh frequency at only {} of {} instants",
+        c.within,
+        c.checked
     );
 }
 

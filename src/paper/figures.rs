@@ -60,8 +60,16 @@ fn owned(v: &[&str]) -> Vec<String> {
 
 /// "missing we_d; extra g2" between the paper's set and ours.
 fn set_difference(paper: &[String], ours: &[String]) -> String {
-    let missing: Vec<String> = paper.iter().filter(|m| !ours.contains(m)).cloned().collect();
-    let extra: Vec<String> = ours.iter().filter(|m| !paper.contains(m)).cloned().collect();
+    let missing: Vec<String> = paper
+        .iter()
+        .filter(|m| !ours.contains(m))
+        .cloned()
+        .collect();
+    let extra: Vec<String> = ours
+        .iter()
+        .filter(|m| !paper.contains(m))
+        .cloned()
+        .collect();
     match (missing.is_empty(), extra.is_empty()) {
         (true, true) => "none".into(),
         (false, true) => format!("we lack {}", missing.join(" ")),
@@ -134,10 +142,16 @@ fn rattle_map_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
             && !ours.iter().any(|o| o == "g4" || o == "g6")
             && g46_impact,
     });
-    let worst = ["running 1", "synchronising 2", "preselect 2", "crossing 1-2", "running 2"]
-        .iter()
-        .map(|n| need(s, n).map(|p| (n.to_string(), p.rattling.len(), p.rattle_index_w)))
-        .collect::<Result<Vec<_>, _>>()?;
+    let worst = [
+        "running 1",
+        "synchronising 2",
+        "preselect 2",
+        "crossing 1-2",
+        "running 2",
+    ]
+    .iter()
+    .map(|n| need(s, n).map(|p| (n.to_string(), p.rattling.len(), p.rattle_index_w)))
+    .collect::<Result<Vec<_>, _>>()?;
     let max = worst.iter().map(|w| w.1).max().unwrap_or(0);
     let worst_names: Vec<String> = worst
         .iter()
@@ -262,7 +276,10 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
     let both = |r: &Run, name: &str| -> Result<f64, String> {
         Ok(phase_shaft_rms(r, name, CL1)? + phase_shaft_rms(r, name, CL2)?)
     };
-    let (ca, cb) = (both(&runs.a, "crossing 1-2")?, both(&runs.b, "crossing 1-2")?);
+    let (ca, cb) = (
+        both(&runs.a, "crossing 1-2")?,
+        both(&runs.b, "crossing 1-2")?,
+    );
     let (before_a, before_b) = (
         phase_shaft_rms(&runs.a, "preselect 2", CL2)?,
         phase_shaft_rms(&runs.b, "running 1", CL2)?,
@@ -331,7 +348,8 @@ fn top_phase(s: &RunSummary) -> String {
     s.phases
         .iter()
         .max_by(|a, b| {
-            (a.rattle_index_w * (a.t1_s - a.t0_s)).total_cmp(&(b.rattle_index_w * (b.t1_s - b.t0_s)))
+            (a.rattle_index_w * (a.t1_s - a.t0_s))
+                .total_cmp(&(b.rattle_index_w * (b.t1_s - b.t0_s)))
         })
         .map_or("-".into(), |p| {
             format!("{} {:.2} J", p.name, p.rattle_index_w * (p.t1_s - p.t0_s))
@@ -344,7 +362,10 @@ fn relative_motion_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
         return Err("run-up (a) is not a driveline scenario".into());
     };
     let b_um = params.mesh.half_backlash_m * 1e6;
-    let (ea, eb) = (rattle_energy_j(runs.a.summary()), rattle_energy_j(runs.b.summary()));
+    let (ea, eb) = (
+        rattle_energy_j(runs.a.summary()),
+        rattle_energy_j(runs.b.summary()),
+    );
     Ok(vec![
         Row {
             figure: "Figs. 11-12".into(),
@@ -403,7 +424,10 @@ fn wavelet_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
         return Err("run-up (a) is not a driveline scenario".into());
     };
     let s = a.summary();
-    let (t0, t1) = (need(s, "synchronising 2")?.t0_s, need(s, "inertia 1-2")?.t1_s);
+    let (t0, t1) = (
+        need(s, "synchronising 2")?.t0_s,
+        need(s, "inertia 1-2")?.t1_s,
+    );
     let teeth = f64::from(params.gears[1].pinion_teeth);
     let c = ridge_against_mesh_frequency(&a.run, a.scenario.rate_hz, 2, teeth, t0, t1)?;
     let mut rows = vec![Row {
@@ -422,7 +446,13 @@ fn wavelet_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
     let mut ratios = Vec::new();
     for g in [2usize, 3, 4] {
         let ma = mean_scalogram_magnitude_um(&a.run.recording, a.scenario.rate_hz, g, 0.0, end)?;
-        let mb = mean_scalogram_magnitude_um(&runs.b.run.recording, runs.b.scenario.rate_hz, g, 0.0, end)?;
+        let mb = mean_scalogram_magnitude_um(
+            &runs.b.run.recording,
+            runs.b.scenario.rate_hz,
+            g,
+            0.0,
+            end,
+        )?;
         ratios.push((g, ma, mb, mb / ma.max(1e-12)));
     }
     let text = ratios
@@ -460,6 +490,56 @@ fn rig_row(rig: &RunSummary) -> Row {
         difference: "not comparable as a number: the paper gives only the time histories".into(),
         why: "-".into(),
         holds: impacts > 0,
+    }
+}
+
+/// The oil's effect (section 4: "the benefit effect of lubricant in reducing the gear rattle
+/// phenomenon"; section 8: "the optimal lubrication conditions"), from the lubrication sweep:
+/// rattle energy of run-up (a) per film semi-length and oil temperature.
+pub fn lubrication_row(sweep: &super::sensitivity::Sweep) -> Row {
+    let energy = |c: &super::sensitivity::SweepCase| c.metrics.first().copied().flatten();
+    let mut lengths: Vec<f64> = sweep
+        .cases
+        .iter()
+        .filter_map(|c| c.values.first().copied())
+        .collect();
+    let mut temps: Vec<f64> = sweep
+        .cases
+        .iter()
+        .filter_map(|c| c.values.get(1).copied())
+        .collect();
+    for v in [&mut lengths, &mut temps] {
+        v.sort_by(f64::total_cmp);
+        v.dedup();
+    }
+    let at = |a: f64, t: f64| sweep.case(&[a, t]).and_then(energy);
+    let (full, starved) = (lengths.last().copied(), lengths.first().copied());
+    let mut starved_worse = !temps.is_empty();
+    let mut colder_quieter = temps.len() > 1;
+    let mut cells = Vec::new();
+    for &t in &temps {
+        let (f, s) = (full.and_then(|a| at(a, t)), starved.and_then(|a| at(a, t)));
+        starved_worse &= matches!((f, s), (Some(f), Some(s)) if s > f);
+        cells.push(format!(
+            "{t} degC: full {} J, starved {} J",
+            f.map_or("-".into(), |v| format!("{v:.2}")),
+            s.map_or("-".into(), |v| format!("{v:.2}"))
+        ));
+    }
+    for &a in &lengths {
+        let e: Vec<Option<f64>> = temps.iter().map(|&t| at(a, t)).collect();
+        colder_quieter &= e
+            .windows(2)
+            .all(|w| matches!((w[0], w[1]), (Some(c), Some(h)) if c < h));
+    }
+    Row {
+        figure: "Sections 4, 8".into(),
+        what: "lubrication: rattle energy of run-up (a), full vs starved meatus, by oil temperature".into(),
+        paper: "the oil between the teeth reduces rattle; full meatus at 0.02 Pa s in the run-ups (no figure)".into(),
+        ours: cells.join("; "),
+        difference: "-".into(),
+        why: "As the paper: a starved film (a = 0.25 mm) rattles more than the full meatus, and colder, more viscous oil less; the sweep's table has the figures.".into(),
+        holds: starved_worse && colder_quieter,
     }
 }
 

@@ -23,6 +23,7 @@ fn opt_off(v: Option<f64>) -> String {
 fn metric(v: Option<f64>) -> String {
     match v {
         None => "-".into(),
+        Some(x) if x.fract() == 0.0 && x.abs() < 1e9 => format!("{x:.0}"),
         Some(x) if x != 0.0 && (x.abs() >= 1e4 || x.abs() < 1e-2) => format!("{x:.3e}"),
         Some(x) => format!("{x:.3}"),
     }
@@ -30,13 +31,21 @@ fn metric(v: Option<f64>) -> String {
 
 fn runs_section(md: &mut String, runs: &PaperRuns) {
     let _ = writeln!(md, "## Runs\n");
-    let _ = writeln!(md, "| run | scenario | shifts | final gear | plots |\n|---|---|---|---|---|");
+    let _ = writeln!(
+        md,
+        "| run | scenario | shifts | final gear | plots |\n|---|---|---|---|---|"
+    );
     let line = |md: &mut String, what: &str, r: &Run| {
         let s = r.summary();
         let shifts: Vec<String> = s
             .shifts
             .iter()
-            .map(|sh| format!("{}-{} {:.2}-{:.2} s", sh.from, sh.to, sh.t_start_s, sh.t_end_s))
+            .map(|sh| {
+                format!(
+                    "{}-{} {:.2}-{:.2} s",
+                    sh.from, sh.to, sh.t_start_s, sh.t_end_s
+                )
+            })
             .collect();
         let dir = format!("runs/{}", r.scenario.name);
         let _ = writeln!(
@@ -104,7 +113,13 @@ fn timeline_section(md: &mut String, t: &Timeline) {
     );
     let _ = writeln!(md, "| key | reference | paper timeline |\n|---|---|---|");
     for k in &t.tuned {
-        let _ = writeln!(md, "| `{}` | {} | {} |", k.key, cell(&k.reference), cell(&k.timeline));
+        let _ = writeln!(
+            md,
+            "| `{}` | {} | {} |",
+            k.key,
+            cell(&k.reference),
+            cell(&k.timeline)
+        );
     }
     let _ = writeln!(
         md,

@@ -69,8 +69,11 @@ pub fn reproduce(opts: &PaperOptions) -> anyhow::Result<PaperReport> {
         .with_context(|| format!("cannot create {}", opts.out.display()))?;
     let runs = runs::PaperRuns::run(&opts.configs, &opts.out, opts.jobs)?;
     let timeline = timeline::Timeline::of(&runs, &opts.configs)?;
-    let rows = figures::rows(&runs, &timeline)?;
+    let mut rows = figures::rows(&runs, &timeline)?;
     let sweeps = sensitivity::run_all(&opts.configs, &opts.out, opts.size, opts.jobs)?;
+    if let Some(lub) = sweeps.iter().find(|s| s.name == sensitivity::LUBRICATION) {
+        rows.push(figures::lubrication_row(lub));
+    }
     let markdown = markdown::render(&runs, &rows, &timeline, &sweeps, opts.size);
     std::fs::write(opts.out.join("paper.md"), &markdown)
         .with_context(|| format!("cannot write {}", opts.out.join("paper.md").display()))?;

@@ -101,7 +101,10 @@ impl PaperRuns {
                 .unwrap_or_else(|p| p.into_inner())
                 .unwrap_or_else(|| Err(anyhow::anyhow!("a run did not finish")))
         });
-        let mut take = || done.next().unwrap_or_else(|| Err(anyhow::anyhow!("no run")));
+        let mut take = || {
+            done.next()
+                .unwrap_or_else(|| Err(anyhow::anyhow!("no run")))
+        };
         let (a, b, timeline_a, timeline_b, vehicle_first) =
             (take()?, take()?, take()?, take()?, take()?);
         let rig = rig_summary(&rig_scenario, &dir.join(RIG))?;

@@ -13,6 +13,9 @@ use anyhow::Context;
 use dct_scenario::PlantSpec;
 use std::path::{Path, PathBuf};
 
+/// The lubrication sweep's name.
+pub const LUBRICATION: &str = "paper_lubrication_sweep";
+
 /// One sweep: which shipped campaign, which axes with which values, what to show.
 pub struct SweepSpec {
     /// Campaign name of the cut-down sweep (its directory).
@@ -64,7 +67,7 @@ pub fn specs() -> Vec<SweepSpec> {
             ],
         },
         SweepSpec {
-            name: "paper_lubrication_sweep",
+            name: LUBRICATION,
             title: "rattle against lubrication: full (a = 2 mm) vs starved (a = 0.25 mm) meatus, at three oil temperatures (viscosities)",
             campaign: "paper_lubrication",
             axes: vec![
@@ -121,7 +124,11 @@ fn cut_down(spec: &SweepSpec, file: CampaignFile, size: SweepSize) -> anyhow::Re
             .iter()
             .find(|a| a.path == *path)
             .with_context(|| format!("campaign `{}` has no axis `{path}`", file.name))?;
-        let values = if size == SweepSize::Full { full } else { reduced };
+        let values = if size == SweepSize::Full {
+            full
+        } else {
+            reduced
+        };
         axes.push(AxisSpec {
             path: shipped.path.clone(),
             label: shipped.label.clone(),
@@ -220,11 +227,20 @@ pub fn run_sweep(
             refs.iter().map(|r| r.wall_s).sum::<f64>()
         )],
     };
-    report::write(&dir, &Design::new(&campaign.record, refs.clone()), None, &timing)?;
+    report::write(
+        &dir,
+        &Design::new(&campaign.record, refs.clone()),
+        None,
+        &timing,
+    )?;
     let swept = refs
         .iter()
         .map(|r| {
-            let v = campaign.cases.iter().find(|c| c.id == r.id).and_then(viscosity);
+            let v = campaign
+                .cases
+                .iter()
+                .find(|c| c.id == r.id)
+                .and_then(viscosity);
             as_case(r, spec, v)
         })
         .collect();
@@ -233,7 +249,12 @@ pub fn run_sweep(
         title: spec.title,
         campaign_file: source,
         axis_paths: spec.axes.iter().map(|(p, _, _)| *p).collect(),
-        axis_labels: campaign.record.axes.iter().map(|a| a.label.clone()).collect(),
+        axis_labels: campaign
+            .record
+            .axes
+            .iter()
+            .map(|a| a.label.clone())
+            .collect(),
         metric_names: spec.metrics,
         cases: swept,
         dir,
@@ -241,7 +262,12 @@ pub fn run_sweep(
 }
 
 /// Runs the three sweeps.
-pub fn run_all(configs: &Path, out: &Path, size: SweepSize, jobs: usize) -> anyhow::Result<Vec<Sweep>> {
+pub fn run_all(
+    configs: &Path,
+    out: &Path,
+    size: SweepSize,
+    jobs: usize,
+) -> anyhow::Result<Vec<Sweep>> {
     specs()
         .iter()
         .map(|s| run_sweep(s, configs, out, size, jobs))

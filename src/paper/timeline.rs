@@ -124,7 +124,8 @@ fn differences(a: &toml::Table, b: &toml::Table, skip: &[&str]) -> Vec<TunedKey>
     let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
     keys.sort();
     keys.dedup();
-    let text = |v: Option<&toml::Value>| v.map_or_else(|| "(absent)".to_string(), |v| v.to_string());
+    let text =
+        |v: Option<&toml::Value>| v.map_or_else(|| "(absent)".to_string(), |v| v.to_string());
     keys.into_iter()
         .filter(|k| !skip.contains(&k.as_str()) && a.get(*k) != b.get(*k))
         .map(|k| TunedKey {

@@ -23,7 +23,7 @@ pub use rattle_map::{
 };
 pub use relative_motion::{relative_motion_png, relative_motion_size_px};
 pub use scalogram::{scalogram_png, Overlay, SCALOGRAM_DYNAMIC_RANGE_DB, SCALOGRAM_SIZE_PX};
-pub use speeds::{speeds_png, SPEEDS_SIZE_PX};
+pub use speeds::{speeds_and_panel_png, speeds_png, SPEEDS_SIZE_PX, SPEEDS_WITH_PANEL_SIZE_PX};
 
 #[cfg(test)]
 mod test_png;

@@ -11,44 +11,48 @@ use super::common::{
 
 /// Size of [`speeds_png`]'s picture, (width, height) in pixels.
 pub const SPEEDS_SIZE_PX: (u32, u32) = (1400, 700);
+/// Size of [`speeds_and_panel_png`]'s picture: the speeds as in [`speeds_png`] over a lower
+/// panel of 300 px.
+pub const SPEEDS_WITH_PANEL_SIZE_PX: (u32, u32) = (1400, 1000);
+const LOWER_PANEL_H_PX: u32 = 300;
 
-/// Plot `series` (name, one value per `t_s` sample, in the unit `y_label` names, e.g.
-/// `"speed [rpm]"`) against time [s], with each of `windows` shaded and labelled.
-/// Series colours: first black, then blue, red, green... (flywheel, Cl1, Cl2 in that order
-/// reads like the paper).
-pub fn speeds_png(
-    path: &Path,
-    title: &str,
-    t_s: &[f64],
-    series: &[(&str, &[f64])],
-    y_label: &str,
-    windows: &[TimeWindow],
-) -> Result<(), PlotError> {
-    let (t_lo, t_hi) = time_range(t_s)?;
-    check_series(t_s.len(), series, "speed series")?;
-    check_windows(windows)?;
+/// Checks one panel's series and gives its value range with head room for window labels.
+fn panel_range(t_len: usize, series: &[(&str, &[f64])]) -> Result<(f64, f64), PlotError> {
+    check_series(t_len, series, "speed series")?;
     let (y_lo, y_hi) = finite_range(series.iter().flat_map(|(_, v)| v.iter().copied()))
         .ok_or_else(|| PlotError::NoFiniteData {
             what: "speed series".into(),
         })?;
-    // Head room at the top for the window labels.
     let (y_lo, y_hi) = widen(y_lo, y_hi, 0.05)?;
-    let y_hi = y_hi + 0.08 * (y_hi - y_lo);
+    Ok((y_lo, y_hi + 0.08 * (y_hi - y_lo)))
+}
 
+/// One panel on `area`: `series` against time, the windows shaded (and labelled when
+/// `label` is set), a legend at the lower right.
+#[allow(clippy::too_many_arguments)]
+fn draw_panel(
+    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    path: &Path,
+    caption: &str,
+    t_s: &[f64],
+    series: &[(&str, &[f64])],
+    y: (f64, f64, &str),
+    windows: &[TimeWindow],
+    label: bool,
+) -> Result<(), PlotError> {
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, SPEEDS_SIZE_PX).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 26))
+    let (t_lo, t_hi) = time_range(t_s)?;
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, (FONT, if label { 26 } else { 20 }))
         .margin(15)
         .x_label_area_size(50)
         .y_label_area_size(85)
-        .build_cartesian_2d(t_lo..t_hi, y_lo..y_hi)
+        .build_cartesian_2d(t_lo..t_hi, y.0..y.1)
         .map_err(&e)?;
     chart
         .configure_mesh()
         .x_desc("time [s]")
-        .y_desc(y_label)
+        .y_desc(y.2)
         .x_label_formatter(&|v| tick_label(*v))
         .y_label_formatter(&|v| tick_label(*v))
         .label_style((FONT, 16))
@@ -57,7 +61,6 @@ pub fn speeds_png(
         .draw()
         .map_err(&e)?;
     shade_windows(&mut chart, windows).map_err(&e)?;
-
     let (plot_w_px, _) = chart.plotting_area().dim_in_pixel();
     for (k, (name, values)) in series.iter().enumerate() {
         let colour = SERIES_COLOURS[k % SERIES_COLOURS.len()];
@@ -77,7 +80,9 @@ pub fn speeds_png(
                 PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
             });
     }
-    label_windows(&mut chart, windows).map_err(&e)?;
+    if label {
+        label_windows(&mut chart, windows).map_err(&e)?;
+    }
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::LowerRight)
@@ -85,7 +90,80 @@ pub fn speeds_png(
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
-        .map_err(&e)?;
+        .map_err(&e)
+}
+
+/// Plot `series` (name, one value per `t_s` sample, in the unit `y_label` names, e.g.
+/// `"speed [rpm]"`) against time [s], with each of `windows` shaded and labelled.
+/// Series colours: first black, then blue, red, green... (flywheel, Cl1, Cl2 in that order
+/// reads like the paper).
+pub fn speeds_png(
+    path: &Path,
+    title: &str,
+    t_s: &[f64],
+    series: &[(&str, &[f64])],
+    y_label: &str,
+    windows: &[TimeWindow],
+) -> Result<(), PlotError> {
+    time_range(t_s)?;
+    check_windows(windows)?;
+    let (y_lo, y_hi) = panel_range(t_s.len(), series)?;
+    let e = draw_err(path);
+    let root = BitMapBackend::new(path, SPEEDS_SIZE_PX).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    draw_panel(
+        &root,
+        path,
+        title,
+        t_s,
+        series,
+        (y_lo, y_hi, y_label),
+        windows,
+        true,
+    )?;
+    root.present().map_err(&e)
+}
+
+/// [`speeds_png`] with a second panel below on the same time axis and windows: `lower`
+/// (its caption, series and y label; e.g. the vehicle acceleration, whose scale the speeds'
+/// rpm would flatten).
+pub fn speeds_and_panel_png(
+    path: &Path,
+    title: &str,
+    t_s: &[f64],
+    series: &[(&str, &[f64])],
+    y_label: &str,
+    lower: (&str, &[(&str, &[f64])], &str),
+    windows: &[TimeWindow],
+) -> Result<(), PlotError> {
+    time_range(t_s)?;
+    check_windows(windows)?;
+    let (y_lo, y_hi) = panel_range(t_s.len(), series)?;
+    let (l_lo, l_hi) = panel_range(t_s.len(), lower.1)?;
+    let e = draw_err(path);
+    let root = BitMapBackend::new(path, SPEEDS_WITH_PANEL_SIZE_PX).into_drawing_area();
+    root.fill(&WHITE).map_err(&e)?;
+    let (top, bottom) = root.split_vertically(SPEEDS_WITH_PANEL_SIZE_PX.1 - LOWER_PANEL_H_PX);
+    draw_panel(
+        &top,
+        path,
+        title,
+        t_s,
+        series,
+        (y_lo, y_hi, y_label),
+        windows,
+        true,
+    )?;
+    draw_panel(
+        &bottom,
+        path,
+        lower.0,
+        t_s,
+        lower.1,
+        (l_lo, l_hi, lower.2),
+        windows,
+        false,
+    )?;
     root.present().map_err(&e)
 }
 
@@ -124,6 +202,40 @@ mod tests {
         assert_eq!((img.width, img.height), SPEEDS_SIZE_PX);
         // White background, black axes, three curves and two tints at least.
         assert!(distinct_colours(&img) > 20, "picture looks empty");
+    }
+
+    #[test]
+    fn the_lower_panel_is_drawn_under_the_speeds() {
+        let dir = out_dir();
+        let path = dir.path().join("speeds_accel.png");
+        let (t, fly, cl1, cl2) = run_up(20_000);
+        let accel: Vec<f64> = t.iter().map(|t| (7.0 * t).sin()).collect();
+        speeds_and_panel_png(
+            &path,
+            "with acceleration",
+            &t,
+            &[("flywheel", &fly), ("Cl1", &cl1), ("Cl2", &cl2)],
+            "speed [rpm]",
+            ("vehicle acceleration", &[("vehicle", &accel)], "[m/s^2]"),
+            &[(0.5, 0.8, "1-2")],
+        )
+        .expect("plot");
+        let img = decode(&path);
+        assert_eq!((img.width, img.height), SPEEDS_WITH_PANEL_SIZE_PX);
+        assert!(distinct_colours(&img) > 20, "picture looks empty");
+        // A lower panel with no finite data is refused like the speeds are.
+        let nan = vec![f64::NAN; t.len()];
+        let err = speeds_and_panel_png(
+            &path,
+            "",
+            &t,
+            &[("f", &fly)],
+            "",
+            ("a", &[("a", &nan)], ""),
+            &[],
+        )
+        .expect_err("must fail");
+        assert!(err.to_string().contains("no finite"), "{err}");
     }
 
     #[test]
