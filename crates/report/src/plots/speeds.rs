@@ -16,6 +16,11 @@ pub const SPEEDS_SIZE_PX: (u32, u32) = (1400, 700);
 pub const SPEEDS_WITH_PANEL_SIZE_PX: (u32, u32) = (1400, 1000);
 const LOWER_PANEL_H_PX: u32 = 300;
 
+/// A panel's series: (name, one value per time sample).
+pub type Series<'a> = [(&'a str, &'a [f64])];
+/// A lower panel: its caption, series and y label.
+pub type Panel<'a> = (&'a str, &'a Series<'a>, &'a str);
+
 /// Checks one panel's series and gives its value range with head room for window labels.
 fn panel_range(t_len: usize, series: &[(&str, &[f64])]) -> Result<(f64, f64), PlotError> {
     check_series(t_len, series, "speed series")?;
@@ -105,23 +110,7 @@ pub fn speeds_png(
     y_label: &str,
     windows: &[TimeWindow],
 ) -> Result<(), PlotError> {
-    time_range(t_s)?;
-    check_windows(windows)?;
-    let (y_lo, y_hi) = panel_range(t_s.len(), series)?;
-    let e = draw_err(path);
-    let root = BitMapBackend::new(path, SPEEDS_SIZE_PX).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    draw_panel(
-        &root,
-        path,
-        title,
-        t_s,
-        series,
-        (y_lo, y_hi, y_label),
-        windows,
-        true,
-    )?;
-    root.present().map_err(&e)
+    render(path, title, t_s, (series, y_label), None, windows)
 }
 
 /// [`speeds_png`] with a second panel below on the same time axis and windows: `lower`
@@ -133,37 +122,45 @@ pub fn speeds_and_panel_png(
     t_s: &[f64],
     series: &[(&str, &[f64])],
     y_label: &str,
-    lower: (&str, &[(&str, &[f64])], &str),
+    lower: Panel<'_>,
+    windows: &[TimeWindow],
+) -> Result<(), PlotError> {
+    render(path, title, t_s, (series, y_label), Some(lower), windows)
+}
+
+/// Both pictures: every input checked before the file is created.
+fn render(
+    path: &Path,
+    title: &str,
+    t_s: &[f64],
+    upper: (&Series<'_>, &str),
+    lower: Option<Panel<'_>>,
     windows: &[TimeWindow],
 ) -> Result<(), PlotError> {
     time_range(t_s)?;
     check_windows(windows)?;
-    let (y_lo, y_hi) = panel_range(t_s.len(), series)?;
-    let (l_lo, l_hi) = panel_range(t_s.len(), lower.1)?;
+    let (y_lo, y_hi) = panel_range(t_s.len(), upper.0)?;
+    let lower_range = lower.map(|l| panel_range(t_s.len(), l.1)).transpose()?;
+    let size = if lower.is_some() {
+        SPEEDS_WITH_PANEL_SIZE_PX
+    } else {
+        SPEEDS_SIZE_PX
+    };
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, SPEEDS_WITH_PANEL_SIZE_PX).into_drawing_area();
+    let root = BitMapBackend::new(path, size).into_drawing_area();
     root.fill(&WHITE).map_err(&e)?;
-    let (top, bottom) = root.split_vertically(SPEEDS_WITH_PANEL_SIZE_PX.1 - LOWER_PANEL_H_PX);
-    draw_panel(
-        &top,
-        path,
-        title,
-        t_s,
-        series,
-        (y_lo, y_hi, y_label),
-        windows,
-        true,
-    )?;
-    draw_panel(
-        &bottom,
-        path,
-        lower.0,
-        t_s,
-        lower.1,
-        (l_lo, l_hi, lower.2),
-        windows,
-        false,
-    )?;
+    let (top, bottom) = match lower {
+        Some(_) => {
+            let (t, b) = root.split_vertically(size.1 - LOWER_PANEL_H_PX);
+            (t, Some(b))
+        }
+        None => (root.clone(), None),
+    };
+    let y = (y_lo, y_hi, upper.1);
+    draw_panel(&top, path, title, t_s, upper.0, y, windows, true)?;
+    if let (Some(area), Some(l), Some((lo, hi))) = (bottom, lower, lower_range) {
+        draw_panel(&area, path, l.0, t_s, l.1, (lo, hi, l.2), windows, false)?;
+    }
     root.present().map_err(&e)
 }
 
