@@ -1,6 +1,9 @@
 //! `dct-bench paper` on the reduced sweeps (2 values per sensitivity axis instead of 4-5; every
 //! run-up, the vehicle run and the rig in full): every claim paper.md makes is checked here.
 //! Reduced: only the sweeps; the figure rows and the timeline are the full command's.
+//!
+//! One test runs the report once (about 15 s of CPU) and makes every check on it: nextest
+//! runs each test in a process of its own, which would compute the report once per test.
 
 use dct_bench::campaign::store::CaseStatus;
 use dct_bench::paper::figures::Row;
@@ -33,6 +36,40 @@ fn report() -> &'static Done {
     })
 }
 
+#[test]
+fn the_reduced_paper_report_backs_every_claim() {
+    report();
+    let checks: [(&str, fn()); 5] = [
+        (
+            "rows hold",
+            every_row_gives_the_outcome_its_explanation_was_written_for,
+        ),
+        (
+            "rows in paper.md",
+            every_asked_figure_and_the_40_percent_claim_have_a_row_in_paper_md,
+        ),
+        ("plots", plots_of_every_run_are_pngs),
+        (
+            "timeline",
+            the_paper_timeline_calibration_puts_every_instant_within_the_tolerance,
+        ),
+        (
+            "sweeps",
+            the_sensitivity_sweeps_ran_the_shipped_axes_and_agree_with_the_direct_run,
+        ),
+    ];
+    // Every check runs, so that one failure does not hide the others.
+    let failed: Vec<&str> = checks
+        .iter()
+        .filter(|(_, check)| std::panic::catch_unwind(check).is_err())
+        .map(|(name, _)| *name)
+        .collect();
+    assert!(
+        failed.is_empty(),
+        "failed checks (messages above): {failed:?}"
+    );
+}
+
 fn show(rows: &[&Row]) -> String {
     rows.iter()
         .map(|r| {
@@ -45,7 +82,6 @@ fn show(rows: &[&Row]) -> String {
         .join("\n")
 }
 
-#[test]
 fn every_row_gives_the_outcome_its_explanation_was_written_for() {
     let r = &report().report;
     eprintln!("{}", dct_bench::paper::markdown::console_table(&r.rows));
@@ -61,9 +97,8 @@ fn figures_of(label: &str) -> Vec<u32> {
     else {
         return vec![];
     };
-    let numbers = rest.split(',').next().unwrap_or("");
     let mut out = Vec::new();
-    for part in rest.split([',']).map(str::trim) {
+    for part in rest.split(',').map(str::trim) {
         let part = part.split_whitespace().next().unwrap_or("");
         match part.split_once('-') {
             Some((a, b)) => {
@@ -74,11 +109,9 @@ fn figures_of(label: &str) -> Vec<u32> {
             None => out.extend(part.parse::<u32>().ok()),
         }
     }
-    let _ = numbers;
     out
 }
 
-#[test]
 fn every_asked_figure_and_the_40_percent_claim_have_a_row_in_paper_md() {
     let d = report();
     let md = std::fs::read_to_string(d.dir.path().join("paper.md")).expect("paper.md written");
@@ -118,7 +151,6 @@ fn every_asked_figure_and_the_40_percent_claim_have_a_row_in_paper_md() {
     }
 }
 
-#[test]
 fn plots_of_every_run_are_pngs() {
     let d = report();
     let runs = d.dir.path().join("runs");
@@ -173,7 +205,6 @@ fn phase_instant(summary: &serde_json::Value, name: &str, end: End) -> Option<f6
         })
 }
 
-#[test]
 fn the_paper_timeline_calibration_puts_every_instant_within_the_tolerance() {
     let d = report();
     // Read back from the runs' summary.json, not from the report's own table.
@@ -222,7 +253,6 @@ fn the_paper_timeline_calibration_puts_every_instant_within_the_tolerance() {
     }
 }
 
-#[test]
 fn the_sensitivity_sweeps_ran_the_shipped_axes_and_agree_with_the_direct_run() {
     let d = report();
     let sweeps = &d.report.sweeps;
@@ -254,26 +284,17 @@ fn the_sensitivity_sweeps_ran_the_shipped_axes_and_agree_with_the_direct_run() {
     // path must give the direct run's figure to the last bit (same scenario, same code).
     let lub = &sweeps[2];
     let nominal = lub.case(&[2e-3, 50.7]).expect("full meatus at 50.7 degC");
-    let direct: f64 = d
-        .report
-        .markdown
-        .lines()
-        .find(|_| true)
-        .map(|_| {
-            let s = std::fs::read(d.dir.path().join("runs/runup_a/summary.json")).expect("summary");
-            let v: serde_json::Value = serde_json::from_slice(&s).expect("json");
-            v["phases"]
-                .as_array()
-                .expect("phases")
-                .iter()
-                .map(|p| {
-                    p["rattle_index_w"].as_f64().unwrap_or(f64::NAN)
-                        * (p["t1_s"].as_f64().unwrap_or(f64::NAN)
-                            - p["t0_s"].as_f64().unwrap_or(f64::NAN))
-                })
-                .sum()
+    let s = std::fs::read(d.dir.path().join("runs/runup_a/summary.json")).expect("summary");
+    let v: serde_json::Value = serde_json::from_slice(&s).expect("json");
+    let direct: f64 = v["phases"]
+        .as_array()
+        .expect("phases")
+        .iter()
+        .map(|p| {
+            let f = |k: &str| p[k].as_f64().unwrap_or(f64::NAN);
+            f("rattle_index_w") * (f("t1_s") - f("t0_s"))
         })
-        .expect("a line");
+        .sum();
     assert_eq!(
         nominal.metrics[0],
         Some(direct),
