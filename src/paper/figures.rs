@@ -38,13 +38,13 @@ pub const PAPER_REDUCTION: f64 = 0.40;
 pub const FIG13_SHAFT_RPM: f64 = 500.0;
 pub const FIG13_MESH_HZ: f64 = 160.0;
 
-fn sorted(v: &[String]) -> Vec<String> {
+pub(super) fn sorted(v: &[String]) -> Vec<String> {
     let mut v = v.to_vec();
     v.sort();
     v
 }
 
-fn set_text(v: &[String]) -> String {
+pub(super) fn set_text(v: &[String]) -> String {
     if v.is_empty() {
         "none".into()
     } else {
@@ -52,14 +52,14 @@ fn set_text(v: &[String]) -> String {
     }
 }
 
-fn owned(v: &[&str]) -> Vec<String> {
+pub(super) fn owned(v: &[&str]) -> Vec<String> {
     let mut v: Vec<String> = v.iter().map(|s| s.to_string()).collect();
     v.sort();
     v
 }
 
 /// "missing we_d; extra g2" between the paper's set and ours.
-fn set_difference(paper: &[String], ours: &[String]) -> String {
+pub(super) fn set_difference(paper: &[String], ours: &[String]) -> String {
     let missing: Vec<String> = paper
         .iter()
         .filter(|m| !ours.contains(m))
@@ -78,140 +78,14 @@ fn set_difference(paper: &[String], ours: &[String]) -> String {
     }
 }
 
-fn rattling(s: &RunSummary, name: &str) -> Result<Vec<String>, String> {
+pub(super) fn rattling(s: &RunSummary, name: &str) -> Result<Vec<String>, String> {
     phase(s, name)
         .map(|p| sorted(&p.rattling))
         .ok_or_else(|| format!("{}: no phase `{name}`", s.scenario))
 }
 
-fn need<'a>(s: &'a RunSummary, name: &str) -> Result<&'a PhaseRecord, String> {
+pub(super) fn need<'a>(s: &'a RunSummary, name: &str) -> Result<&'a PhaseRecord, String> {
     phase(s, name).ok_or_else(|| format!("{}: no phase `{name}`", s.scenario))
-}
-
-/// Figs. 4-7: the rattle map of the 1-2 shift of run-up (a).
-fn rattle_map_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
-    let s = runs.a.summary();
-    let mut rows = Vec::new();
-    let ours = rattling(s, "running 1")?;
-    let vehicle = rattling(runs.vehicle_first.summary(), "running 1")?;
-    let paper = owned(&FIG4_RUNNING_1);
-    rows.push(Row {
-        figure: "Fig. 4".into(),
-        what: "1st running: rattling pairs".into(),
-        paper: set_text(&paper),
-        ours: format!(
-            "{} (run-up (a), `running 1`); vehicle preset in 1st: {}",
-            set_text(&ours),
-            set_text(&vehicle)
-        ),
-        difference: format!("paper preset: {}; vehicle preset: {}", set_difference(&paper, &ours), set_difference(&paper, &vehicle)),
-        why: "The paper preset's D is the vehicle itself, rigid at 10 kg m^2: at full load in 1st its acceleration never reverses, so We (nothing on it but its mesh with D while 2nd is not engaged) rides on one flank. With half-shafts and tyres (dct_vehicle.toml) D is the light differential, follows the firing-order ripple, and We rattles: the paper's set.".into(),
-        holds: ours == owned(&["g3", "g5"]) && vehicle == paper,
-    });
-    let pre = need(s, "preselect 2")?;
-    let paper = owned(&FIG5_PRESELECT_2);
-    let ours = sorted(&pre.rattling);
-    let soft: Vec<String> = ["g4", "g6"]
-        .iter()
-        .map(|m| {
-            format!(
-                "{m} {:.0} impacts/s in {:.0} % of the 20 ms windows",
-                pre.impacts_per_s.get(*m).copied().unwrap_or(0.0),
-                100.0 * pre.rattle_persistence.get(*m).copied().unwrap_or(0.0)
-            )
-        })
-        .collect();
-    let g46_impact = ["g4", "g6"].iter().all(|m| {
-        pre.impacts_per_s.get(*m).copied().unwrap_or(0.0) > 100.0
-            && pre.rattle_persistence.get(*m).copied().unwrap_or(0.0) > 0.9
-    });
-    rows.push(Row {
-        figure: "Fig. 5".into(),
-        what: "2nd pre-selected (dog engaged, 1st running): rattling pairs".into(),
-        paper: set_text(&paper),
-        ours: format!(
-            "{} (run-up (a), `preselect 2`, {:.3}-{:.3} s); {}",
-            set_text(&ours),
-            pre.t0_s,
-            pre.t1_s,
-            soft.join(", ")
-        ),
-        difference: set_difference(&paper, &ours),
-        why: "g4 and g6 impact in nearly every 20 ms window but softer than the 1 mm/s mean impact speed that counts as rattle: Table A1's heavier We (2.94e-4 kg m^2 instead of Table A4's 1.37e-5, docs/model.md) drives the even shaft more smoothly. We rattles here, as the even shaft now loads it through g2.".into(),
-        holds: ["g2", "g3", "g5"].iter().all(|m| ours.iter().any(|o| o == m))
-            && !ours.iter().any(|o| o == "g4" || o == "g6")
-            && g46_impact,
-    });
-    let worst = [
-        "running 1",
-        "synchronising 2",
-        "preselect 2",
-        "crossing 1-2",
-        "running 2",
-    ]
-    .iter()
-    .map(|n| need(s, n).map(|p| (n.to_string(), p.rattling.len(), p.rattle_index_w)))
-    .collect::<Result<Vec<_>, _>>()?;
-    let max = worst.iter().map(|w| w.1).max().unwrap_or(0);
-    let worst_names: Vec<String> = worst
-        .iter()
-        .filter(|w| w.1 == max)
-        .map(|w| w.0.clone())
-        .collect();
-    let by_power = worst
-        .iter()
-        .max_by(|a, b| a.2.total_cmp(&b.2))
-        .map_or("-".into(), |w| format!("{} {:.2} W", w.0, w.2));
-    let pre_worst = worst_names.iter().any(|n| n == "preselect 2");
-    rows.push(Row {
-        figure: "Fig. 5".into(),
-        what: "the worst phase of the 1-2 shift (most rattling pairs)".into(),
-        paper: "the pre-selection of 2nd (its unloaded gears on both shafts)".into(),
-        ours: format!(
-            "most pairs: {} ({max} each); per phase: {}; by impact power: {by_power}",
-            worst_names.join(", "),
-            worst
-                .iter()
-                .map(|w| format!("{} {} pairs {:.2} W", w.0, w.1, w.2))
-                .collect::<Vec<_>>()
-                .join(", ")
-        ),
-        difference: if pre_worst && worst_names.len() == 1 {
-            "none".into()
-        } else if pre_worst {
-            format!("tied with {} other phase(s)", worst_names.len() - 1)
-        } else {
-            "another phase".into()
-        },
-        why: "Counted as the paper does (rattling pairs). `preselect 2` ties rather than leads because g4 and g6 impact there below the 1 mm/s that counts (row above): with them it would have 6 pairs. Weighed by impact power instead, the short `running 1` just before is the worst.".into(),
-        holds: pre_worst && worst_names.len() > 1,
-    });
-    for (fig, what, name, paper) in [
-        (
-            "Fig. 6",
-            "Cl1/Cl2 crossing: rattling pairs",
-            "crossing 1-2",
-            owned(&FIG6_CROSSING_1_2),
-        ),
-        (
-            "Fig. 7",
-            "2nd running, Cl2 engaged: rattling pairs",
-            "running 2",
-            owned(&FIG7_RUNNING_2),
-        ),
-    ] {
-        let ours = rattling(s, name)?;
-        rows.push(Row {
-            figure: fig.into(),
-            what: what.into(),
-            paper: set_text(&paper),
-            ours: format!("{} (run-up (a), `{name}`)", set_text(&ours)),
-            difference: set_difference(&paper, &ours),
-            why: "-".into(),
-            holds: ours == paper,
-        });
-    }
-    Ok(rows)
 }
 
 /// Band RMS of a shaft's speed over a phase (the band of the scenario's `[quality]`).
@@ -235,6 +109,15 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
     let worst_ref = timeline.worst_reference_off_s();
     let worst_tuned = timeline.worst_timeline_off_s();
     let fmt = |v: Option<f64>| v.map_or("an event missing".into(), |v| format!("{v:.2} s"));
+    let PlantSpec::DriveLine { tcu, .. } = &runs.a.scenario.plant else {
+        return Err("run-up (a) is not a driveline scenario".into());
+    };
+    let launch_rpm = tcu.launch_engine_speed_rpm;
+    let upshift_rpm = tcu
+        .upshift_rpm_full_pedal
+        .first()
+        .copied()
+        .unwrap_or(f64::NAN);
     rows.push(Row {
         figure: "Figs. 9-12".into(),
         what: "timeline: synchronisations and crossings (12 instants, section *Timeline*)".into(),
@@ -246,7 +129,7 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
         ),
         difference: format!("reference {}, tuned {}", fmt(worst_ref), fmt(worst_tuned)),
         why: format!(
-            "The reference calibration launches at 3000 rpm and upshifts at 3950 rpm, and the paper gives neither. {} was tuned to the paper's instants (keys listed under *Timeline*); every tuned instant is within {TOLERANCE_S} s.",
+            "The reference calibration launches at {launch_rpm:.0} rpm and upshifts 1-2 at {upshift_rpm:.0} rpm at full pedal; the paper gives neither. {} was tuned to the paper's instants (keys listed under *Timeline*); every tuned instant is within {TOLERANCE_S} s.",
             timeline.timeline_file
         ),
         holds: worst_tuned.is_some_and(|w| w <= TOLERANCE_S)
@@ -440,7 +323,9 @@ fn wavelet_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
         ),
         difference: format!("mesh frequency {:+.0} Hz (the shaft's speed), event {:+.2} s", c.mean_mesh_hz - FIG13_MESH_HZ, t0 - 2.0),
         why: "The relation holds; the figures differ because the even shaft is synchronised from rest up to 2nd's speed (about 2200 rpm at 4000 rpm engine) and the mean over the shift is taken; the paper's 500 rpm is one instant of that ramp. The reference TCU shifts earlier than the paper (*Timeline*).".into(),
-        holds: c.checked >= 20 && c.within as f64 >= 0.9 * c.checked as f64,
+        holds: c.checked >= 20
+            && c.within as f64 >= 0.9 * c.checked as f64
+            && c.mean_shaft_rpm > FIG13_SHAFT_RPM,
     }];
     let end = a.summary().duration_s.min(runs.b.summary().duration_s);
     let mut ratios = Vec::new();
@@ -546,7 +431,7 @@ pub fn lubrication_row(sweep: &super::sensitivity::Sweep) -> Row {
 /// Every row, in figure order.
 pub fn rows(runs: &PaperRuns, timeline: &Timeline) -> anyhow::Result<Vec<Row>> {
     let mut rows = vec![rig_row(&runs.rig)];
-    rows.extend(rattle_map_rows(runs).map_err(anyhow::Error::msg)?);
+    rows.extend(super::rattle_rows::rows(runs).map_err(anyhow::Error::msg)?);
     rows.extend(speed_rows(runs, timeline).map_err(anyhow::Error::msg)?);
     rows.extend(relative_motion_rows(runs).map_err(anyhow::Error::msg)?);
     rows.extend(wavelet_rows(runs).map_err(anyhow::Error::msg)?);

@@ -7,6 +7,7 @@
 pub mod events;
 pub mod figures;
 pub mod markdown;
+pub mod rattle_rows;
 pub mod runs;
 pub mod sensitivity;
 pub mod timeline;
