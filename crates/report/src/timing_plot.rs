@@ -293,6 +293,7 @@ mod tests {
                 queue_overflows: 0,
                 sim_thread_tid: 1,
                 stalls: Default::default(),
+                thread_cpu: Default::default(),
             },
         )
     }

@@ -13,6 +13,7 @@ use crate::machine::MachineInfo;
 use crate::report::{ReportContext, TimingReport};
 use crate::sched::{self, RtGrants};
 use crate::shared::{LiveStatus, LoopState, RtShared};
+use crate::thread_cpu::{CpuSnapshot, ThreadCpuReport};
 use crate::tick_loop::{LoopSummary, TickLoop, TickTask};
 use crate::watchdog::{run_watchdog, Watchdog};
 
@@ -42,7 +43,7 @@ fn current_tid() -> i64 {
 const STALL_SAMPLE_PERIOD: Duration = Duration::from_millis(5);
 const STALL_HISTORY: Duration = Duration::from_secs(2);
 
-type SimResult<T> = Result<(T, LoopSummary, RtGrants, i64), RtError>;
+type SimResult<T> = Result<(T, LoopSummary, RtGrants, i64, ThreadCpuReport), RtError>;
 
 /// Run `task` every tick until it finishes, `max_ticks`, `shared.request_stop()` (e.g.
 /// from the signal handler) or a watchdog abort. The sim thread gets SCHED_FIFO,
@@ -208,8 +209,13 @@ where
                 );
                 let mut task = task;
                 let mut lp = TickLoop::new(cfg, clock, Arc::clone(&sim_shared))?;
+                // Outside the loop, while every thread of the run is alive.
+                let proc_root = crate::machine::SysRoot::system();
+                let cpu_start = CpuSnapshot::take(&proc_root);
                 lp.run(&mut task);
-                Ok((task, lp.finish(), grants, tid))
+                let cpu_end = CpuSnapshot::take(&proc_root);
+                let thread_cpu = ThreadCpuReport::between(&cpu_start, &cpu_end, tid);
+                Ok((task, lp.finish(), grants, tid, thread_cpu))
             },
         );
         let sim = match sim {
@@ -228,7 +234,7 @@ where
         let stalls = stalls
             .join()
             .map_err(|_| RtError::ThreadPanicked("stall sampler"))?;
-        let (task, summary, grants, tid) =
+        let (task, summary, grants, tid, thread_cpu) =
             sim_result.map_err(|_| RtError::ThreadPanicked("sim"))??;
         let report = TimingReport::build(
             cfg,
@@ -240,6 +246,7 @@ where
                 queue_overflows: task.queue_overflows(),
                 sim_thread_tid: tid,
                 stalls,
+                thread_cpu,
             },
         );
         Ok(RunOutcome { task, report })

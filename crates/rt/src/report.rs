@@ -14,6 +14,7 @@ use crate::error::RtError;
 use crate::machine::MachineInfo;
 use crate::sched::RtGrants;
 use crate::stats::{CatchUp, CyclicHistogram, HistBin, LatencyPoint, Summary};
+use crate::thread_cpu::ThreadCpuReport;
 use crate::tick_loop::{LoopSummary, StopReason};
 use crate::tune::TuningRecord;
 use crate::watchdog::PolicyActions;
@@ -68,6 +69,10 @@ pub struct TimingReport {
     /// The longest stall and what the machine showed about it (steal, IRQs, run-queue wait).
     #[serde(default)]
     pub stalls: StallReport,
+    /// Each thread's share of a CPU over the loop: the bench's helper threads beside the sim
+    /// thread (what is left on the machine for a TCU).
+    #[serde(default)]
+    pub thread_cpu: ThreadCpuReport,
     /// The cheap machine checks made at the start of the run (`dct-bench run`).
     #[serde(default)]
     pub machine_check: Option<MachineCheck>,
@@ -89,6 +94,7 @@ pub struct ReportContext {
     pub queue_overflows: u64,
     pub sim_thread_tid: i64,
     pub stalls: StallReport,
+    pub thread_cpu: ThreadCpuReport,
 }
 
 /// The report's `warnings`: set-up facts that cost deadlines.
@@ -143,6 +149,7 @@ impl TimingReport {
             grants: ctx.grants,
             sim_thread_tid: ctx.sim_thread_tid,
             stalls: ctx.stalls,
+            thread_cpu: ctx.thread_cpu,
             machine_check: None,
             tuning: None,
             wake_latency_histogram: r.wake_latency_bins(),
@@ -288,6 +295,7 @@ mod tests {
                 queue_overflows: task.queue_overflows(),
                 sim_thread_tid: 4242,
                 stalls: StallReport::default(),
+                thread_cpu: Default::default(),
             },
         )
     }
