@@ -196,14 +196,14 @@ where
 
     let (port, bus) = setup::start_bus(tcu, rt, &dir, opts.clock.clone())?;
     let (rec_tx, rec_rx) = crossbeam_channel::bounded(RECORD_QUEUE);
-    let writer = writer::start_writer(
+    let writer = writer::start_writer_napping(
         &dir,
         scenario,
-        &initial,
         prepared.setup.series_every,
         rec_rx,
         bus_priority(rt).saturating_sub(1),
         core.mesh_equivalent_masses_kg(),
+        writer::writer_poll(rt.time_scale),
     )?;
     let live = Arc::new(LiveBench::default());
     let task = SimTask::new(

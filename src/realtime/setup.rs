@@ -93,6 +93,17 @@ impl RunBus {
     }
 }
 
+/// The bench's link: its tx thread polls (the sim thread's `try_send` must never wake a
+/// parked thread: a futex call of 10-15 µs on nearly every tick), every 100 µs of simulated
+/// time stretched by the run's time scale; threads named `bench-can-*`.
+pub fn bench_link(rt: &RtConfig) -> LinkConfig {
+    LinkConfig {
+        time_scale: rt.time_scale,
+        thread_prefix: "bench-can".into(),
+        ..LinkConfig::default()
+    }
+}
+
 /// The TCU's node (built-in: its thread on the virtual bus; external: the CAN interface
 /// opened) and the bench's link threads with the candump log in `dir`: the sim thread's
 /// port to them, and the rest.
@@ -148,7 +159,7 @@ pub fn start_bus(
                 bench_bus,
                 codec,
                 clock,
-                &LinkConfig::default(),
+                &bench_link(rt),
                 Some(Box::new(BufWriter::new(log))),
             )
         })

@@ -2,7 +2,7 @@
 //! frames on its own node of the in-process virtual bus.
 
 use anyhow::Context;
-use dct_can::{Bus, Clock, LinkConfig};
+use dct_can::{Bus, Clock};
 use dct_scenario::Scenario;
 use dct_tcu::can_tcu::node::NodeReport;
 use std::sync::atomic::AtomicBool;
@@ -49,7 +49,7 @@ pub fn builtin_tcu_silent_from(
         let opts = NodeOptions {
             time_scale: env.time_scale,
             duration_s: None,
-            link: LinkConfig::default(),
+            link: dct_tcu::can_tcu::node::tcu_link(),
         };
         let report = run_node_on(env.clock, env.bus, can_tcu, &opts, None, &env.stop)?;
         Ok(Some(report))

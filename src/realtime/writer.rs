@@ -20,9 +20,22 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 use std::thread::JoinHandle;
+use std::time::Duration;
 
-/// Nap of the writer thread between polls of the record queue.
-const WRITER_POLL: std::time::Duration = std::time::Duration::from_millis(1);
+/// Nap of the writer thread between polls of the record queue, simulated time (stretched by
+/// the run's time scale: [`writer_poll`]).
+const WRITER_POLL: Duration = Duration::from_millis(1);
+
+/// The writer's wall nap at time scale `time_scale`: 1 ms of simulated time, at most 1 s
+/// (the record queue holds seconds of simulated time, so it never fills meanwhile).
+pub fn writer_poll(time_scale: f64) -> Duration {
+    let scale = if time_scale.is_finite() && time_scale > 0.0 {
+        time_scale
+    } else {
+        1.0
+    };
+    WRITER_POLL.mul_f64(scale).min(Duration::from_secs(1))
+}
 
 /// What the writer thread gathered.
 pub struct WriterOutput {
@@ -126,14 +139,14 @@ impl Writer {
         }
     }
 
-    fn run(mut self, queue: Receiver<Record>) -> WriterOutput {
+    fn run(mut self, queue: Receiver<Record>, nap: Duration) -> WriterOutput {
         // Poll, never park in recv: a parked receiver turns the sim thread's next try_send into
         // a futex wake-up (10-15 us in a VM) on nearly every tick. The queue holds far more
-        // than 1 ms of records, so a 1 ms nap never fills it.
+        // than a nap of records, so a nap never fills it.
         loop {
             match queue.try_recv() {
                 Ok(r) => self.handle(r),
-                Err(TryRecvError::Empty) => std::thread::sleep(WRITER_POLL),
+                Err(TryRecvError::Empty) => std::thread::sleep(nap),
                 Err(TryRecvError::Disconnected) => break,
             }
         }
@@ -162,7 +175,7 @@ impl Writer {
     }
 }
 
-/// Starts the writer thread.
+/// Starts the writer thread, napping 1 ms between looks at an empty queue.
 pub(crate) fn start_writer(
     dir: &Path,
     scenario: &Scenario,
@@ -171,6 +184,27 @@ pub(crate) fn start_writer(
     queue: Receiver<Record>,
     priority: u8,
     equivalent_mass_kg: [f64; MESH_COUNT],
+) -> anyhow::Result<JoinHandle<WriterOutput>> {
+    start_writer_napping(
+        dir,
+        scenario,
+        series_every,
+        queue,
+        priority,
+        equivalent_mass_kg,
+        WRITER_POLL,
+    )
+}
+
+/// Starts the writer thread, napping `nap` (wall) between looks at an empty queue.
+pub(crate) fn start_writer_napping(
+    dir: &Path,
+    scenario: &Scenario,
+    series_every: usize,
+    queue: Receiver<Record>,
+    priority: u8,
+    equivalent_mass_kg: [f64; MESH_COUNT],
+    nap: Duration,
 ) -> anyhow::Result<JoinHandle<WriterOutput>> {
     let path = dir.join(JOURNAL_FILE);
     let file = File::create(&path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -204,9 +238,23 @@ pub(crate) fn start_writer(
         .name("dct-writer".into())
         .spawn(move || {
             // Below the bus threads, above ordinary load: a compiler on the other core
-            // must not starve the journal (it sleeps 1 ms whenever the queue is empty).
+            // must not starve the journal (it naps whenever the queue is empty).
             fifo_for_this_thread(priority);
-            writer.run(queue)
+            writer.run(queue, nap)
         })
         .context("cannot start the writer thread")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::writer_poll;
+    use std::time::Duration;
+
+    #[test]
+    fn the_writer_naps_one_simulated_millisecond_stretched_by_the_scale() {
+        assert_eq!(writer_poll(1.0), Duration::from_millis(1));
+        assert_eq!(writer_poll(50.0), Duration::from_millis(50));
+        assert_eq!(writer_poll(1e5), Duration::from_secs(1), "capped");
+        assert_eq!(writer_poll(f64::NAN), Duration::from_millis(1));
+    }
 }

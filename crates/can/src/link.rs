@@ -40,6 +40,31 @@ pub struct LinkConfig {
     /// Off by default: the rx thread counts and logs them but keeps them off the
     /// simulation thread's queue, so a flood of foreign traffic costs it nothing.
     pub pass_unknown_ids: bool,
+    /// How the tx thread waits for frames to send.
+    pub tx_wait: TxWait,
+    /// The tx thread's nap between looks at an empty queue with [`TxWait::Poll`], µs of
+    /// simulated time (stretched by `time_scale`): the most a frame waits before it is sent.
+    pub tx_poll_us: f64,
+    /// Wall seconds per simulated second of the run (`--time-scale`): the tx poll lasts
+    /// `tx_poll_us` × this of wall time, so a slowed run polls as much less often.
+    pub time_scale: f64,
+    /// The threads are named `<prefix>-rx`, `<prefix>-tx`, `<prefix>-log` (15 bytes at most
+    /// in all: the kernel's limit), so a run's per-thread CPU report tells the links apart.
+    pub thread_prefix: String,
+}
+
+/// How the link's tx thread waits for the next frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TxWait {
+    /// Naps `tx_poll_us` (× time scale) between looks at an empty queue and never parks:
+    /// a parked receiver makes the sender's `try_send` a futex wake-up (10-15 µs in a VM),
+    /// which a 10 kHz sim thread cannot afford on nearly every tick.
+    Poll,
+    /// Parks in the queue's `recv` until a frame arrives (or the stop check every
+    /// `recv_poll_ms`): no CPU while idle, no added delay; the sender pays the wake-up. For a
+    /// sender with time to spare (a TCU stepping every millisecond).
+    Block,
 }
 
 impl Default for LinkConfig {
@@ -51,7 +76,35 @@ impl Default for LinkConfig {
             recv_poll_ms: 5.0,
             retry_ms: 100.0,
             pass_unknown_ids: false,
+            tx_wait: TxWait::Poll,
+            tx_poll_us: 100.0,
+            time_scale: 1.0,
+            thread_prefix: "can".into(),
         }
+    }
+}
+
+impl LinkConfig {
+    /// The tx thread's wall nap with [`TxWait::Poll`]: `tx_poll_us` × `time_scale`, within
+    /// 10 µs .. 1 s (a scale that is not a positive number counts as 1).
+    pub fn tx_poll(&self) -> Duration {
+        let scale = if self.time_scale.is_finite() && self.time_scale > 0.0 {
+            self.time_scale
+        } else {
+            1.0
+        };
+        let us = if self.tx_poll_us.is_finite() {
+            self.tx_poll_us * scale
+        } else {
+            100.0
+        };
+        Duration::from_secs_f64((us * 1e-6).clamp(10e-6, 1.0))
+    }
+
+    fn thread_name(&self, role: &str) -> String {
+        let mut name = format!("{}-{role}", self.thread_prefix);
+        name.truncate(15);
+        name
     }
 }
 
@@ -316,7 +369,7 @@ pub fn start(
             let iface = bus.name().to_string();
             let shared = shared.clone();
             let t = std::thread::Builder::new()
-                .name("can-log".into())
+                .name(config.thread_name("log"))
                 .spawn(move || log_loop(out, &iface, &log_out, &shared))?;
             (Some(log_in), Some(t))
         }
@@ -338,25 +391,25 @@ pub fn start(
             retry,
         };
         std::thread::Builder::new()
-            .name("can-rx".into())
+            .name(config.thread_name("rx"))
             .spawn(move || rx.run())?
     };
     let tx_thread = {
-        let (bus, clock, shared, codec) =
-            (bus.clone(), clock.clone(), shared.clone(), codec.clone());
+        let tx = Tx {
+            bus: bus.clone(),
+            clock: clock.clone(),
+            shared: shared.clone(),
+            codec: codec.clone(),
+            queue: tx_out,
+            log: log_tx,
+            wait: match config.tx_wait {
+                TxWait::Poll => Wait::Nap(config.tx_poll()),
+                TxWait::Block => Wait::Park(poll),
+            },
+        };
         std::thread::Builder::new()
-            .name("can-tx".into())
-            .spawn(move || {
-                tx_loop(
-                    &*bus,
-                    &*clock,
-                    &shared,
-                    &codec,
-                    &tx_out,
-                    log_tx.as_ref(),
-                    poll,
-                )
-            })?
+            .name(config.thread_name("tx"))
+            .spawn(move || tx.run())?
     };
     let port = SimPort {
         rx: rx_out,
@@ -441,68 +494,88 @@ impl Rx {
     }
 }
 
-fn tx_loop(
-    bus: &dyn Bus,
-    clock: &dyn Clock,
-    shared: &Shared,
-    codec: &Codec,
-    queue: &Receiver<Frame>,
-    log: Option<&Sender<LogEntry>>,
-    poll: Duration,
-) -> Vec<Option<PeriodStats>> {
-    let mut periods: Vec<Option<PeriodStats>> = codec
-        .messages()
-        .map(|m| {
-            m.def()
-                .cycle_time_ms
-                .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
-        })
-        .collect();
-    // Poll, never park in recv: a parked receiver turns the sim thread's try_send into a
-    // futex wake-up (10-15 us in a VM) on nearly every tick. The fastest frame is every 2 ms,
-    // so a poll of at most 100 us delays frames well inside every receive timeout.
-    let nap = poll.min(TX_POLL);
-    while !shared.stop.load(Ordering::Acquire) {
-        let frame = match queue.try_recv() {
-            Ok(f) => f,
-            Err(TryRecvError::Empty) => {
-                std::thread::sleep(nap);
-                continue;
-            }
-            Err(TryRecvError::Disconnected) => break,
-        };
-        if !shared.up.load(Ordering::Acquire) {
-            inc(&shared.counters.tx_dropped_link_down);
-            continue;
-        }
-        match bus.send(&frame) {
-            Ok(()) => {
-                let now = clock.now_ns();
-                inc(&shared.counters.tx_frames);
-                to_log(log, shared, now, frame);
-                if let Some(Some(p)) = codec
-                    .lookup(frame.id, frame.extended)
-                    .and_then(|m| periods.get_mut(m.index()))
-                {
-                    p.record(now);
-                }
-            }
-            Err(e) if e.is_link_lost() => {
-                inc(&shared.counters.tx_dropped_link_down);
-                shared.mark_down(bus.name(), clock.now_ns(), &e);
-            }
-            Err(BusError::TxQueueFull { .. }) => inc(&shared.counters.tx_kernel_queue_full),
-            Err(e) => {
-                inc(&shared.counters.tx_errors);
-                tracing::debug!("send: {e}");
-            }
-        }
-    }
-    periods
+/// How the tx thread waits on an empty queue.
+#[derive(Clone, Copy, Debug)]
+enum Wait {
+    /// Sleep this long, then look again ([`TxWait::Poll`]).
+    Nap(Duration),
+    /// Park in `recv_timeout` with this timeout (the stop check; [`TxWait::Block`]).
+    Park(Duration),
 }
 
-/// Longest nap of the tx thread between polls of its queue.
-const TX_POLL: Duration = Duration::from_micros(100);
+struct Tx {
+    bus: Arc<dyn Bus>,
+    clock: Arc<dyn Clock>,
+    shared: Arc<Shared>,
+    codec: Arc<Codec>,
+    queue: Receiver<Frame>,
+    log: Option<Sender<LogEntry>>,
+    wait: Wait,
+}
+
+impl Tx {
+    /// The next frame to send; None when the link stops or the queue's sender is gone.
+    fn next_frame(&self) -> Option<Frame> {
+        while !self.shared.stop.load(Ordering::Acquire) {
+            match self.wait {
+                Wait::Nap(nap) => match self.queue.try_recv() {
+                    Ok(f) => return Some(f),
+                    Err(TryRecvError::Empty) => std::thread::sleep(nap),
+                    Err(TryRecvError::Disconnected) => return None,
+                },
+                Wait::Park(timeout) => match self.queue.recv_timeout(timeout) {
+                    Ok(f) => return Some(f),
+                    Err(RecvTimeoutError::Timeout) => {}
+                    Err(RecvTimeoutError::Disconnected) => return None,
+                },
+            }
+        }
+        None
+    }
+
+    fn run(self) -> Vec<Option<PeriodStats>> {
+        let (bus, clock, shared) = (&*self.bus, &*self.clock, &*self.shared);
+        let mut periods: Vec<Option<PeriodStats>> = self
+            .codec
+            .messages()
+            .map(|m| {
+                m.def()
+                    .cycle_time_ms
+                    .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
+            })
+            .collect();
+        while let Some(frame) = self.next_frame() {
+            if !shared.up.load(Ordering::Acquire) {
+                inc(&shared.counters.tx_dropped_link_down);
+                continue;
+            }
+            match bus.send(&frame) {
+                Ok(()) => {
+                    let now = clock.now_ns();
+                    inc(&shared.counters.tx_frames);
+                    to_log(self.log.as_ref(), shared, now, frame);
+                    if let Some(Some(p)) = self
+                        .codec
+                        .lookup(frame.id, frame.extended)
+                        .and_then(|m| periods.get_mut(m.index()))
+                    {
+                        p.record(now);
+                    }
+                }
+                Err(e) if e.is_link_lost() => {
+                    inc(&shared.counters.tx_dropped_link_down);
+                    shared.mark_down(bus.name(), clock.now_ns(), &e);
+                }
+                Err(BusError::TxQueueFull { .. }) => inc(&shared.counters.tx_kernel_queue_full),
+                Err(e) => {
+                    inc(&shared.counters.tx_errors);
+                    tracing::debug!("send: {e}");
+                }
+            }
+        }
+        periods
+    }
+}
 
 fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>, shared: &Shared) {
     let mut writer = CandumpWriter::new(out);

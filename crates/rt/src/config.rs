@@ -240,7 +240,7 @@ fn hundred() -> f64 {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct WatchdogConfig {
-    /// Poll interval, ms of wall time. Default 1.
+    /// Poll interval, ms of simulated time (× time_scale of wall time). Default 1.
     pub poll_interval_ms: f64,
     pub deadline_miss: MissCondition,
     pub consecutive_misses: ConsecutiveCondition,

@@ -101,6 +101,7 @@ impl WarnThrottle {
 pub struct Watchdog {
     cfg: WatchdogConfig,
     stall_ns: u64,
+    poll_ns: u64,
     shared: Arc<RtShared>,
     seen_misses: u64,
     seen_long_runs: u64,
@@ -118,6 +119,8 @@ impl Watchdog {
             cfg: cfg.watchdog.clone(),
             // Stall time is simulated; the loop runs `time_scale` slower in wall time.
             stall_ns: (cfg.watchdog.heartbeat_stall.stall_ms * 1e6 * cfg.time_scale) as u64,
+            // The poll too: a slowed run's conditions change as much more slowly.
+            poll_ns: (cfg.watchdog.poll_interval_ms * 1e6 * cfg.time_scale) as u64,
             shared,
             seen_misses: 0,
             seen_long_runs: 0,
@@ -130,9 +133,9 @@ impl Watchdog {
         }
     }
 
-    /// Wall poll interval, ns.
+    /// Wall poll interval, ns: `poll_interval_ms` × the time scale.
     pub fn poll_interval_ns(&self) -> u64 {
-        (self.cfg.poll_interval_ms * 1e6) as u64
+        self.poll_ns
     }
 
     pub fn actions(&self) -> &PolicyActions {
@@ -480,6 +483,8 @@ mod tests {
         let t = r.clock.now_ns();
         assert_eq!(r.wd.check(t + 49_000_000), 0);
         assert_eq!(r.wd.check(t + 50_000_001), 1);
+        // The poll is simulated time too: 1 ms default, 10 ms of wall at this scale.
+        assert_eq!(r.wd.poll_interval_ns(), 10_000_000);
     }
 
     #[test]

@@ -15,7 +15,7 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use dct_can::{link, Bus, Clock, LinkConfig, LinkReport, WallClock};
+use dct_can::{link, Bus, Clock, LinkConfig, LinkReport, TxWait, WallClock};
 
 use super::{CanTcu, CanTcuSummary};
 
@@ -27,6 +27,7 @@ pub struct NodeOptions {
     pub time_scale: f64,
     /// Stop after this much TCU time, s; `None`: until the stop flag is set.
     pub duration_s: Option<f64>,
+    /// The link threads' settings; its `time_scale` is set to the node's.
     pub link: LinkConfig,
 }
 
@@ -35,8 +36,19 @@ impl Default for NodeOptions {
         Self {
             time_scale: 1.0,
             duration_s: None,
-            link: LinkConfig::default(),
+            link: tcu_link(),
         }
+    }
+}
+
+/// A TCU node's link: the tx thread parks until the TCU's loop sends (the loop steps every
+/// millisecond and can afford the wake-up; polling would cost CPU all the time), threads
+/// named `tcu-can-*`.
+pub fn tcu_link() -> LinkConfig {
+    LinkConfig {
+        tx_wait: TxWait::Block,
+        thread_prefix: "tcu-can".into(),
+        ..LinkConfig::default()
     }
 }
 
@@ -99,7 +111,11 @@ pub fn run_node_on(
             return Err(NodeError::Duration(d));
         }
     }
-    let (port, handle) = link::start(bus, tcu.codec().clone(), clock.clone(), &opts.link, log)?;
+    let link_cfg = LinkConfig {
+        time_scale: scale,
+        ..opts.link.clone()
+    };
+    let (port, handle) = link::start(bus, tcu.codec().clone(), clock.clone(), &link_cfg, log)?;
     let start_ns = clock.now_ns();
     let elapsed_ns = || clock.now_ns().saturating_sub(start_ns);
     let tcu_now_us = || (elapsed_ns() as f64 * 1e-3 / scale) as u64;
