@@ -56,7 +56,9 @@ fn parse_args() -> anyhow::Result<Args> {
             other => anyhow::bail!("unknown argument {other}"),
         }
     }
-    if !(a.wall_s.is_finite() && a.wall_s > 0.0) || a.scales.iter().any(|s| !(*s > 0.0)) {
+    if !(a.wall_s.is_finite() && a.wall_s > 0.0)
+        || a.scales.iter().any(|s| !(s.is_finite() && *s > 0.0))
+    {
         anyhow::bail!("--wall-s and every --scales value must be positive");
     }
     Ok(a)
@@ -103,8 +105,9 @@ fn side_by_side(scales: &[f64], reports: &[ThreadCpuReport]) {
     let mut by_name: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for (i, r) in reports.iter().enumerate() {
         for t in &r.threads {
-            by_name.entry(&t.name).or_insert_with(|| vec![0.0; reports.len()])[i] +=
-                t.share * 100.0;
+            by_name
+                .entry(&t.name)
+                .or_insert_with(|| vec![0.0; reports.len()])[i] += t.share * 100.0;
         }
     }
     print!("\n{:<16}", "thread [% CPU]");

@@ -82,12 +82,19 @@ fn tempfile_dir() -> anyhow::Result<std::path::PathBuf> {
     Ok(d)
 }
 
-/// The TCU's shortest frame timeout, us: the reference TCU's supervision of the bench's
-/// messages (DBC cycle times x its `timeout_cycles`).
-pub fn tcu_timeout_us() -> Option<f64> {
-    let codec = dct_signals::Codec::embedded().ok()?;
-    let sup = dct_tcu::can_tcu::CanTcuConfig::default().supervision;
-    dct_can::shortest_timeout_us(&codec, dct_signals::NODE_BENCH, &sup).map(|t| t as f64)
+/// The stall the TCU tolerates: the same limit as the stall detector of every real-time run
+/// ([`crate::realtime::stall_watch`]), from the reference TCU's supervision of the bench's
+/// messages (4 ms: BENCH_ClutchFb's 6 ms timeout less its 2 ms cycle).
+pub fn tcu_limit() -> anyhow::Result<Option<doctor::TcuLimit>> {
+    let timeouts = crate::realtime::stall_watch::reference_tcu_timeouts()?;
+    Ok(
+        dct_can::least_tolerant(&timeouts).map(|t| doctor::TcuLimit {
+            message: t.message.clone(),
+            timeout_us: t.timeout_us as f64,
+            cycle_us: t.cycle_us as f64,
+            tolerated_lag_us: t.tolerated_lag_us() as f64,
+        }),
+    )
 }
 
 /// `doctor --restore`: exit 0 when nothing is left tuned.
@@ -161,7 +168,8 @@ pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
     let facts = Facts::gather(&root, cpu);
     let mut checks = checks::all(&facts, &doctor::plan_for(&cfg));
     checks.extend(doctor::stale_tuning(&root));
-    let timeout = tcu_timeout_us();
+    let limit = tcu_limit()?;
+    let tolerated_lag_us = limit.as_ref().map(|l| l.tolerated_lag_us);
     let spin_floor = if a.floor_s > 0.0 && !stop.load(Ordering::Relaxed) {
         Some(dct_rt::doctor::probe::spin_floor(&cfg, a.floor_s).map_err(anyhow::Error::msg)?)
     } else {
@@ -183,9 +191,9 @@ pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
             rate_hz: rate,
             ..cfg.clone()
         };
-        let p = doctor::probe::probe(plant_tick()?, &c, a.probe_s, timeout)
+        let p = doctor::probe::probe(plant_tick()?, &c, a.probe_s, tolerated_lag_us)
             .map_err(anyhow::Error::msg)?;
-        verdicts.push(doctor::judge(&p, timeout));
+        verdicts.push(doctor::judge(&p, limit.as_ref()));
         probes.push(p);
     }
     let tuning = tuning.as_mut().map(|t| t.restore());
@@ -197,7 +205,7 @@ pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
     let report = DoctorReport {
         rate_hz: a.rate_hz,
         cpu,
-        tcu_timeout_us: timeout,
+        tcu_limit: limit,
         load_average,
         checks,
         facts,
@@ -214,4 +222,25 @@ pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
         print!("{}", report.to_text());
     }
     Ok(if holds { 0 } else { 1 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tcu_limit;
+    use crate::realtime::StallWatch;
+
+    #[test]
+    fn the_doctor_judges_against_the_stall_detectors_own_limit() {
+        let limit = tcu_limit()
+            .unwrap()
+            .expect("the reference TCU supervises the bench");
+        let watch = StallWatch::for_reference_tcu().unwrap().finish(1e-4);
+        assert_eq!(watch.tolerated_lag_ms, Some(limit.tolerated_lag_us / 1e3));
+        // BENCH_ClutchFb: 6 ms timeout less its 2 ms cycle.
+        assert_eq!(limit.message, "BENCH_ClutchFb");
+        assert_eq!(
+            (limit.timeout_us, limit.cycle_us, limit.tolerated_lag_us),
+            (6_000.0, 2_000.0, 4_000.0)
+        );
+    }
 }

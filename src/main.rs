@@ -421,6 +421,7 @@ fn print_realtime_summary(r: &realtime::RealtimeRun) {
         t.grants.affinity.granted,
         t.queue_overflows
     );
+    println!("  {}", t.thread_cpu.summary_line());
     println!("{}", realtime::report::final_line(s));
     for line in realtime::report::bench_state_lines(s) {
         println!("{line}");

@@ -43,10 +43,8 @@ impl StallWatch {
     /// Watches for lags the peer's supervision (`timeouts`, from [`dct_can::peer_timeouts`])
     /// cannot tolerate.
     pub fn new(timeouts: Vec<PeerTimeout>) -> Self {
-        let threshold_us = timeouts
-            .iter()
-            .map(|t| t.tolerated_lag_us() as f64)
-            .fold(f64::INFINITY, f64::min);
+        let threshold_us = dct_can::least_tolerant(&timeouts)
+            .map_or(f64::INFINITY, |t| t.tolerated_lag_us() as f64);
         StallWatch {
             timeouts,
             threshold_us,
@@ -60,13 +58,7 @@ impl StallWatch {
     /// The reference TCU's supervision of the bench's frames (the embedded DBC's cycle
     /// times, its `timeout_cycles`): also what an external TCU is assumed to do.
     pub fn for_reference_tcu() -> anyhow::Result<Self> {
-        let codec = dct_signals::Codec::embedded()?;
-        let sup = dct_tcu::can_tcu::CanTcuConfig::default().supervision;
-        Ok(Self::new(dct_can::peer_timeouts(
-            &codec,
-            dct_signals::NODE_BENCH,
-            &sup,
-        )))
+        Ok(Self::new(reference_tcu_timeouts()?))
     }
 
     /// The tick `tick` started `lag_us` (simulated µs) late. Never allocates.
@@ -113,6 +105,19 @@ impl StallWatch {
             episodes_not_recorded: self.not_recorded,
         }
     }
+}
+
+/// The bench's cyclic messages as the reference TCU times them out (the embedded DBC's cycle
+/// times, its `timeout_cycles`), the least tolerant first: what the stall detector of every
+/// real-time run and `dct-bench doctor` judge a stall against.
+pub fn reference_tcu_timeouts() -> anyhow::Result<Vec<PeerTimeout>> {
+    let codec = dct_signals::Codec::embedded()?;
+    let sup = dct_tcu::can_tcu::CanTcuConfig::default().supervision;
+    Ok(dct_can::peer_timeouts(
+        &codec,
+        dct_signals::NODE_BENCH,
+        &sup,
+    ))
 }
 
 /// A supervised message of the peer, for summary.json.

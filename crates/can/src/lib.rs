@@ -36,8 +36,8 @@ pub use period::{PeriodReport, PeriodStats};
 pub use schedule::TxSchedule;
 pub use socketcan_bus::SocketCanBus;
 pub use supervision::{
-    peer_timeouts, shortest_timeout_us, PeerHealth, PeerTimeout, RxSupervisor, SupervisionConfig,
-    SupervisionSummary,
+    least_tolerant, peer_timeouts, shortest_timeout_us, PeerHealth, PeerTimeout, RxSupervisor,
+    SupervisionConfig, SupervisionSummary,
 };
 pub use transmitter::{Transmitter, TxCounts};
 pub use virtual_bus::{VirtualBus, VirtualNode};

@@ -85,6 +85,14 @@ pub fn peer_timeouts(codec: &Codec, peer: &str, config: &SupervisionConfig) -> V
     v
 }
 
+/// The least tolerant of `timeouts` (smallest [`PeerTimeout::tolerated_lag_us`]): the one
+/// that decides how long the sender may stall. None when the peer supervises nothing.
+pub fn least_tolerant(timeouts: &[PeerTimeout]) -> Option<&PeerTimeout> {
+    timeouts
+        .iter()
+        .min_by_key(|t| (t.tolerated_lag_us(), t.timeout_us))
+}
+
 /// Counts for one supervised message.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct MessageCounts {

@@ -81,9 +81,16 @@ fn every_frame_arrives_in_order(wait: TxWait, time_scale: f64) {
     }
     let got = receive(&peer, usize::from(n));
     let report = handle.stop();
-    assert_eq!(got, (0..n).collect::<Vec<_>>(), "{wait:?}: every frame, in order");
+    assert_eq!(
+        got,
+        (0..n).collect::<Vec<_>>(),
+        "{wait:?}: every frame, in order"
+    );
     assert_eq!(report.counts.tx_frames, u64::from(n));
-    assert_eq!(report.counts.tx_errors + report.counts.tx_dropped_link_down, 0);
+    assert_eq!(
+        report.counts.tx_errors + report.counts.tx_dropped_link_down,
+        0
+    );
 }
 
 #[test]
@@ -118,7 +125,11 @@ fn a_parked_tx_thread_wakes_for_a_frame_after_a_long_idle_stretch() {
     // Idle across several of its stop-check timeouts (recv_poll_ms, 5 ms).
     std::thread::sleep(Duration::from_millis(60));
     assert!(port.try_send(frame(7)));
-    assert_eq!(receive(&peer, 1), vec![7], "the parked thread woke and sent");
+    assert_eq!(
+        receive(&peer, 1),
+        vec![7],
+        "the parked thread woke and sent"
+    );
     // And it stops promptly when asked while parked (a hang would fail the test run).
     let report = handle.stop();
     assert_eq!(report.counts.tx_frames, 1);

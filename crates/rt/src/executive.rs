@@ -1,11 +1,12 @@
 //! The executive: a sim thread running the tick loop with real-time privileges and a
 //! watchdog thread beside it; returns the task and the run's timing report.
 
+use std::sync::atomic::Ordering;
 use std::sync::Arc;
 use std::thread;
 use std::time::Duration;
 
-use crate::attribution::{self, Sampler, StallReport, ThrottleContext};
+use crate::attribution::{self, Sampler, SimIdentity, StallReport, ThrottleContext};
 use crate::clock::Clock;
 use crate::config::RtConfig;
 use crate::error::RtError;
@@ -15,7 +16,7 @@ use crate::sched::{self, RtGrants};
 use crate::shared::{LiveStatus, LoopState, RtShared};
 use crate::thread_cpu::{CpuSnapshot, ThreadCpuReport};
 use crate::tick_loop::{LoopSummary, TickLoop, TickTask};
-use crate::watchdog::{run_watchdog, Watchdog};
+use crate::watchdog::{run_watchdog, PolicyActions, Watchdog};
 
 /// What a run hands back: the task (with the plant's final state) and the timing report.
 #[derive(Debug)]
@@ -94,140 +95,22 @@ where
     C: Clock,
 {
     cfg.validate()?;
-    let machine = MachineInfo::detect();
-    let mut watchdog = Watchdog::new(cfg, Arc::clone(&shared));
-    let allowed = sched::process_cpus();
-    let sim_cpu = if cfg.pin_cpu && !cfg.unpaced {
-        sched::choose_cpu(cfg, &allowed).ok()
-    } else {
-        None
-    };
-    let others = sim_cpu
-        .map(|c| sched::cpus_besides(c, &allowed))
-        .unwrap_or_default();
+    let plan = RunPlan::new(cfg, &shared);
     let clock = &clock;
     let who = attribution::identity();
-    let sampler = Sampler::new(
-        STALL_SAMPLE_PERIOD,
-        STALL_HISTORY,
-        ThrottleContext {
-            runtime_us: machine.sched_rt_runtime_us,
-            period_us: machine.sched_rt_period_us,
-            spin_share: crate::doctor::spin_share(cfg),
-        },
-        cfg.wall_period_ns().round() as u64,
-    );
-    let sample_stalls = !cfg.unpaced;
-    let others_for_sampler = others.clone();
     // The sim thread warns with it while the report takes the original.
-    let machine_for_sim = machine.clone();
-    let machine_ref = &machine_for_sim;
-
+    let machine_for_sim = plan.machine.clone();
     thread::scope(|s| {
-        let wd = thread::Builder::new()
-            .name("dct-watchdog".into())
-            .spawn_scoped(s, move || {
-                if !others.is_empty() {
-                    // Best effort: a failure only means it may share the sim's core.
-                    let _ = sched::pin_current_thread(&others);
-                }
-                run_watchdog(&mut watchdog, clock);
-                watchdog.into_actions()
-            })
-            .map_err(|source| {
-                shared.mark_finished();
-                RtError::Spawn {
-                    thread: "watchdog",
-                    source,
-                }
-            })?;
-
-        let st_shared = Arc::clone(&shared);
-        let st_who = Arc::clone(&who);
-        let stalls = thread::Builder::new()
-            .name("dct-stalls".into())
-            .spawn_scoped(s, move || {
-                if !sample_stalls {
-                    return StallReport::default();
-                }
-                if !others_for_sampler.is_empty() {
-                    let _ = sched::pin_current_thread(&others_for_sampler);
-                }
-                let root = crate::machine::SysRoot::system();
-                attribution::run_sampler(
-                    sampler,
-                    &st_shared,
-                    &st_who,
-                    clock,
-                    &root,
-                    STALL_SAMPLE_PERIOD,
-                )
-            })
-            .map_err(|source| {
-                shared.mark_finished();
-                RtError::Spawn {
-                    thread: "stall sampler",
-                    source,
-                }
-            })?;
-
-        if let Some((interval, on_status)) = status {
-            let st_shared = Arc::clone(&shared);
-            thread::Builder::new()
-                .name("dct-status".into())
-                .spawn_scoped(s, move || loop {
-                    let finished = st_shared.loop_state() == LoopState::Finished;
-                    on_status(&st_shared.status());
-                    if finished {
-                        return;
-                    }
-                    thread::sleep(interval);
-                })
-                .map_err(|source| {
-                    shared.mark_finished();
-                    RtError::Spawn {
-                        thread: "status",
-                        source,
-                    }
-                })?;
-        }
-
-        let sim_shared = Arc::clone(&shared);
-        let sim = thread::Builder::new().name("dct-sim".into()).spawn_scoped(
-            s,
-            move || -> SimResult<T> {
-                let _guard = FinishGuard(&sim_shared);
-                let grants = sched::apply_to_current_thread(cfg);
-                for w in crate::report::setup_warnings(cfg, machine_ref, &grants) {
-                    tracing::warn!("{w}");
-                }
-                let tid = current_tid();
-                who.tid.store(tid, std::sync::atomic::Ordering::Release);
-                who.cpu_plus_one.store(
-                    grants.cpu.map_or(0, |c| c as i64 + 1),
-                    std::sync::atomic::Ordering::Release,
-                );
-                let mut task = task;
-                let mut lp = TickLoop::new(cfg, clock, Arc::clone(&sim_shared))?;
-                // Outside the loop, while every thread of the run is alive.
-                let proc_root = crate::machine::SysRoot::system();
-                let cpu_start = CpuSnapshot::take(&proc_root);
-                lp.run(&mut task);
-                let cpu_end = CpuSnapshot::take(&proc_root);
-                let thread_cpu = ThreadCpuReport::between(&cpu_start, &cpu_end, tid);
-                Ok((task, lp.finish(), grants, tid, thread_cpu))
-            },
-        );
-        let sim = match sim {
-            Ok(h) => h,
-            Err(source) => {
-                shared.mark_finished();
-                return Err(RtError::Spawn {
-                    thread: "sim",
-                    source,
-                });
+        let spawned = (|| -> Result<_, RtError> {
+            let wd = spawn_watchdog(s, plan.watchdog, plan.others.clone(), clock)?;
+            let stalls = spawn_stall_sampler(s, plan.sampler, plan.others, &shared, &who, clock)?;
+            if let Some(hook) = status {
+                spawn_status(s, hook, &shared)?;
             }
-        };
+            let sim = spawn_sim(s, task, cfg, clock, &shared, &who, &machine_for_sim)?;
+            Ok((wd, stalls, sim))
+        })();
+        let (wd, stalls, sim) = spawned.inspect_err(|_| shared.mark_finished())?;
         let sim_result = sim.join();
         shared.mark_finished();
         let actions = wd.join().map_err(|_| RtError::ThreadPanicked("watchdog"))?;
@@ -242,7 +125,7 @@ where
             ReportContext {
                 policy_actions: actions,
                 grants,
-                machine,
+                machine: plan.machine,
                 queue_overflows: task.queue_overflows(),
                 sim_thread_tid: tid,
                 stalls,
@@ -251,6 +134,159 @@ where
         );
         Ok(RunOutcome { task, report })
     })
+}
+
+/// What a run decides before any thread starts: the machine's facts, the watchdog, the CPUs
+/// the other threads keep to, and the stall sampler (None for an unpaced run).
+struct RunPlan {
+    machine: MachineInfo,
+    watchdog: Watchdog,
+    /// The CPUs besides the sim thread's (empty when it is not pinned).
+    others: Vec<usize>,
+    sampler: Option<Sampler>,
+}
+
+impl RunPlan {
+    fn new(cfg: &RtConfig, shared: &Arc<RtShared>) -> Self {
+        let machine = MachineInfo::detect();
+        let allowed = sched::process_cpus();
+        let sim_cpu = if cfg.pin_cpu && !cfg.unpaced {
+            sched::choose_cpu(cfg, &allowed).ok()
+        } else {
+            None
+        };
+        let others = sim_cpu
+            .map(|c| sched::cpus_besides(c, &allowed))
+            .unwrap_or_default();
+        let sampler = (!cfg.unpaced).then(|| {
+            Sampler::new(
+                STALL_SAMPLE_PERIOD,
+                STALL_HISTORY,
+                ThrottleContext {
+                    runtime_us: machine.sched_rt_runtime_us,
+                    period_us: machine.sched_rt_period_us,
+                    spin_share: crate::doctor::spin_share(cfg),
+                },
+                cfg.wall_period_ns().round() as u64,
+            )
+        });
+        RunPlan {
+            watchdog: Watchdog::new(cfg, Arc::clone(shared)),
+            machine,
+            others,
+            sampler,
+        }
+    }
+}
+
+fn spawn_error(thread: &'static str) -> impl FnOnce(std::io::Error) -> RtError {
+    move |source| RtError::Spawn { thread, source }
+}
+
+/// The watchdog thread, off the sim thread's CPU when it can be; gives its actions.
+fn spawn_watchdog<'s, C: Clock>(
+    s: &'s thread::Scope<'s, '_>,
+    mut watchdog: Watchdog,
+    others: Vec<usize>,
+    clock: &'s C,
+) -> Result<thread::ScopedJoinHandle<'s, PolicyActions>, RtError> {
+    thread::Builder::new()
+        .name("dct-watchdog".into())
+        .spawn_scoped(s, move || {
+            if !others.is_empty() {
+                // Best effort: a failure only means it may share the sim's core.
+                let _ = sched::pin_current_thread(&others);
+            }
+            run_watchdog(&mut watchdog, clock);
+            watchdog.into_actions()
+        })
+        .map_err(spawn_error("watchdog"))
+}
+
+/// The stall sampler thread (an empty report when there is no sampler: an unpaced run).
+fn spawn_stall_sampler<'s, C: Clock>(
+    s: &'s thread::Scope<'s, '_>,
+    sampler: Option<Sampler>,
+    others: Vec<usize>,
+    shared: &Arc<RtShared>,
+    who: &Arc<SimIdentity>,
+    clock: &'s C,
+) -> Result<thread::ScopedJoinHandle<'s, StallReport>, RtError> {
+    let (shared, who) = (Arc::clone(shared), Arc::clone(who));
+    thread::Builder::new()
+        .name("dct-stalls".into())
+        .spawn_scoped(s, move || {
+            let Some(sampler) = sampler else {
+                return StallReport::default();
+            };
+            if !others.is_empty() {
+                let _ = sched::pin_current_thread(&others);
+            }
+            let root = crate::machine::SysRoot::system();
+            attribution::run_sampler(sampler, &shared, &who, clock, &root, STALL_SAMPLE_PERIOD)
+        })
+        .map_err(spawn_error("stall sampler"))
+}
+
+/// The status thread: the hook every `interval`, and once more after the loop finished.
+fn spawn_status<'s, 'f: 's>(
+    s: &'s thread::Scope<'s, '_>,
+    (interval, on_status): StatusHook<'f>,
+    shared: &Arc<RtShared>,
+) -> Result<(), RtError> {
+    let shared = Arc::clone(shared);
+    thread::Builder::new()
+        .name("dct-status".into())
+        .spawn_scoped(s, move || loop {
+            let finished = shared.loop_state() == LoopState::Finished;
+            on_status(&shared.status());
+            if finished {
+                return;
+            }
+            thread::sleep(interval);
+        })
+        .map_err(spawn_error("status"))?;
+    Ok(())
+}
+
+/// The sim thread: its privileges, then the tick loop, with the threads' CPU read around it.
+fn spawn_sim<'s, T, C>(
+    s: &'s thread::Scope<'s, '_>,
+    task: T,
+    cfg: &'s RtConfig,
+    clock: &'s C,
+    shared: &Arc<RtShared>,
+    who: &Arc<SimIdentity>,
+    machine: &'s MachineInfo,
+) -> Result<thread::ScopedJoinHandle<'s, SimResult<T>>, RtError>
+where
+    T: TickTask + Send + 's,
+    C: Clock,
+{
+    let (shared, who) = (Arc::clone(shared), Arc::clone(who));
+    thread::Builder::new()
+        .name("dct-sim".into())
+        .spawn_scoped(s, move || -> SimResult<T> {
+            let _guard = FinishGuard(&shared);
+            let grants = sched::apply_to_current_thread(cfg);
+            for w in crate::report::setup_warnings(cfg, machine, &grants) {
+                tracing::warn!("{w}");
+            }
+            let tid = current_tid();
+            who.tid.store(tid, Ordering::Release);
+            who.cpu_plus_one
+                .store(grants.cpu.map_or(0, |c| c as i64 + 1), Ordering::Release);
+            let mut task = task;
+            let mut lp = TickLoop::new(cfg, clock, Arc::clone(&shared))?;
+            // Outside the loop, while every thread of the run is alive.
+            let proc_root = crate::machine::SysRoot::system();
+            let cpu_start = CpuSnapshot::take(&proc_root);
+            lp.run(&mut task);
+            let cpu_end = CpuSnapshot::take(&proc_root);
+            let thread_cpu = ThreadCpuReport::between(&cpu_start, &cpu_end, tid);
+            Ok((task, lp.finish(), grants, tid, thread_cpu))
+        })
+        .map_err(spawn_error("sim"))
 }
 
 #[cfg(test)]

@@ -55,7 +55,10 @@ impl CpuSnapshot {
                 .and_then(|s| parse::schedstat(&s))
             {
                 Some(s) => s.run_ns,
-                None => match root.read(&format!("{dir}/stat")).and_then(|s| stat_cpu_ns(&s)) {
+                None => match root
+                    .read(&format!("{dir}/stat"))
+                    .and_then(|s| stat_cpu_ns(&s))
+                {
                     Some(ns) => {
                         source = "stat";
                         ns
@@ -123,7 +126,13 @@ impl ThreadCpuReport {
     pub fn between(start: &CpuSnapshot, end: &CpuSnapshot, sim_tid: i64) -> Self {
         let wall_ns = end.at.saturating_duration_since(start.at).as_nanos() as f64;
         let before: BTreeMap<i64, u64> = start.threads.iter().map(|t| (t.tid, t.cpu_ns)).collect();
-        let share = |ns: u64| if wall_ns > 0.0 { ns as f64 / wall_ns } else { 0.0 };
+        let share = |ns: u64| {
+            if wall_ns > 0.0 {
+                ns as f64 / wall_ns
+            } else {
+                0.0
+            }
+        };
         let mut threads: Vec<ThreadCpu> = end
             .threads
             .iter()
@@ -152,6 +161,20 @@ impl ThreadCpuReport {
         }
     }
 
+    /// "CPU: sim thread 25.7 %, helper threads 18.1 % (busiest bench-can-tx 6.6 %)" of one CPU.
+    pub fn summary_line(&self) -> String {
+        let busiest = self
+            .busiest_helper
+            .as_ref()
+            .map(|t| format!(" (busiest {} {:.1} %)", t.name, t.share * 100.0))
+            .unwrap_or_default();
+        format!(
+            "CPU: sim thread {:.1} %, helper threads {:.1} %{busiest} of one CPU",
+            self.sim_share * 100.0,
+            self.helpers_share * 100.0
+        )
+    }
+
     /// One line per thread, `name (tid): share % (cpu ms)`, the largest first.
     pub fn table(&self) -> String {
         let mut s = format!(
@@ -178,7 +201,13 @@ impl ThreadCpuReport {
 mod tests {
     use super::*;
 
-    fn fake_task(root: &std::path::Path, tid: i64, name: &str, schedstat: Option<&str>, stat: &str) {
+    fn fake_task(
+        root: &std::path::Path,
+        tid: i64,
+        name: &str,
+        schedstat: Option<&str>,
+        stat: &str,
+    ) {
         let d = root.join(format!("proc/self/task/{tid}"));
         std::fs::create_dir_all(&d).unwrap();
         std::fs::write(d.join("comm"), format!("{name}\n")).unwrap();
@@ -208,7 +237,13 @@ mod tests {
         fake_task(&dir, 10, "dct-sim", Some("9000000 0 1\n"), stat);
         fake_task(&dir, 11, "can-tx", Some("2000000 0 1\n"), stat);
         // A thread started during the run, on a kernel without schedstat: 3 ticks = 30 ms.
-        fake_task(&dir, 12, "dct-writer", None, "12 (dct-writer) S 1 2 3 4 5 6 7 8 9 10 2 1 0");
+        fake_task(
+            &dir,
+            12,
+            "dct-writer",
+            None,
+            "12 (dct-writer) S 1 2 3 4 5 6 7 8 9 10 2 1 0",
+        );
         let end = CpuSnapshot::take(&root);
         let r = ThreadCpuReport::between(&start, &end, 10);
         let _ = std::fs::remove_dir_all(&dir);
@@ -224,6 +259,11 @@ mod tests {
         assert!((r.helpers_share - 32.0 / wall_ms).abs() < 1e-9 * r.helpers_share.max(1.0));
         assert!((r.sim_share - 8.0 / wall_ms).abs() < 1e-9 * r.sim_share.max(1.0));
         assert!(r.table().contains("can-tx"));
+        assert!(
+            r.summary_line().contains("busiest dct-writer"),
+            "{}",
+            r.summary_line()
+        );
     }
 
     #[test]

@@ -1,9 +1,9 @@
 //! The machine check (`dct-bench doctor`): cheap checks of the kernel, the candidate CPU
 //! and the process's permissions ([`checks`] over [`facts`]), a measured probe on the
 //! executive itself ([`probe`]), and a verdict per rate: the bench *holds* a rate when its
-//! longest stall stays under the TCU's shortest frame timeout (else the TCU sees a silent
-//! bench and every TCU-facing result after it is the bench's artefact) and its ticks fit
-//! their period.
+//! longest stall stays under the stall the TCU tolerates ([`TcuLimit`]: its shortest frame
+//! timeout less that message's cycle; else the TCU may time the bench out and every
+//! TCU-facing result after it is the bench's artefact) and its ticks fit their period.
 
 pub mod checks;
 pub mod facts;
@@ -138,9 +138,37 @@ pub struct RateVerdict {
     pub reason: String,
 }
 
-/// The verdict of one probe against the TCU's shortest timeout (us, simulated = wall at
-/// time scale 1).
-pub fn judge(p: &Probe, tcu_timeout_us: Option<f64>) -> RateVerdict {
+/// How late the bench's frames may be before the TCU times one out: the least tolerant
+/// message's timeout less its cycle (the frame before the late one left on time, so the TCU
+/// sees a gap of one cycle plus the lateness). The caller derives it from the DBC and the
+/// TCU's supervision (`dct_can::PeerTimeout::tolerated_lag_us`, the bench's stall detector's
+/// own limit); the doctor only compares against it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TcuLimit {
+    /// The message, e.g. `BENCH_ClutchFb`.
+    pub message: String,
+    /// The TCU's receive timeout of it, us.
+    pub timeout_us: f64,
+    pub cycle_us: f64,
+    /// The longest stall the TCU tolerates, us (simulated = wall at time scale 1).
+    pub tolerated_lag_us: f64,
+}
+
+impl TcuLimit {
+    /// "the 4 ms the TCU tolerates (BENCH_ClutchFb: 6 ms timeout less its 2 ms cycle)".
+    pub fn phrase(&self) -> String {
+        format!(
+            "the {} ms the TCU tolerates ({}: {} ms timeout less its {} ms cycle)",
+            self.tolerated_lag_us / 1e3,
+            self.message,
+            self.timeout_us / 1e3,
+            self.cycle_us / 1e3
+        )
+    }
+}
+
+/// The verdict of one probe against the stall the TCU tolerates.
+pub fn judge(p: &Probe, limit: Option<&TcuLimit>) -> RateVerdict {
     let period_us = 1e6 / f64::from(p.rate_hz.max(1));
     let stall_ms = p.max_lag_us / 1e3;
     let (holds, reason) = if !p.realtime {
@@ -148,13 +176,10 @@ pub fn judge(p: &Probe, tcu_timeout_us: Option<f64>) -> RateVerdict {
             false,
             "no real-time scheduling granted (SCHED_FIFO / SCHED_DEADLINE refused)".to_string(),
         )
-    } else if let Some(t) = tcu_timeout_us.filter(|&t| p.max_lag_us >= t) {
+    } else if let Some(l) = limit.filter(|l| p.max_lag_us >= l.tolerated_lag_us) {
         (
             false,
-            format!(
-                "longest stall {stall_ms:.1} ms > the TCU's {:.0} ms timeout",
-                t / 1e3
-            ),
+            format!("longest stall {stall_ms:.1} ms >= {}", l.phrase()),
         )
     } else if p.exec_p99_us >= period_us {
         (
@@ -165,8 +190,8 @@ pub fn judge(p: &Probe, tcu_timeout_us: Option<f64>) -> RateVerdict {
             ),
         )
     } else {
-        let against = tcu_timeout_us
-            .map(|t| format!(" < the TCU's {:.0} ms timeout", t / 1e3))
+        let against = limit
+            .map(|l| format!(" < {}", l.phrase()))
             .unwrap_or_default();
         (
             true,
@@ -183,8 +208,8 @@ pub fn judge(p: &Probe, tcu_timeout_us: Option<f64>) -> RateVerdict {
     }
 }
 
-/// The verdict line: "holds 10 kHz: no; longest stall 7.8 ms > the TCU's 6 ms timeout;
-/// holds 1 kHz: yes".
+/// The verdict line: "holds 10 kHz: no; longest stall 7.8 ms >= the 4 ms the TCU tolerates
+/// (...); holds 1 kHz: yes (...)".
 pub fn verdict_line(v: &[RateVerdict]) -> String {
     v.iter()
         .map(|r| {
@@ -203,8 +228,9 @@ pub fn verdict_line(v: &[RateVerdict]) -> String {
 pub struct DoctorReport {
     pub rate_hz: u32,
     pub cpu: usize,
-    /// The TCU's shortest frame timeout, us (DBC cycle time x its timeout_cycles).
-    pub tcu_timeout_us: Option<f64>,
+    /// The longest stall the TCU tolerates and the message it comes from; None: the TCU
+    /// supervises none of the bench's frames.
+    pub tcu_limit: Option<TcuLimit>,
     /// /proc/loadavg at the start: a busy machine measures worse.
     pub load_average: String,
     pub checks: Vec<Check>,
@@ -266,7 +292,7 @@ impl DoctorReport {
         }
         for p in &self.probes {
             s.push_str(&format!(
-                "{} {} {:.1} s on the executive ({:?}, spin margin {:.0} us, cpu {}): misses {} ({:.2e}), wake p99 {:.1} / p99.9 {:.1} / max {:.0} us, exec p99 {:.1} us, stalls {} (>= 1 ms {}, >= the TCU timeout {}), longest {:.2} ms\n",
+                "{} {} {:.1} s on the executive ({:?}, spin margin {:.0} us, cpu {}): misses {} ({:.2e}), wake p99 {:.1} / p99.9 {:.1} / max {:.0} us, exec p99 {:.1} us, stalls {} (>= 1 ms {}, >= the TCU's limit {}), longest {:.2} ms\n",
                 cell("meas", 5),
                 cell(&format!("probe {}", rate_label(p.rate_hz)), 12),
                 p.duration_s,
@@ -281,7 +307,7 @@ impl DoctorReport {
                 p.exec_p99_us,
                 p.stalls.ge_period,
                 p.stalls.ge_1ms,
-                p.stalls.ge_tcu_timeout,
+                p.stalls.ge_tcu_limit,
                 p.max_lag_us / 1e3
             ));
             if let Some(l) = &p.longest_stall {

@@ -98,8 +98,10 @@ pub fn spin_floor(cfg: &RtConfig, duration_s: f64) -> Result<SpinFloor, RtError>
 pub struct StallCounts {
     pub ge_period: u64,
     pub ge_1ms: u64,
-    /// At or above the TCU's shortest frame timeout (the TCU then sees the bench silent).
-    pub ge_tcu_timeout: u64,
+    /// At or above the stall the TCU tolerates ([`super::TcuLimit`]): the TCU may then time
+    /// a bench frame out, as the run's stall detector would say (a bench fault).
+    #[serde(alias = "ge_tcu_timeout")]
+    pub ge_tcu_limit: u64,
 }
 
 /// Wraps the probe's task and counts stalls from each tick's lag (counters only: the
@@ -107,17 +109,18 @@ pub struct StallCounts {
 pub struct ProbeTask<T> {
     inner: T,
     period_ns: u64,
-    timeout_ns: u64,
+    limit_ns: u64,
     open_max_ns: Option<u64>,
     counts: StallCounts,
 }
 
 impl<T: TickTask> ProbeTask<T> {
-    pub fn new(inner: T, cfg: &RtConfig, tcu_timeout_us: Option<f64>) -> Self {
+    /// `tolerated_lag_us`: the stall the TCU tolerates (None: no limit).
+    pub fn new(inner: T, cfg: &RtConfig, tolerated_lag_us: Option<f64>) -> Self {
         ProbeTask {
             inner,
             period_ns: cfg.wall_period_ns().round().max(1.0) as u64,
-            timeout_ns: tcu_timeout_us.map_or(u64::MAX, |t| (t * 1e3) as u64),
+            limit_ns: tolerated_lag_us.map_or(u64::MAX, |t| (t * 1e3) as u64),
             open_max_ns: None,
             counts: StallCounts::default(),
         }
@@ -127,7 +130,7 @@ impl<T: TickTask> ProbeTask<T> {
         if let Some(m) = self.open_max_ns.take() {
             self.counts.ge_period += 1;
             self.counts.ge_1ms += u64::from(m >= 1_000_000);
-            self.counts.ge_tcu_timeout += u64::from(m >= self.timeout_ns);
+            self.counts.ge_tcu_limit += u64::from(m >= self.limit_ns);
         }
     }
 
@@ -189,7 +192,7 @@ pub fn probe<T: TickTask + Send>(
     task: T,
     cfg: &RtConfig,
     duration_s: f64,
-    tcu_timeout_us: Option<f64>,
+    tolerated_lag_us: Option<f64>,
 ) -> Result<Probe, RtError> {
     let mut cfg = cfg.clone();
     cfg.unpaced = false;
@@ -203,7 +206,7 @@ pub fn probe<T: TickTask + Send>(
     ] {
         *p = crate::config::Policy::Count;
     }
-    let wrapped = ProbeTask::new(task, &cfg, tcu_timeout_us);
+    let wrapped = ProbeTask::new(task, &cfg, tolerated_lag_us);
     let out = crate::run(wrapped, MonotonicClock::new(), &cfg, RtShared::new())?;
     let mut task = out.task;
     let r = out.report;
@@ -264,14 +267,14 @@ mod tests {
             max_ticks: Some(400),
             ..RtConfig::default()
         };
-        let mut task = ProbeTask::new(Cost(clock.clone(), 0), &cfg, Some(6_000.0));
+        let mut task = ProbeTask::new(Cost(clock.clone(), 0), &cfg, Some(4_000.0));
         let mut lp = TickLoop::new(&cfg, clock, RtShared::new()).unwrap();
         lp.run(&mut task);
         let c = task.counts();
         // Two stalls: ~1.9 ms (tick 11 starts late) and ~7.9 ms (tick 101).
         assert_eq!(c.ge_period, 2, "{c:?}");
         assert_eq!(c.ge_1ms, 2);
-        assert_eq!(c.ge_tcu_timeout, 1);
+        assert_eq!(c.ge_tcu_limit, 1);
         assert_eq!(task.inner.1, 400, "every tick reached the inner task");
     }
 

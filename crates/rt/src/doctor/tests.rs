@@ -238,30 +238,46 @@ fn probe(rate: u32, max_lag_us: f64, exec_p99_us: f64, realtime: bool) -> Probe 
     }
 }
 
+/// BENCH_ClutchFb as the reference TCU supervises it: 2 ms cycle, 6 ms timeout.
+fn clutch_fb() -> TcuLimit {
+    TcuLimit {
+        message: "BENCH_ClutchFb".into(),
+        timeout_us: 6_000.0,
+        cycle_us: 2_000.0,
+        tolerated_lag_us: 4_000.0,
+    }
+}
+
 #[test]
-fn the_verdict_names_the_stall_against_the_tcu_timeout() {
+fn the_verdict_names_the_stall_against_what_the_tcu_tolerates() {
+    let l = clutch_fb();
     let v = [
-        judge(&probe(10_000, 7_800.0, 14.0, true), Some(6_000.0)),
-        judge(&probe(1000, 900.0, 14.0, true), Some(6_000.0)),
+        judge(&probe(10_000, 7_800.0, 14.0, true), Some(&l)),
+        judge(&probe(1000, 900.0, 14.0, true), Some(&l)),
     ];
     assert_eq!(
         verdict_line(&v),
-        "holds 10 kHz: no; longest stall 7.8 ms > the TCU's 6 ms timeout; holds 1 kHz: yes (longest stall 0.90 ms < the TCU's 6 ms timeout, misses 2.0e-4)"
+        "holds 10 kHz: no; longest stall 7.8 ms >= the 4 ms the TCU tolerates (BENCH_ClutchFb: 6 ms timeout less its 2 ms cycle); holds 1 kHz: yes (longest stall 0.90 ms < the 4 ms the TCU tolerates (BENCH_ClutchFb: 6 ms timeout less its 2 ms cycle), misses 2.0e-4)"
     );
+    // Between the tolerated lag and the timeout: the run's stall detector calls this a
+    // bench fault, so the doctor must not say the rate holds.
+    let between = judge(&probe(10_000, 4_500.0, 14.0, true), Some(&l));
+    assert!(!between.holds, "{}", between.reason);
+    assert!(judge(&probe(10_000, 3_999.0, 14.0, true), Some(&l)).holds);
     assert!(
-        v[1].reason.contains("< the TCU's 6 ms timeout"),
-        "{}",
-        v[1].reason
+        !judge(&probe(10_000, 4_000.0, 14.0, true), Some(&l)).holds,
+        "at the limit"
     );
+    let l = &l;
     // A tick that does not fit its period cannot hold the rate, whatever the stalls.
-    let slow = judge(&probe(10_000, 300.0, 140.0, true), Some(6_000.0));
+    let slow = judge(&probe(10_000, 300.0, 140.0, true), Some(l));
     assert!(
         !slow.holds && slow.reason.contains("140 us > the 100 us period"),
         "{}",
         slow.reason
     );
     // Without real-time scheduling there is nothing to judge.
-    assert!(!judge(&probe(10_000, 0.0, 5.0, false), Some(6_000.0)).holds);
+    assert!(!judge(&probe(10_000, 0.0, 5.0, false), Some(l)).holds);
     assert_eq!(rate_label(2500), "2.5 kHz");
     assert_eq!(rate_label(500), "500 Hz");
 }
