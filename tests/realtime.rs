@@ -70,6 +70,27 @@ fn a_run_writes_every_report_and_logs_both_directions() {
     assert_eq!(timing.stop_reason, StopReason::Completed);
     assert_eq!(timing.rate_hz, 10_000);
     assert_eq!(timing.time_scale, 4.0);
+    // Every helper thread of the run is in the per-thread CPU report, by its name.
+    let names: Vec<&str> = timing
+        .thread_cpu
+        .threads
+        .iter()
+        .map(|t| t.name.as_str())
+        .collect();
+    for want in [
+        "dct-sim",
+        "dct-writer",
+        "dct-watchdog",
+        "dct-tcu",
+        "bench-can-tx",
+        "bench-can-rx",
+        "bench-can-log",
+        "tcu-can-tx",
+        "tcu-can-rx",
+    ] {
+        assert!(names.contains(&want), "{want} not in {names:?}");
+    }
+    assert!(timing.thread_cpu.wall_s > 0.0 && timing.thread_cpu.sim_share > 0.0);
     let txt = std::fs::read_to_string(dir.join("timing.txt")).unwrap();
     let head = txt.lines().next().unwrap_or("");
     assert!(head.starts_with("T: 0 ("), "{head}");

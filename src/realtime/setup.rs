@@ -174,3 +174,20 @@ pub fn start_bus(
     };
     Ok((port, bus))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::bench_link;
+    use std::time::Duration;
+
+    #[test]
+    fn the_bench_link_polls_by_the_runs_time_scale() {
+        let rt = |time_scale| dct_rt::RtConfig {
+            time_scale,
+            ..dct_rt::RtConfig::default()
+        };
+        assert_eq!(bench_link(&rt(1.0)).tx_poll(), Duration::from_micros(100));
+        assert_eq!(bench_link(&rt(50.0)).tx_poll(), Duration::from_millis(5));
+        assert_eq!(bench_link(&rt(50.0)).tx_wait, dct_can::TxWait::Poll);
+    }
+}

@@ -294,13 +294,15 @@ pub fn start(
     };
     let poll = ms(config.recv_poll_ms);
     let retry = ms(config.retry_ms);
-
+    let ends = Ends {
+        bus: bus.clone(),
+        clock: clock.clone(),
+        shared: shared.clone(),
+        codec: codec.clone(),
+    };
     let rx_thread = {
         let rx = Rx {
-            bus: bus.clone(),
-            clock: clock.clone(),
-            shared: shared.clone(),
-            codec: codec.clone(),
+            ends: ends.clone(),
             queue: rx_in,
             log: log_tx.clone(),
             pass_unknown: config.pass_unknown_ids,
@@ -313,10 +315,7 @@ pub fn start(
     };
     let tx_thread = {
         let tx = Tx {
-            bus: bus.clone(),
-            clock: clock.clone(),
-            shared: shared.clone(),
-            codec: codec.clone(),
+            ends,
             queue: tx_out,
             log: log_tx,
             wait: match config.tx_wait {
@@ -359,11 +358,17 @@ fn to_log(log: Option<&Sender<LogEntry>>, shared: &Shared, timestamp_ns: u64, fr
     }
 }
 
-struct Rx {
+/// What the rx and tx threads both hold: the bus, the clock, the shared state, the DBC.
+#[derive(Clone)]
+struct Ends {
     bus: Arc<dyn Bus>,
     clock: Arc<dyn Clock>,
     shared: Arc<Shared>,
     codec: Arc<Codec>,
+}
+
+struct Rx {
+    ends: Ends,
     queue: Sender<RxFrame>,
     log: Option<Sender<LogEntry>>,
     pass_unknown: bool,
@@ -373,12 +378,12 @@ struct Rx {
 
 impl Rx {
     fn run(self) {
-        let (bus, shared) = (&*self.bus, &*self.shared);
+        let (bus, shared, clock) = (&*self.ends.bus, &*self.ends.shared, &*self.ends.clock);
         while !shared.stop.load(Ordering::Acquire) {
             if !shared.up.load(Ordering::Acquire) {
                 std::thread::sleep(self.retry);
                 match bus.reconnect() {
-                    Ok(()) => shared.mark_up(bus.name(), self.clock.now_ns()),
+                    Ok(()) => shared.mark_up(bus.name(), clock.now_ns()),
                     Err(e) if e.is_link_lost() => {}
                     Err(e) => tracing::debug!("reconnect: {e}"),
                 }
@@ -388,7 +393,12 @@ impl Rx {
                 Ok(Some(f)) => {
                     inc(&shared.counters.rx_frames);
                     to_log(self.log.as_ref(), shared, f.timestamp_ns, f.frame);
-                    if self.codec.lookup(f.frame.id, f.frame.extended).is_none() {
+                    if self
+                        .ends
+                        .codec
+                        .lookup(f.frame.id, f.frame.extended)
+                        .is_none()
+                    {
                         inc(&shared.counters.rx_unknown_id);
                         if !self.pass_unknown {
                             continue;
@@ -399,7 +409,7 @@ impl Rx {
                     }
                 }
                 Ok(None) => {}
-                Err(e) if e.is_link_lost() => shared.mark_down(bus.name(), self.clock.now_ns(), &e),
+                Err(e) if e.is_link_lost() => shared.mark_down(bus.name(), clock.now_ns(), &e),
                 Err(e) => {
                     inc(&shared.counters.rx_errors);
                     tracing::debug!("receive: {e}");
@@ -421,10 +431,7 @@ enum Wait {
 }
 
 struct Tx {
-    bus: Arc<dyn Bus>,
-    clock: Arc<dyn Clock>,
-    shared: Arc<Shared>,
-    codec: Arc<Codec>,
+    ends: Ends,
     queue: Receiver<Frame>,
     log: Option<Sender<LogEntry>>,
     wait: Wait,
@@ -433,7 +440,7 @@ struct Tx {
 impl Tx {
     /// The next frame to send; None when the link stops or the queue's sender is gone.
     fn next_frame(&self) -> Option<Frame> {
-        while !self.shared.stop.load(Ordering::Acquire) {
+        while !self.ends.shared.stop.load(Ordering::Acquire) {
             match self.wait {
                 Wait::Nap(nap) => match self.queue.try_recv() {
                     Ok(f) => return Some(f),
@@ -451,9 +458,14 @@ impl Tx {
     }
 
     fn run(self) -> Vec<Option<PeriodStats>> {
-        let (bus, clock, shared) = (&*self.bus, &*self.clock, &*self.shared);
-        let mut periods: Vec<Option<PeriodStats>> = self
-            .codec
+        let Ends {
+            bus,
+            clock,
+            shared,
+            codec,
+        } = &self.ends;
+        let (bus, clock, shared) = (&**bus, &**clock, &**shared);
+        let mut periods: Vec<Option<PeriodStats>> = codec
             .messages()
             .map(|m| {
                 m.def()
@@ -471,8 +483,7 @@ impl Tx {
                     let now = clock.now_ns();
                     inc(&shared.counters.tx_frames);
                     to_log(self.log.as_ref(), shared, now, frame);
-                    if let Some(Some(p)) = self
-                        .codec
+                    if let Some(Some(p)) = codec
                         .lookup(frame.id, frame.extended)
                         .and_then(|m| periods.get_mut(m.index()))
                     {
