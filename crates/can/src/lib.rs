@@ -31,13 +31,13 @@ pub use dct_signals::Frame;
 pub use error::BusError;
 pub use fault::{FaultConfig, FaultConfigError, FaultKind, FaultSpec};
 pub use flood::{spawn_flood_on, FloodConfig, FloodHandle};
-pub use link::{LinkConfig, LinkHandle, LinkReport, SimPort};
+pub use link::{LinkConfig, LinkHandle, LinkReport, SimPort, TxWait};
 pub use period::{PeriodReport, PeriodStats};
 pub use schedule::TxSchedule;
 pub use socketcan_bus::SocketCanBus;
 pub use supervision::{
-    peer_timeouts, shortest_timeout_us, PeerHealth, PeerTimeout, RxSupervisor, SupervisionConfig,
-    SupervisionSummary,
+    least_tolerant, peer_timeouts, shortest_timeout_us, PeerHealth, PeerTimeout, RxSupervisor,
+    SupervisionConfig, SupervisionSummary,
 };
 pub use transmitter::{Transmitter, TxCounts};
 pub use virtual_bus::{VirtualBus, VirtualNode};
