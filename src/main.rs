@@ -125,6 +125,10 @@ enum Command {
     /// Merge the output directories of a sharded campaign (`sweep --shard K/N`) into OUT:
     /// every case exactly once, every shard the same campaign. Exit codes as `sweep`.
     Merge(dct_bench::campaign::MergeArgs),
+    /// Reproduce the paper figure by figure (docs/paper.md): run-ups (a) and (b), the rig,
+    /// smaller sweeps of the paper campaigns; writes OUT/paper.md and its plots. Exits 0
+    /// when written and every row's explanation holds, 1 when a row needs review, 2 on error.
+    Paper(dct_bench::paper::PaperArgs),
 }
 
 fn progress_bar(quiet: bool) -> ProgressBar {
@@ -429,6 +433,7 @@ fn print_realtime_summary(r: &realtime::RealtimeRun) {
         t.grants.affinity.granted,
         t.queue_overflows
     );
+    println!("  {}", t.thread_cpu.summary_line());
     println!("{}", realtime::report::final_line(s));
     for line in realtime::report::bench_state_lines(s) {
         println!("{line}");
@@ -596,5 +601,6 @@ fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Doctor(a) => std::process::exit(dct_bench::doctor::main(&a)?),
         Command::Sweep(a) => std::process::exit(dct_bench::campaign::sweep_cmd(&a)),
         Command::Merge(a) => std::process::exit(dct_bench::campaign::merge_cmd(&a)),
+        Command::Paper(a) => std::process::exit(dct_bench::paper::paper_cmd(&a)),
     }
 }

@@ -124,7 +124,9 @@ pub fn time_plots_of(
         .map(|(sh, l)| (sh.t_start_s, sh.t_end_s, l.as_str()))
         .collect();
     let (f, c1, c2) = (d.rpm(0), d.rpm(1), d.rpm(2));
-    plots::speeds_png(
+    // The shift quality's source signal under the same shift windows, in a panel of its own
+    // (the speed plot's scale in rpm would flatten it).
+    plots::speeds_and_panel_png(
         &dir.join("speeds.png"),
         &format!(
             "{}: flywheel and clutch speeds (paper Figs. 9-10)",
@@ -137,16 +139,11 @@ pub fn time_plots_of(
             ("clutch 2 (even shaft)", &c2),
         ],
         "speed [rpm]",
-        &windows,
-    )?;
-    // The shift quality's source signal, under the same shift windows (a PNG of its own:
-    // the speed plot's scale in rpm would flatten it).
-    plots::speeds_png(
-        &dir.join("vehicle_acceleration.png"),
-        &format!("{}: vehicle acceleration", s.scenario),
-        &d.t_s,
-        &[("vehicle", &d.columns[ACCELERATION])],
-        "acceleration [m/s^2]",
+        (
+            "vehicle acceleration",
+            &[("vehicle", &d.columns[ACCELERATION])],
+            "acceleration [m/s^2]",
+        ),
         &windows,
     )?;
     let pairs: Vec<(&str, &[f64])> = (0..6)
@@ -231,6 +228,23 @@ pub fn scalogram_plot(
             points: &line,
         }],
     )?;
+    Ok(())
+}
+
+/// Every plot of a run recorded in memory: the same as a streamed run draws.
+pub fn driveline_plots(
+    dir: &Path,
+    scenario: &Scenario,
+    run: &crate::lockstep::LockstepRun,
+) -> anyhow::Result<()> {
+    let r = &run.recording;
+    let data = PlotData::from_recording(r);
+    time_plots_of(dir, scenario, &run.summary, &data)?;
+    for (i, g) in SCALOGRAM_GEARS.iter().enumerate() {
+        let mut sc = scalogram_stream(scenario, r.len() as u64)?;
+        r.mesh_x_m.iter().for_each(|x| sc.push(x[g - 1] * 1e6));
+        scalogram_plot(dir, scenario, &run.summary, i, &sc.finish()?, &data)?;
+    }
     Ok(())
 }
 

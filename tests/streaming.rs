@@ -56,7 +56,6 @@ fn streamed_series_are_the_bytes_of_the_recording_in_memory() {
         assert_eq!(without_wall(summary), without_wall(mem.summary), "summary");
         for png in [
             "speeds.png",
-            "vehicle_acceleration.png",
             "relative_motion.png",
             "scalogram_g2.png",
             "scalogram_g3.png",

@@ -12,7 +12,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TryRecvError, TrySendError};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use dct_signals::{Codec, Frame};
 
@@ -22,38 +22,8 @@ use crate::clock::Clock;
 use crate::error::BusError;
 use crate::period::{PeriodReport, PeriodStats};
 
-/// Queue sizes and timings of the link threads (scenario config; unknown fields rejected).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct LinkConfig {
-    /// Frames waiting for the simulation thread.
-    pub rx_queue: usize,
-    /// Frames waiting for the tx thread.
-    pub tx_queue: usize,
-    /// Frames waiting for the log writer.
-    pub log_queue: usize,
-    /// Longest wait of the rx thread in one receive call, ms (also how quickly it stops).
-    pub recv_poll_ms: f64,
-    /// Interval between reconnection attempts while the interface is lost, ms.
-    pub retry_ms: f64,
-    /// Pass frames with identifiers the DBC does not know to the simulation thread.
-    /// Off by default: the rx thread counts and logs them but keeps them off the
-    /// simulation thread's queue, so a flood of foreign traffic costs it nothing.
-    pub pass_unknown_ids: bool,
-}
-
-impl Default for LinkConfig {
-    fn default() -> Self {
-        Self {
-            rx_queue: 4096,
-            tx_queue: 1024,
-            log_queue: 65536,
-            recv_poll_ms: 5.0,
-            retry_ms: 100.0,
-            pass_unknown_ids: false,
-        }
-    }
-}
+mod config;
+pub use config::{LinkConfig, TxWait};
 
 fn ms(v: f64) -> Duration {
     Duration::from_secs_f64((v.max(0.1) / 1000.0).min(60.0))
@@ -316,7 +286,7 @@ pub fn start(
             let iface = bus.name().to_string();
             let shared = shared.clone();
             let t = std::thread::Builder::new()
-                .name("can-log".into())
+                .name(config.thread_name("log"))
                 .spawn(move || log_loop(out, &iface, &log_out, &shared))?;
             (Some(log_in), Some(t))
         }
@@ -324,13 +294,15 @@ pub fn start(
     };
     let poll = ms(config.recv_poll_ms);
     let retry = ms(config.retry_ms);
-
+    let ends = Ends {
+        bus: bus.clone(),
+        clock: clock.clone(),
+        shared: shared.clone(),
+        codec: codec.clone(),
+    };
     let rx_thread = {
         let rx = Rx {
-            bus: bus.clone(),
-            clock: clock.clone(),
-            shared: shared.clone(),
-            codec: codec.clone(),
+            ends: ends.clone(),
             queue: rx_in,
             log: log_tx.clone(),
             pass_unknown: config.pass_unknown_ids,
@@ -338,25 +310,22 @@ pub fn start(
             retry,
         };
         std::thread::Builder::new()
-            .name("can-rx".into())
+            .name(config.thread_name("rx"))
             .spawn(move || rx.run())?
     };
     let tx_thread = {
-        let (bus, clock, shared, codec) =
-            (bus.clone(), clock.clone(), shared.clone(), codec.clone());
+        let tx = Tx {
+            ends,
+            queue: tx_out,
+            log: log_tx,
+            wait: match config.tx_wait {
+                TxWait::Poll => Wait::Nap(config.tx_poll()),
+                TxWait::Block => Wait::Park(poll),
+            },
+        };
         std::thread::Builder::new()
-            .name("can-tx".into())
-            .spawn(move || {
-                tx_loop(
-                    &*bus,
-                    &*clock,
-                    &shared,
-                    &codec,
-                    &tx_out,
-                    log_tx.as_ref(),
-                    poll,
-                )
-            })?
+            .name(config.thread_name("tx"))
+            .spawn(move || tx.run())?
     };
     let port = SimPort {
         rx: rx_out,
@@ -389,11 +358,17 @@ fn to_log(log: Option<&Sender<LogEntry>>, shared: &Shared, timestamp_ns: u64, fr
     }
 }
 
-struct Rx {
+/// What the rx and tx threads both hold: the bus, the clock, the shared state, the DBC.
+#[derive(Clone)]
+struct Ends {
     bus: Arc<dyn Bus>,
     clock: Arc<dyn Clock>,
     shared: Arc<Shared>,
     codec: Arc<Codec>,
+}
+
+struct Rx {
+    ends: Ends,
     queue: Sender<RxFrame>,
     log: Option<Sender<LogEntry>>,
     pass_unknown: bool,
@@ -403,12 +378,12 @@ struct Rx {
 
 impl Rx {
     fn run(self) {
-        let (bus, shared) = (&*self.bus, &*self.shared);
+        let (bus, shared, clock) = (&*self.ends.bus, &*self.ends.shared, &*self.ends.clock);
         while !shared.stop.load(Ordering::Acquire) {
             if !shared.up.load(Ordering::Acquire) {
                 std::thread::sleep(self.retry);
                 match bus.reconnect() {
-                    Ok(()) => shared.mark_up(bus.name(), self.clock.now_ns()),
+                    Ok(()) => shared.mark_up(bus.name(), clock.now_ns()),
                     Err(e) if e.is_link_lost() => {}
                     Err(e) => tracing::debug!("reconnect: {e}"),
                 }
@@ -418,7 +393,12 @@ impl Rx {
                 Ok(Some(f)) => {
                     inc(&shared.counters.rx_frames);
                     to_log(self.log.as_ref(), shared, f.timestamp_ns, f.frame);
-                    if self.codec.lookup(f.frame.id, f.frame.extended).is_none() {
+                    if self
+                        .ends
+                        .codec
+                        .lookup(f.frame.id, f.frame.extended)
+                        .is_none()
+                    {
                         inc(&shared.counters.rx_unknown_id);
                         if !self.pass_unknown {
                             continue;
@@ -429,7 +409,7 @@ impl Rx {
                     }
                 }
                 Ok(None) => {}
-                Err(e) if e.is_link_lost() => shared.mark_down(bus.name(), self.clock.now_ns(), &e),
+                Err(e) if e.is_link_lost() => shared.mark_down(bus.name(), clock.now_ns(), &e),
                 Err(e) => {
                     inc(&shared.counters.rx_errors);
                     tracing::debug!("receive: {e}");
@@ -441,68 +421,89 @@ impl Rx {
     }
 }
 
-fn tx_loop(
-    bus: &dyn Bus,
-    clock: &dyn Clock,
-    shared: &Shared,
-    codec: &Codec,
-    queue: &Receiver<Frame>,
-    log: Option<&Sender<LogEntry>>,
-    poll: Duration,
-) -> Vec<Option<PeriodStats>> {
-    let mut periods: Vec<Option<PeriodStats>> = codec
-        .messages()
-        .map(|m| {
-            m.def()
-                .cycle_time_ms
-                .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
-        })
-        .collect();
-    // Poll, never park in recv: a parked receiver turns the sim thread's try_send into a
-    // futex wake-up (10-15 us in a VM) on nearly every tick. The fastest frame is every 2 ms,
-    // so a poll of at most 100 us delays frames well inside every receive timeout.
-    let nap = poll.min(TX_POLL);
-    while !shared.stop.load(Ordering::Acquire) {
-        let frame = match queue.try_recv() {
-            Ok(f) => f,
-            Err(TryRecvError::Empty) => {
-                std::thread::sleep(nap);
-                continue;
-            }
-            Err(TryRecvError::Disconnected) => break,
-        };
-        if !shared.up.load(Ordering::Acquire) {
-            inc(&shared.counters.tx_dropped_link_down);
-            continue;
-        }
-        match bus.send(&frame) {
-            Ok(()) => {
-                let now = clock.now_ns();
-                inc(&shared.counters.tx_frames);
-                to_log(log, shared, now, frame);
-                if let Some(Some(p)) = codec
-                    .lookup(frame.id, frame.extended)
-                    .and_then(|m| periods.get_mut(m.index()))
-                {
-                    p.record(now);
-                }
-            }
-            Err(e) if e.is_link_lost() => {
-                inc(&shared.counters.tx_dropped_link_down);
-                shared.mark_down(bus.name(), clock.now_ns(), &e);
-            }
-            Err(BusError::TxQueueFull { .. }) => inc(&shared.counters.tx_kernel_queue_full),
-            Err(e) => {
-                inc(&shared.counters.tx_errors);
-                tracing::debug!("send: {e}");
-            }
-        }
-    }
-    periods
+/// How the tx thread waits on an empty queue.
+#[derive(Clone, Copy, Debug)]
+enum Wait {
+    /// Sleep this long, then look again ([`TxWait::Poll`]).
+    Nap(Duration),
+    /// Park in `recv_timeout` with this timeout (the stop check; [`TxWait::Block`]).
+    Park(Duration),
 }
 
-/// Longest nap of the tx thread between polls of its queue.
-const TX_POLL: Duration = Duration::from_micros(100);
+struct Tx {
+    ends: Ends,
+    queue: Receiver<Frame>,
+    log: Option<Sender<LogEntry>>,
+    wait: Wait,
+}
+
+impl Tx {
+    /// The next frame to send; None when the link stops or the queue's sender is gone.
+    fn next_frame(&self) -> Option<Frame> {
+        while !self.ends.shared.stop.load(Ordering::Acquire) {
+            match self.wait {
+                Wait::Nap(nap) => match self.queue.try_recv() {
+                    Ok(f) => return Some(f),
+                    Err(TryRecvError::Empty) => std::thread::sleep(nap),
+                    Err(TryRecvError::Disconnected) => return None,
+                },
+                Wait::Park(timeout) => match self.queue.recv_timeout(timeout) {
+                    Ok(f) => return Some(f),
+                    Err(RecvTimeoutError::Timeout) => {}
+                    Err(RecvTimeoutError::Disconnected) => return None,
+                },
+            }
+        }
+        None
+    }
+
+    fn run(self) -> Vec<Option<PeriodStats>> {
+        let Ends {
+            bus,
+            clock,
+            shared,
+            codec,
+        } = &self.ends;
+        let (bus, clock, shared) = (&**bus, &**clock, &**shared);
+        let mut periods: Vec<Option<PeriodStats>> = codec
+            .messages()
+            .map(|m| {
+                m.def()
+                    .cycle_time_ms
+                    .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
+            })
+            .collect();
+        while let Some(frame) = self.next_frame() {
+            if !shared.up.load(Ordering::Acquire) {
+                inc(&shared.counters.tx_dropped_link_down);
+                continue;
+            }
+            match bus.send(&frame) {
+                Ok(()) => {
+                    let now = clock.now_ns();
+                    inc(&shared.counters.tx_frames);
+                    to_log(self.log.as_ref(), shared, now, frame);
+                    if let Some(Some(p)) = codec
+                        .lookup(frame.id, frame.extended)
+                        .and_then(|m| periods.get_mut(m.index()))
+                    {
+                        p.record(now);
+                    }
+                }
+                Err(e) if e.is_link_lost() => {
+                    inc(&shared.counters.tx_dropped_link_down);
+                    shared.mark_down(bus.name(), clock.now_ns(), &e);
+                }
+                Err(BusError::TxQueueFull { .. }) => inc(&shared.counters.tx_kernel_queue_full),
+                Err(e) => {
+                    inc(&shared.counters.tx_errors);
+                    tracing::debug!("send: {e}");
+                }
+            }
+        }
+        periods
+    }
+}
 
 fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>, shared: &Shared) {
     let mut writer = CandumpWriter::new(out);
