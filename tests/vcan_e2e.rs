@@ -237,24 +237,13 @@ fn full_runup(strategy: &'static str) -> RunUp {
         !junit.contains("<failure"),
         "({strategy}) a criterion failed over {IFACE}:\n{junit}"
     );
-    assert_eq!(
-        p.bench.status.code(),
-        Some(0),
-        "({strategy}) {}",
-        p.stdout()
-    );
-    assert!(p.tcu_ok, "({strategy}) dct-tcu ends 0: {}", p.tcu);
-    assert_eq!(p.tcu["outcome"], "final", "({strategy}) {}", p.tcu);
+    // Exit 0 both, and in virtual time any link loss is a fault (supervision runs on
+    // simulated time).
+    p.assert_passed_to_the_final_step();
     assert_eq!(
         p.tcu["tcu"]["final_gear"].as_u64(),
         Some(4),
         "({strategy}) dct-tcu ends in 4th: {}",
-        p.tcu
-    );
-    // In virtual time the TCU's supervision runs on simulated time: any link loss is a fault.
-    assert_eq!(
-        p.tcu["tcu"]["counts"]["lost_events"], 0,
-        "({strategy}) {}",
         p.tcu
     );
     check_candump(&p.out);
@@ -349,22 +338,11 @@ fn vcan_virtual_time_runs_repeat_and_step_as_in_process() {
     let sc = runup(d.path(), "a", 3.0, 2);
     let runs = ["first", "second"].map(|name| sil::pair(d.path(), name, &sc, IFACE, "a"));
     for p in &runs {
-        assert_eq!(p.bench.status.code(), Some(0), "{}", p.stdout());
-        assert!(p.tcu_ok, "dct-tcu ends 0 on the final step: {}", p.tcu);
-        assert_eq!(p.tcu["outcome"], "final", "{}", p.tcu);
-        assert_eq!(p.tcu["tcu"]["counts"]["lost_events"], 0, "{}", p.tcu);
+        p.assert_passed_to_the_final_step();
         check_candump(&p.out);
     }
     sil::assert_same_run(&runs[0].out, &runs[1].out);
-    let in_process = d.path().join("in-process");
-    let o = sil::bench(&sc, &in_process, None);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
-    sil::assert_same_run(&runs[0].out, &in_process);
+    runs[0].assert_same_as_in_process(&sc, d.path());
 }
 
 /// The C example TCU (examples/c-tcu, built with make) as its own process against

@@ -16,19 +16,9 @@ fn two_processes_over_a_unix_pair_step_exactly_as_the_in_process_run() {
     let sc = sil::runup(d.path(), "a", 3.0, 2);
     let iface = format!("unix:pair-test-{}", std::process::id());
     let p = sil::pair(d.path(), "pair", &sc, &iface, "a");
-    assert_eq!(p.bench.status.code(), Some(0), "{}", p.stdout());
-    assert!(p.tcu_ok, "dct-tcu ends 0 on the final step: {}", p.tcu);
-    assert_eq!(p.tcu["outcome"], "final", "{}", p.tcu);
+    p.assert_passed_to_the_final_step();
     assert!(p.tcu["tcu"]["final_gear"].as_u64() >= Some(2), "{}", p.tcu);
-    let in_process = d.path().join("in-process");
-    let o = sil::bench(&sc, &in_process, None);
-    assert_eq!(
-        o.status.code(),
-        Some(0),
-        "{}",
-        String::from_utf8_lossy(&o.stdout)
-    );
-    sil::assert_same_run(&p.out, &in_process);
+    p.assert_same_as_in_process(&sc, d.path());
 }
 
 #[test]

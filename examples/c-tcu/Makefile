@@ -10,8 +10,10 @@ LDLIBS ?= -lgcc_s -lutil -lrt -lpthread -lm -ldl -lc
 
 all: lib tcu
 
+# The test profile (optimised, target/debug): the one the workspace's tests build, so the
+# library's dependencies are not compiled a second time.
 lib:
-	cd $(ROOT) && cargo build -p dct-sil-c
+	cd $(ROOT) && cargo build --profile test -p dct-sil-c
 
 tcu: tcu.c $(ROOT)/include/dct_sil.h $(LIB)
 	$(CC) $(CFLAGS) -I$(ROOT)/include -o $(OUT) tcu.c $(LIB) $(LDLIBS)

@@ -94,6 +94,33 @@ impl PairRun {
     pub fn stdout(&self) -> String {
         String::from_utf8_lossy(&self.bench.stdout).into_owned()
     }
+
+    /// Every criterion passed (exit 0), and dct-tcu ran to the bench's final step (exit 0,
+    /// outcome "final") without ever losing the bench.
+    pub fn assert_passed_to_the_final_step(&self) {
+        assert_eq!(self.bench.status.code(), Some(0), "{}", self.stdout());
+        assert!(
+            self.tcu_ok,
+            "dct-tcu ends 0 on the final step: {}",
+            self.tcu
+        );
+        assert_eq!(self.tcu["outcome"], "final", "{}", self.tcu);
+        assert_eq!(self.tcu["tcu"]["counts"]["lost_events"], 0, "{}", self.tcu);
+    }
+
+    /// The same scenario `sc` with the built-in TCU in process (into `dir/in-process`) steps
+    /// exactly as this run ([`assert_same_run`]).
+    pub fn assert_same_as_in_process(&self, sc: &Path, dir: &Path) {
+        let in_process = dir.join("in-process");
+        let o = bench(sc, &in_process, None);
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+        assert_same_run(&self.out, &in_process);
+    }
 }
 
 /// The bench and dct-tcu (strategy `strategy`) as two processes over `iface`, in `dir/name`.
