@@ -89,6 +89,11 @@ impl PhaseRecord {
             .insert(mesh.to_string(), s.rattle_persistence);
     }
 
+    /// Rattle impact energy of the phase: its rattle index times its duration (J).
+    pub fn rattle_energy_j(&self) -> f64 {
+        self.rattle_index_w * (self.t1_s - self.t0_s)
+    }
+
     /// Condition of a mesh in this phase.
     pub fn condition(&self, mesh: &str) -> Option<MeshCondition> {
         let has = |l: &Vec<String>| l.iter().any(|m| m == mesh);
@@ -202,6 +207,13 @@ pub struct RunSummary {
     /// The driveline's lowest modes in each gear (linearised; docs/model.md, "Modes").
     #[serde(skip_serializing_if = "Vec::is_empty", default)]
     pub modes: Vec<GearModes>,
+}
+
+impl RunSummary {
+    /// Rattle impact energy of the run: Σ over the phases of [`PhaseRecord::rattle_energy_j`] (J).
+    pub fn rattle_energy_j(&self) -> f64 {
+        self.phases.iter().map(PhaseRecord::rattle_energy_j).sum()
+    }
 }
 
 /// Each mesh's statistics over the whole run: `summary.json`'s `meshes`.

@@ -354,12 +354,7 @@ fn each_upshift_follows_the_last_and_slips_its_oncoming_clutch() {
 /// moves the ratio out of 0.5..2 must say why.
 #[test]
 fn change_detector_strategies_a_and_b_rattle_alike_over_the_runup() {
-    let energy = |s: &RunSummary| {
-        s.phases
-            .iter()
-            .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
-            .sum::<f64>()
-    };
+    let energy = |s: &RunSummary| s.rattle_energy_j();
     let (a, b) = (
         energy(&as_json(&runup_a().summary)),
         energy(&as_json(&runup_b().summary)),

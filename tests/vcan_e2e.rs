@@ -213,12 +213,12 @@ struct RunUp {
     shift_rattle_energy_j: f64,
 }
 
-/// Rattle impact energy of the phases `keep` selects: Σ rattle_index_w × (t1 − t0), J.
+/// Rattle impact energy of the phases `keep` selects (J).
 fn rattle_energy(s: &RunSummary, keep: impl Fn(&str) -> bool) -> f64 {
     s.phases
         .iter()
         .filter(|p| keep(&p.kind))
-        .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
+        .map(|p| p.rattle_energy_j())
         .sum()
 }
 

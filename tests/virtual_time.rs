@@ -5,6 +5,7 @@
 
 mod common;
 
+use common::sil::read;
 use dct_bench::realtime::{self, RealtimeOptions};
 use dct_bench::replay;
 use dct_bench::virtual_time::protocol::{self, Answer};
@@ -58,10 +59,6 @@ fn run_with(
 fn builtin(s: &Scenario, silent_from_s: Option<f64>) -> VirtualTcu {
     let tcu = realtime::builtin_can_tcu(s, 1.0, silent_from_s).unwrap();
     VirtualTcu::InProcess(vt::builtin_peer(tcu, Duration::from_secs(30)))
-}
-
-fn read(dir: &Path, f: &str) -> String {
-    std::fs::read_to_string(dir.join(f)).unwrap_or_else(|e| panic!("{f}: {e}"))
 }
 
 #[test]
@@ -371,15 +368,6 @@ fn a_frame_count_mismatch_names_what_was_expected_and_seen() {
     );
 }
 
-/// Rattle impact energy of a run: Σ over the phases of rattle_index_w × duration, J (the
-/// figure tests/paper_results.rs prints).
-fn rattle_energy_j(phases: &[dct_bench::summary::PhaseRecord]) -> f64 {
-    phases
-        .iter()
-        .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
-        .sum()
-}
-
 /// The full 10 s run-ups (a) and (b) in virtual time, built-in TCU in process: the lockstep
 /// run's shifts, and its rattle impact energy within a factor of 2 (the TCU's frames arrive
 /// one 1 ms step later than in lockstep, and rattle is chaotic). The same runs over vcan0
@@ -413,10 +401,7 @@ fn virtual_time_runups_shift_and_rattle_as_in_lockstep() {
             shifts(&lockstep.shifts),
             "{name}"
         );
-        let (e, e_lockstep) = (
-            rattle_energy_j(&r.summary.run.phases),
-            rattle_energy_j(&lockstep.phases),
-        );
+        let (e, e_lockstep) = (r.summary.run.rattle_energy_j(), lockstep.rattle_energy_j());
         eprintln!(
             "{name}: rattle impact energy {e:.2} J in virtual time, {e_lockstep:.2} J in lockstep"
         );

@@ -76,13 +76,7 @@ fn max_gear(f: &CaseFacts) -> Option<f64> {
 
 /// Rattle impact energy: each phase's rattle index times its duration, summed (J).
 fn rattle_energy_j(f: &CaseFacts) -> Option<f64> {
-    Some(
-        f.summary
-            .phases
-            .iter()
-            .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
-            .sum(),
-    )
+    Some(f.summary.rattle_energy_j())
 }
 
 macro_rules! kind_metric {

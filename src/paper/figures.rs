@@ -218,24 +218,13 @@ fn reduction_row(runs: &PaperRuns) -> Result<Row, String> {
     })
 }
 
-/// Rattle impact energy of a run: each phase's rattle index x its duration (J).
-fn rattle_energy_j(s: &RunSummary) -> f64 {
-    s.phases
-        .iter()
-        .map(|p| p.rattle_index_w * (p.t1_s - p.t0_s))
-        .sum()
-}
-
 /// The phase with the most rattle energy.
 fn top_phase(s: &RunSummary) -> String {
     s.phases
         .iter()
-        .max_by(|a, b| {
-            (a.rattle_index_w * (a.t1_s - a.t0_s))
-                .total_cmp(&(b.rattle_index_w * (b.t1_s - b.t0_s)))
-        })
+        .max_by(|a, b| a.rattle_energy_j().total_cmp(&b.rattle_energy_j()))
         .map_or("-".into(), |p| {
-            format!("{} {:.2} J", p.name, p.rattle_index_w * (p.t1_s - p.t0_s))
+            format!("{} {:.2} J", p.name, p.rattle_energy_j())
         })
 }
 
@@ -246,8 +235,8 @@ fn relative_motion_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
     };
     let b_um = params.mesh.half_backlash_m * 1e6;
     let (ea, eb) = (
-        rattle_energy_j(runs.a.summary()),
-        rattle_energy_j(runs.b.summary()),
+        runs.a.summary().rattle_energy_j(),
+        runs.b.summary().rattle_energy_j(),
     );
     Ok(vec![
         Row {
