@@ -21,6 +21,8 @@ const EXIT_CODES: &str = "Exit codes:
   5  run --clock virtual: the TCU did not answer a step within --step-timeout-s, or broke the
      step protocol (wrong step, corrupt TCU_StepDone, frame count); step.json names the step,
      every report is written and no verdict is PASS
+  6  run: stopped by SIGINT or SIGTERM before its end; every report is written, every verdict
+     NOT JUDGED (criteria for the whole run say nothing about a part of it)
   101  a bug in dct-bench (a panic, with its backtrace under RUST_BACKTRACE=1): please report it";
 
 /// Exit code of a user or setup error.
@@ -343,6 +345,7 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
         .unwrap_or_else(realtime::bench_rt_defaults);
     let rt = realtime::rt_config_for(&scenario, base, &opts);
     let shared = RtShared::new();
+    let signals = shared.clone();
     shared
         .install_signal_handlers()
         .context("cannot install the Ctrl-C / SIGTERM handlers")?;
@@ -352,11 +355,12 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     };
     if virtual_clock {
         let (f, t) = (&faults, args.step_timeout_s);
-        let end = dct_bench::virtual_time::cli::run(&scenario, &rt, opts, iface, f, t, shared)?;
-        if end.protocol_error {
-            std::process::exit(dct_bench::virtual_time::cli::EXIT_STEP_PROTOCOL);
-        }
-        return Ok(end.outcome);
+        use dct_bench::virtual_time::cli::{self, RunEnd};
+        return match cli::run(&scenario, &rt, opts, iface, f, t, shared)? {
+            RunEnd::Judged(outcome) => Ok(outcome),
+            RunEnd::ProtocolError => std::process::exit(cli::EXIT_STEP_PROTOCOL),
+            RunEnd::Stopped => std::process::exit(EXIT_STOPPED),
+        };
     }
     let tcu = match iface {
         Some(i) if i.starts_with(dct_sil::unix_bus::PREFIX) => bail!(
@@ -391,6 +395,15 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(args.relax_timing));
     if let Some(why) = &facts.timing_relaxed {
         println!("  timing verdicts relaxed: {why}");
+    }
+    let reached_s = r.summary.run.duration_s;
+    if let Some(why) = signals
+        .stop_requested()
+        .then(|| verdicts::stopped_by_signal(reached_s, scenario.duration_s, scenario.tick_s()))
+        .flatten()
+    {
+        verdicts::judge_stopped(&r.dir, &scenario, &facts, &why).context("writing the verdicts")?;
+        std::process::exit(EXIT_STOPPED);
     }
     let timeout = r
         .summary
@@ -502,6 +515,9 @@ const EXIT_TCU_FAILED: i32 = 1;
 /// ... when no TCU criterion failed but the bench is at fault: verdicts INVALID because the
 /// bench fell silent longer than the TCU's timeouts, or the bench's own criteria failed.
 const EXIT_BENCH_FAULT: i32 = 4;
+/// `dct-bench run`'s exit code when SIGINT or SIGTERM stopped the run before its end (every
+/// report written, every verdict NOT JUDGED).
+const EXIT_STOPPED: i32 = 6;
 
 /// Exits with the scenario's code (the verdicts are written and printed by then).
 fn exit_with(outcome: ScenarioOutcome) -> anyhow::Result<()> {

@@ -84,6 +84,39 @@ pub fn cut_short(verdicts: &mut [Verdict], why: &str) {
     }
 }
 
+/// Why a run stopped by SIGINT or SIGTERM at `reached_s` of its `planned_s` simulated
+/// seconds is not judged; `None` when it ran to its end (a signal after the last tick).
+pub fn stopped_by_signal(reached_s: f64, planned_s: f64, tick_s: f64) -> Option<String> {
+    (reached_s + 0.5 * tick_s < planned_s).then(|| {
+        format!("stopped by SIGINT or SIGTERM at {reached_s:.3} s of the run's {planned_s:.3} s")
+    })
+}
+
+/// A run stopped by the user before its end: a `reaches gear 4` would FAIL and a `max jerk`
+/// PASS on what was never run, so every verdict becomes NOT JUDGED with `why`
+/// ([`stopped_by_signal`]); the command exits with its own code, neither PASS nor FAIL.
+pub fn not_judged(verdicts: &mut [Verdict], why: &str) {
+    for v in verdicts.iter_mut() {
+        v.outcome = Outcome::NotJudged;
+        v.reason = Some(why.to_string());
+    }
+}
+
+/// A run stopped by SIGINT or SIGTERM before its end: every verdict NOT JUDGED with `why`
+/// ([`stopped_by_signal`]), written and printed with the STOPPED line.
+pub fn judge_stopped(
+    dir: &Path,
+    scenario: &Scenario,
+    facts: &RunFacts,
+    why: &str,
+) -> anyhow::Result<()> {
+    let mut v = judge_all(&scenario.criteria, facts);
+    not_judged(&mut v, why);
+    write_judged(dir, scenario, &v)?;
+    print_stopped(dir, &v, why);
+    Ok(())
+}
+
 /// Writes `verdicts.json` and (when there are verdicts) `junit.xml`.
 pub fn write_judged(dir: &Path, scenario: &Scenario, verdicts: &[Verdict]) -> anyhow::Result<()> {
     crate::rundir::write_json(&dir.join("verdicts.json"), &verdicts)?;
@@ -109,6 +142,21 @@ pub fn print_verdicts(dir: &Path, verdicts: &[Verdict]) {
         println!("{line}");
     }
     println!("{}", conclusion(verdicts));
+}
+
+/// The verdicts of a run stopped before its end ([`not_judged`]) and why none is judged.
+pub fn print_stopped(dir: &Path, verdicts: &[Verdict], why: &str) {
+    if !verdicts.is_empty() {
+        println!("verdicts ({}):", dir.join("junit.xml").display());
+        for line in verdict_lines(verdicts) {
+            println!("{line}");
+        }
+    }
+    println!(
+        "STOPPED: {why}: criteria written for the whole run are not judged on a part of it \
+         (every report written to {})",
+        dir.display()
+    );
 }
 
 /// How a verdict shows in JUnit: a failure only when the TCU failed (or a required
@@ -403,5 +451,27 @@ mod tests {
             "this machine could not hold 1 kHz (500 deadline misses, over the scenario's \
              limit); see `dct-bench doctor`; for CI use `--clock virtual`"
         );
+    }
+
+    #[test]
+    fn a_run_stopped_before_its_end_judges_nothing_one_stopped_after_its_last_tick_is_judged() {
+        let tick_s = 1e-4;
+        assert_eq!(
+            stopped_by_signal(10.0, 10.0, tick_s),
+            None,
+            "ran to its end"
+        );
+        let why = stopped_by_signal(2.5, 10.0, tick_s).expect("stopped early");
+        assert!(why.contains("2.500 s of the run's 10.000 s"), "{why}");
+        // A passing and a failing verdict both become NOT JUDGED: neither is evidence.
+        let mut f = sound();
+        f.e2e_errors = 3;
+        let mut v = judge_all(&criteria(), &f);
+        assert!(v.iter().any(|x| x.outcome == Outcome::Pass));
+        assert!(v.iter().any(|x| x.outcome == Outcome::Fail));
+        not_judged(&mut v, &why);
+        assert!(v
+            .iter()
+            .all(|x| x.outcome == Outcome::NotJudged && x.reason.as_deref() == Some(why.as_str())));
     }
 }

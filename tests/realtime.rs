@@ -111,6 +111,17 @@ fn a_run_writes_every_report_and_logs_both_directions() {
     assert!(s["bus"]["link"]["tx_frames"].as_u64().unwrap() > 100);
     assert!(!s["bus"]["tcu"].is_null(), "the built-in TCU's report");
     assert!(!s["phases"].as_array().unwrap().is_empty());
+    // The CPU shares of timing.json, in the summary too.
+    assert_eq!(s["cpu"]["sim_share"], timing.thread_cpu.sim_share);
+    assert_eq!(s["cpu"]["helpers_share"], timing.thread_cpu.helpers_share);
+    assert_eq!(
+        s["cpu"]["busiest_helper"]["name"].as_str(),
+        timing
+            .thread_cpu
+            .busiest_helper
+            .as_ref()
+            .map(|t| t.name.as_str())
+    );
     // 0.5 s of the launch: g3 and g5 rattle, and the rattle index (impact power) says so.
     let launch = s["phases"]
         .as_array()

@@ -1,6 +1,6 @@
-//! The `dct-tcu` node against a paced bench: in process on threads, as a separate process over
-//! vcan0 (stopped by SIGTERM), and the binary's errors for a missing interface and bad
-//! arguments or configs.
+//! The `dct-tcu` node against a paced bench in process on threads, and the binary's errors for
+//! a missing interface and bad arguments or configs. (dct-tcu as a process over vcan0, stopped
+//! by SIGTERM, is tests/vcan_e2e.rs's wall-clock smoke test.)
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -10,7 +10,6 @@ use dct_bench::frames::{BenchFrames, BenchState, BenchStatus, CommandSource};
 use dct_can::{Bus, FaultConfig, SupervisionConfig, VirtualBus};
 use dct_tcu::can_tcu::node::{run_node, NodeOptions};
 use dct_tcu::can_tcu::{CanTcu, CanTcuConfig};
-use dct_tcu::ShiftPhase;
 
 mod common;
 use common::{codec, driveline, root, scenario};
@@ -22,7 +21,6 @@ static GLOBAL: dct_testkit::CountingAlloc = dct_testkit::CountingAlloc;
 struct PacedBench {
     live_ticks: u64,
     max_gear: u8,
-    saw_running: bool,
     summary: dct_bench::frames::BenchFramesSummary,
     link: dct_can::LinkReport,
 }
@@ -51,7 +49,7 @@ fn paced_bench(bus: Arc<dyn Bus>, time_scale: f64, run_s: f64) -> PacedBench {
     let dt_us = 100u64;
     let end_us = (run_s * 1e6) as u64;
     let start = Instant::now();
-    let (mut k, mut live_ticks, mut max_gear, mut saw_running) = (0u64, 0u64, 0u8, false);
+    let (mut k, mut live_ticks, mut max_gear) = (0u64, 0u64, 0u8);
     while k * dt_us < end_us {
         let due_us = (start.elapsed().as_secs_f64() * 1e6 / time_scale) as u64;
         while k * dt_us <= due_us.min(end_us) {
@@ -63,7 +61,6 @@ fn paced_bench(bus: Arc<dyn Bus>, time_scale: f64, run_s: f64) -> PacedBench {
             live_ticks += u64::from(cmds.source == CommandSource::Live);
             if let Some(s) = cmds.tcu {
                 max_gear = max_gear.max(s.current_gear);
-                saw_running |= s.phase == ShiftPhase::Running;
             }
             let d = scenario.driver.sample(t as f64 * 1e-6);
             let o = plant.step(&cmds.plant_inputs(&d), dt_us as f64 * 1e-6);
@@ -82,7 +79,6 @@ fn paced_bench(bus: Arc<dyn Bus>, time_scale: f64, run_s: f64) -> PacedBench {
     PacedBench {
         live_ticks,
         max_gear,
-        saw_running,
         summary: bench.summary(),
         link: link.stop(),
     }
@@ -145,92 +141,6 @@ fn the_tcu_node_runs_in_process_on_threads() {
         text.lines().any(|l| l.contains(" vbus-rt 108#")),
         "BENCH_TransSpeeds logged"
     );
-}
-
-/// `dct-tcu` as its own process on vcan against the bench on this process, then SIGTERM.
-/// Needs a vcan interface (the VM harness in scripts/vcan-vm/ provides one): DCT_VCAN_IFACE
-/// names it (default vcan0); DCT_TIME_SCALE (the VM sets 40) stretches both sides' time.
-#[test]
-#[ignore = "needs a vcan interface: run by the VM harness with --run-ignored only"]
-fn vcan_dct_tcu_process_drives_the_bench_and_stops_on_sigterm() {
-    let iface = std::env::var("DCT_VCAN_IFACE").unwrap_or_else(|_| "vcan0".into());
-    let bench_bus = match dct_can::SocketCanBus::open(&iface) {
-        Ok(b) => b,
-        Err(e) => {
-            eprintln!("SKIPPED: no vcan interface ({iface}: {e})");
-            assert!(
-                std::env::var("DCT_ALLOW_NO_VCAN").is_ok_and(|v| v == "1"),
-                "no vcan interface {iface}: {e}; set DCT_ALLOW_NO_VCAN=1 to accept"
-            );
-            return;
-        }
-    };
-    let time_scale: f64 = std::env::var("DCT_TIME_SCALE")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1.0);
-    let in_vm = std::env::var_os("DCT_IN_VM").is_some();
-    eprintln!(
-        "vcan {iface}, time scale {time_scale}{}",
-        if in_vm { " (in the VM)" } else { "" }
-    );
-    let dir = tempfile::tempdir().unwrap();
-    let (dump, report) = (dir.path().join("tcu.log"), dir.path().join("tcu.json"));
-    let scale = time_scale.to_string();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_dct-tcu"))
-        .args(["--iface", &iface, "--time-scale", &scale, "--strategy", "a"])
-        .arg("--candump")
-        .arg(&dump)
-        .arg("--report")
-        .arg(&report)
-        .current_dir(root())
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("dct-tcu starts");
-    // Launch ends near 1.4 s simulated: the TCU is Running by 1.6 s.
-    let bench = paced_bench(Arc::new(bench_bus), time_scale, 1.6);
-    let kill = std::process::Command::new("kill")
-        .args(["-TERM", &child.id().to_string()])
-        .status()
-        .expect("kill runs");
-    assert!(kill.success());
-    let deadline = Instant::now() + Duration::from_secs_f64(10.0 * time_scale.max(1.0));
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait") {
-            break s;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            panic!("dct-tcu did not stop on SIGTERM");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let out = child.wait_with_output().expect("output");
-    let (stdout, stderr) = (
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr),
-    );
-    eprintln!("dct-tcu: {stdout}{stderr}");
-    assert_eq!(status.code(), Some(0), "clean stop on SIGTERM");
-    assert!(stdout.contains("dct-tcu:"), "{stdout}");
-    assert!(
-        bench.live_ticks > 1000 && bench.saw_running,
-        "the TCU drove the bench"
-    );
-    assert_eq!(bench.summary.rx.rejected, 0);
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).expect("report written"))
-            .expect("report is JSON");
-    assert!(
-        json["tcu"]["counts"]["frames_applied"]
-            .as_u64()
-            .unwrap_or(0)
-            > 100
-    );
-    let log = std::fs::read_to_string(&dump).expect("candump written");
-    let ok = |id: &str| log.lines().any(|l| l.contains(&format!(" {iface} {id}#")));
-    assert!(ok("100") && ok("108"), "both directions in the candump log");
 }
 
 /// A `Write` into a shared buffer, for the node's candump log.

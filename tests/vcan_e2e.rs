@@ -6,7 +6,8 @@
 //!
 //! - `vcan_bench_and_dct_tcu_processes_shift_to_2nd`: the one wall-clock run, a smoke test of
 //!   the real-time path (launch and the 1-2 shift), at `DCT_TIME_SCALE` (50 in the VM: TCG
-//!   runs floating point ~37x slower) with `DCT_IN_VM=1` (timing verdicts relaxed, and said).
+//!   runs floating point ~37x slower) with `DCT_IN_VM=1` (timing verdicts relaxed, and said);
+//!   dct-tcu is then stopped by SIGTERM and must exit 0 with its report.
 //! - Everything else runs in virtual time (docs/bus.md, "Virtual time"): no time scale, no
 //!   wall clock on the simulation path, so a loaded VM cannot corrupt the run.
 //!   - `vcan_virtual_time_runs_repeat_and_step_as_in_process`: two runs over vcan0 give the
@@ -58,23 +59,37 @@ fn time_scale() -> f64 {
         .unwrap_or(1.0)
 }
 
-struct Tcu(Child);
+/// dct-tcu on the wall clock as a child process; stopped by SIGTERM ([`Tcu::stop`]), or
+/// killed when a failed test drops it.
+struct Tcu(Option<Child>);
 
-impl Drop for Tcu {
-    fn drop(&mut self) {
-        // SIGTERM: dct-tcu stops cleanly and writes its report; then make sure it is gone.
+impl Tcu {
+    /// SIGTERM: dct-tcu must stop cleanly and write its report; its exit code (None when it
+    /// had to be killed after 30 s).
+    fn stop(mut self) -> Option<i32> {
+        let mut child = self.0.take()?;
         let _ = Command::new("kill")
-            .args(["-TERM", &self.0.id().to_string()])
+            .args(["-TERM", &child.id().to_string()])
             .status();
         let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
         while std::time::Instant::now() < deadline {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
+            if let Ok(Some(s)) = child.try_wait() {
+                return s.code();
             }
             std::thread::sleep(std::time::Duration::from_millis(100));
         }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
+        let _ = child.kill();
+        let _ = child.wait();
+        None
+    }
+}
+
+impl Drop for Tcu {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.0.take() {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
     }
 }
 
@@ -90,11 +105,20 @@ fn start_tcu(dir: &Path, strategy: &str, scale: f64) -> Tcu {
         .stderr(Stdio::inherit())
         .spawn()
         .expect("dct-tcu starts");
-    Tcu(child)
+    Tcu(Some(child))
 }
 
-/// Bench and TCU over vcan0; returns the bench's exit code, stdout and the run directory.
-fn bench_against_tcu(dir: &Path, scenario: &Path, strategy: &str) -> (i32, String, PathBuf) {
+/// What a wall-clock run of the bench against dct-tcu over vcan0 gave.
+struct WallRun {
+    bench_code: i32,
+    stdout: String,
+    out: PathBuf,
+    /// dct-tcu's exit code on the SIGTERM sent after the bench ended.
+    tcu_code: Option<i32>,
+}
+
+/// Bench and TCU over vcan0, then SIGTERM to the TCU.
+fn bench_against_tcu(dir: &Path, scenario: &Path, strategy: &str) -> WallRun {
     let scale = time_scale();
     let tcu = start_tcu(dir, strategy, scale);
     let out = dir.join("run");
@@ -107,10 +131,15 @@ fn bench_against_tcu(dir: &Path, scenario: &Path, strategy: &str) -> (i32, Strin
         .arg(&out)
         .output()
         .expect("dct-bench starts");
-    drop(tcu);
+    let tcu_code = tcu.stop();
     let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
     eprintln!("{stdout}\n{}", String::from_utf8_lossy(&o.stderr));
-    (o.status.code().unwrap_or(-1), stdout, out)
+    WallRun {
+        bench_code: o.status.code().unwrap_or(-1),
+        stdout,
+        out,
+        tcu_code,
+    }
 }
 
 fn check_candump(out: &Path) {
@@ -148,7 +177,8 @@ fn check_timing_relaxed_in_vm(stdout: &str, junit: &str) {
 /// by more than the TCU tolerates even at time scale 50; it must then say so itself. So the
 /// run ends one of two ways, both checked: every criterion passed and the TCU reached 2nd
 /// (exit 0), or a bench fault (exit 4) with the stretches named in summary.json and every
-/// TCU criterion INVALID, never failed. Frames flow both ways in either case.
+/// TCU criterion INVALID, never failed. Frames flow both ways in either case, and dct-tcu
+/// stops cleanly on the SIGTERM sent after the bench ends (exit 0, its report written).
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
 fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
@@ -159,7 +189,22 @@ fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
     // 2.5 s of the run-up: launch and the 1-2 shift (done by ~2.3 s); ~2 min of wall time
     // at scale 50.
     let sc = runup(d.path(), "a", 2.5, 2);
-    let (code, stdout, out) = bench_against_tcu(d.path(), &sc, "a");
+    let WallRun {
+        bench_code: code,
+        stdout,
+        out,
+        tcu_code,
+    } = bench_against_tcu(d.path(), &sc, "a");
+    // dct-tcu's wall-clock node stops cleanly on SIGTERM and writes its report.
+    assert_eq!(tcu_code, Some(0), "dct-tcu's exit on SIGTERM");
+    let tcu: serde_json::Value =
+        serde_json::from_str(&sil::read(d.path(), "tcu.json")).expect("tcu.json parses");
+    assert!(
+        tcu.pointer("/tcu/counts/frames_applied")
+            .and_then(|n| n.as_u64())
+            > Some(100),
+        "the TCU took the bench's frames: {tcu}"
+    );
     let junit = std::fs::read_to_string(out.join("junit.xml")).expect("junit.xml");
     assert!(junit.contains("name=\"reaches gear 2\""), "{junit}");
     assert!(
@@ -177,8 +222,6 @@ fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
     match code {
         0 => {
             assert_eq!(faults, 0, "exit 0 with bench faults: {stdout}");
-            let tcu: serde_json::Value =
-                serde_json::from_str(&sil::read(d.path(), "tcu.json")).expect("tcu.json parses");
             assert!(
                 tcu.pointer("/tcu/final_gear").and_then(|g| g.as_u64()) >= Some(2),
                 "{tcu}"

@@ -71,6 +71,32 @@ pub struct RealtimeSummary {
     /// Virtual-time runs: the step report (it replaces the timing reports).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub step: Option<crate::virtual_time::StepReport>,
+    /// Real-time runs: the bench's share of a CPU (every thread in timing.json `thread_cpu`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cpu: Option<CpuSection>,
+}
+
+/// The `cpu` section of summary.json: how much of a CPU the sim thread and the bench's helper
+/// threads took over the run (1.0 = one whole CPU), what a TCU on the same machine is left.
+#[derive(Serialize)]
+pub struct CpuSection {
+    pub sim_share: f64,
+    pub helpers_share: f64,
+    /// The busiest helper thread (its name, CPU ms and share).
+    pub busiest_helper: Option<dct_rt::ThreadCpu>,
+    /// How it was measured: `schedstat` (ns), `stat` (10 ms ticks) or empty (not measured).
+    pub source: String,
+}
+
+impl CpuSection {
+    fn of(r: &dct_rt::ThreadCpuReport) -> Self {
+        CpuSection {
+            sim_share: r.sim_share,
+            helpers_share: r.helpers_share,
+            busiest_helper: r.busiest_helper.clone(),
+            source: r.source.clone(),
+        }
+    }
 }
 
 /// The longest gap between two frames of one of the peer's messages.
@@ -214,6 +240,7 @@ pub(super) fn realtime_summary(
         peer_max_frame_gap,
         safe_state_from_s: out.safe_state_tick.map(|k| k as f64 * scenario.tick_s()),
         step: None,
+        cpu: Some(CpuSection::of(&timing.thread_cpu)),
     }
 }
 

@@ -18,10 +18,13 @@ pub const NO_DEADLINES: &str =
     "virtual time: no wall-clock deadlines, deadline criteria do not apply";
 
 /// How the command ended.
-pub struct RunEnd {
-    pub outcome: ScenarioOutcome,
-    /// The step protocol failed: exit [`EXIT_STEP_PROTOCOL`].
-    pub protocol_error: bool,
+pub enum RunEnd {
+    /// The run reached its end and was judged.
+    Judged(ScenarioOutcome),
+    /// The step protocol failed: exit [`EXIT_STEP_PROTOCOL`], no verdict PASS.
+    ProtocolError,
+    /// SIGINT or SIGTERM stopped the run between two steps before its end: nothing judged.
+    Stopped,
 }
 
 /// Runs `scenario` in virtual time (the built-in TCU in process, or the TCU on `iface`),
@@ -51,12 +54,21 @@ pub fn run(
     let bench_faults = faults.bench_config();
     let make_bench = move |_: &Scenario| crate::bench_side::bench_frames_with(bench_faults.clone());
     let opts = VirtualOptions { base, step_timeout };
+    let signals = shared.clone();
     let r = super::run(scenario, rt, &opts, tcu, make_bench, shared)?;
     print_summary(&r);
     if !faults.is_empty() {
         crate::rundir::write_json(&r.dir.join("faults.json"), faults)?;
     }
     let facts = verdicts::bus_run_facts(&r.summary, 0, Some(NO_DEADLINES.into()));
+    let reached_s = r.summary.run.duration_s;
+    if let Some(why) = (r.error.is_none() && signals.stop_requested())
+        .then(|| verdicts::stopped_by_signal(reached_s, scenario.duration_s, scenario.tick_s()))
+        .flatten()
+    {
+        verdicts::judge_stopped(&r.dir, scenario, &facts, &why).context("writing the verdicts")?;
+        return Ok(RunEnd::Stopped);
+    }
     let mut v = judge_all(&scenario.criteria, &facts);
     if let Some(e) = &r.error {
         verdicts::cut_short(&mut v, &e.to_string());
@@ -71,9 +83,9 @@ pub fn run(
             r.dir.display()
         );
     }
-    Ok(RunEnd {
-        outcome: ScenarioOutcome::of(&v),
-        protocol_error: r.error.is_some(),
+    Ok(match r.error {
+        Some(_) => RunEnd::ProtocolError,
+        None => RunEnd::Judged(ScenarioOutcome::of(&v)),
     })
 }
 

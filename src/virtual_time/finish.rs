@@ -101,6 +101,8 @@ pub fn finish<B: BenchSide>(
         peer_max_frame_gap: peer_gap,
         safe_state_from_s: out.safe_state_tick.map(|k| k as f64 * scenario.tick_s()),
         step: Some(report),
+        // The step report has where the wall time went.
+        cpu: None,
     };
     crate::rundir::write_json(&dir.join("summary.json"), &summary).context("summary.json")?;
     crate::rundir::write_json(&dir.join(STEP_FILE), &summary.step).context(STEP_FILE)?;
