@@ -399,8 +399,8 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
     }
     let d = tempfile::tempdir().expect("temp dir");
     let exe = d.path().join("c-tcu");
-    // `make tcu`: only cc, with the library the host built (the host's tests build it with
-    // `make`; cargo under TCG would take minutes). Without it, `make` builds it here too.
+    // `make tcu`: only cc, with the library the host's test build made (cargo under TCG
+    // would take minutes). Without it, `make` builds it here too.
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let lib_built = root.join("target/debug/libdct_sil_c.a").exists();
     let made = Command::new("make")

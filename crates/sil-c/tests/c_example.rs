@@ -1,4 +1,4 @@
-//! examples/c-tcu built with `make` (cargo builds the static library, cc the program) and run
+//! examples/c-tcu built with `make tcu` (cc, with the static library of this test's build) and run
 //! as its own process against a scripted bench over the host-only `unix:NAME` transport.
 
 use std::path::PathBuf;
@@ -29,14 +29,28 @@ fn build(dir: &tempfile::TempDir) -> Option<PathBuf> {
         }
     }
     let out = dir.path().join("tcu");
-    let status = Command::new("make")
-        .arg("-C")
+    let mut make = Command::new("make");
+    make.arg("-C")
         .arg(root().join("examples/c-tcu"))
-        .arg(format!("OUT={}", out.display()))
-        .status()
-        .expect("make runs");
+        .arg(format!("OUT={}", out.display()));
+    // The static library of the build that made this test (cargo emits the lib's every crate
+    // type, so it is as fresh as this binary): `make tcu`, cc only. A `make` that ran cargo
+    // from inside a test would resolve the features anew and recompile for a minute.
+    match built_library() {
+        Some(lib) => make.arg("tcu").arg(format!("LIB={}", lib.display())),
+        None => make.arg("all"),
+    };
+    let status = make.status().expect("make runs");
     assert!(status.success(), "make of examples/c-tcu failed");
     Some(out)
+}
+
+/// `libdct_sil_c.a` beside this test's profile directory (target/debug for the test
+/// profile), when this build made one.
+fn built_library() -> Option<PathBuf> {
+    let exe = std::env::current_exe().ok()?;
+    let lib = exe.parent()?.parent()?.join("libdct_sil_c.a");
+    lib.is_file().then_some(lib)
 }
 
 #[test]
