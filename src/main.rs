@@ -345,7 +345,6 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
         .unwrap_or_else(realtime::bench_rt_defaults);
     let rt = realtime::rt_config_for(&scenario, base, &opts);
     let shared = RtShared::new();
-    let signals = shared.clone();
     shared
         .install_signal_handlers()
         .context("cannot install the Ctrl-C / SIGTERM handlers")?;
@@ -362,6 +361,29 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
             RunEnd::Stopped => std::process::exit(EXIT_STOPPED),
         };
     }
+    run_on_the_wall_clock(
+        &scenario,
+        &rt,
+        &opts,
+        iface,
+        &faults,
+        args.relax_timing,
+        shared,
+    )
+}
+
+/// `run` on the (scaled) wall clock: the executive at the scenario's rate, the TCU built in
+/// or on `iface`; the summary, the verdicts and how the run ended.
+fn run_on_the_wall_clock(
+    scenario: &Scenario,
+    rt: &dct_rt::RtConfig,
+    opts: &realtime::RealtimeOptions,
+    iface: Option<String>,
+    faults: &ScenarioFaults,
+    relax_timing: bool,
+    shared: std::sync::Arc<RtShared>,
+) -> anyhow::Result<ScenarioOutcome> {
+    let signals = shared.clone();
     let tcu = match iface {
         Some(i) if i.starts_with(dct_sil::unix_bus::PREFIX) => bail!(
             "--iface {i}: a Unix datagram pair carries the step protocol only; add --clock virtual (or use a CAN interface such as vcan0)"
@@ -375,7 +397,7 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
             realtime::TcuPlacement::Interface(i)
         }
         None => realtime::TcuPlacement::Virtual(realtime::builtin_tcu_silent_from(
-            &scenario,
+            scenario,
             opts.tcu_cycle_ms,
             faults.tcu_silent_from_s,
         )?),
@@ -385,14 +407,14 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
     let bench_faults = faults.bench_config();
     let make_bench =
         move |_: &Scenario| dct_bench::bench_side::bench_frames_with(bench_faults.clone());
-    let r = realtime::run(&scenario, &rt, &opts, tcu, make_bench, shared)?;
-    print_realtime_summary(&r);
+    let r = realtime::run(scenario, rt, opts, tcu, make_bench, shared)?;
+    realtime::report::print_console_summary(&r);
     println!("run directory: {}", r.dir.display());
     if !faults.is_empty() {
         // config.json mirrors the scenario without its faults: keep them with the run.
-        rundir::write_json(&r.dir.join("faults.json"), &faults)?;
+        rundir::write_json(&r.dir.join("faults.json"), faults)?;
     }
-    let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(args.relax_timing));
+    let facts = verdicts::realtime_facts(&r, verdicts::timing_relaxed(relax_timing));
     if let Some(why) = &facts.timing_relaxed {
         println!("  timing verdicts relaxed: {why}");
     }
@@ -402,7 +424,7 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
         .then(|| verdicts::stopped_by_signal(reached_s, scenario.duration_s, scenario.tick_s()))
         .flatten()
     {
-        verdicts::judge_stopped(&r.dir, &scenario, &facts, &why).context("writing the verdicts")?;
+        verdicts::judge_stopped(&r.dir, scenario, &facts, &why).context("writing the verdicts")?;
         std::process::exit(EXIT_STOPPED);
     }
     let timeout = r
@@ -414,46 +436,7 @@ fn run(args: RunArgs) -> anyhow::Result<ScenarioOutcome> {
             timeout_ms: t.timeout_ms,
             tolerated_lag_ms: t.tolerated_lag_ms,
         });
-    judge(&r.dir, &scenario, &facts, timeout)
-}
-
-/// The console summary of a real-time run: timing, grants, the end state.
-fn print_realtime_summary(r: &realtime::RealtimeRun) {
-    let t = &r.timing;
-    let s = &r.summary;
-    println!(
-        "{}: {:.3} s simulated in {:.3} s wall (time scale {}), stop: {:?}",
-        s.run.scenario, s.run.duration_s, t.wall_duration_s, t.time_scale, t.stop_reason
-    );
-    println!(
-        "  ticks {}  deadline misses {} ({:.2e})  max consecutive {}  max lag {:.1} us",
-        t.ticks, t.deadline_misses, t.miss_rate, t.max_consecutive_misses, t.max_lag_us
-    );
-    println!(
-        "  wake latency p99 {:.1} us  p99.9 {:.1} us  max {:.1} us;  exec p50 {:.1} us  p99 {:.1} us  max {:.1} us",
-        t.wake_latency_us.p99,
-        t.wake_latency_us.p999,
-        t.wake_latency_us.max,
-        t.exec_us.p50,
-        t.exec_us.p99,
-        t.exec_us.max
-    );
-    println!(
-        "  SCHED_FIFO {}  SCHED_DEADLINE {}  mlockall {}  affinity {}  queue overflows {}",
-        t.grants.sched_fifo.granted,
-        t.grants.sched_deadline.granted,
-        t.grants.mlockall.granted,
-        t.grants.affinity.granted,
-        t.queue_overflows
-    );
-    println!("  {}", t.thread_cpu.summary_line());
-    println!("{}", realtime::report::final_line(s));
-    for line in realtime::report::bench_state_lines(s) {
-        println!("{line}");
-    }
-    if let Some(e) = &s.journal.error {
-        eprintln!("warning: journal: {e}");
-    }
+    judge(&r.dir, scenario, &facts, timeout)
 }
 
 /// Exit code 0: every tick matched; 1: a tick differs; 2 ([`EXIT_USER_ERROR`]): the run

@@ -1,24 +1,25 @@
-//! End to end over SocketCAN: `dct-bench run --iface vcan0` and `dct-tcu --iface vcan0` as
+//! End to end over SocketCAN: `dct-bench run --iface vcanN` and `dct-tcu --iface vcanN` as
 //! two separate processes; the verdicts in junit.xml and the run's `candump -L` log (both
-//! directions' IDs) are checked. Needs a vcan0 interface: `scripts/test-all` runs these in
-//! the qemu VM (docs/vcan-vm.md). Without vcan0 the tests print `SKIPPED: ...` and fail,
-//! unless `DCT_ALLOW_NO_VCAN=1`.
+//! directions' IDs) are checked. Needs vcan0..vcan3: `scripts/test-all` runs these in the
+//! qemu VM (docs/vcan-vm.md). Without them the tests print `SKIPPED: ...` and fail, unless
+//! `DCT_ALLOW_NO_VCAN=1`.
 //!
 //! - `vcan_bench_and_dct_tcu_processes_shift_to_2nd`: the one wall-clock run, a smoke test of
 //!   the real-time path (launch and the 1-2 shift), at `DCT_TIME_SCALE` (50 in the VM: TCG
 //!   runs floating point ~37x slower) with `DCT_IN_VM=1` (timing verdicts relaxed, and said);
-//!   dct-tcu is then stopped by SIGTERM and must exit 0 with its report.
-//! - Everything else runs in virtual time (docs/bus.md, "Virtual time"): no time scale, no
-//!   wall clock on the simulation path, so a loaded VM cannot corrupt the run.
-//!   - `vcan_virtual_time_runs_repeat_and_step_as_in_process`: two runs over vcan0 give the
+//!   dct-tcu is then stopped by SIGTERM and must exit 0 with its report. It runs alone.
+//! - `vcan_virtual_time_*` run in virtual time (docs/bus.md, "Virtual time"): no time scale,
+//!   no wall clock on the simulation path, so a loaded VM cannot corrupt the run; each on an
+//!   interface of its own, two at a time.
+//!   - `vcan_virtual_time_runs_repeat_and_step_as_in_process`: two runs over vcan3 give the
 //!     same journal (every tick's digest) and candump log, and both equal the same run with the
 //!     built-in TCU on the in-process virtual bus.
-//!   - `vcan_full_runup_a_and_b_reach_4th_in_virtual_time`: the paper's 10 s run-up with
-//!     strategy (a), then (b): each shifts 1-2, 2-3, 3-4, ends in 4th (bench and TCU), passes
-//!     every criterion, never enters the safe state, never loses the bench, and rattles
-//!     (Σ over the phases of rattle_index_w × duration, printed). That the same run rattles as
-//!     in lockstep is checked on the host (tests/virtual_time.rs).
-//!   - `vcan_virtual_time_c_example_tcu_runs_to_the_final_step`: the C example TCU.
+//!   - `vcan_virtual_time_full_runup_a_reaches_4th` (vcan1), `..._b_...` (vcan2): the paper's
+//!     10 s run-up with strategy (a), (b): each shifts 1-2, 2-3, 3-4, ends in 4th (bench and
+//!     TCU), passes every criterion, never enters the safe state, never loses the bench, and
+//!     rattles (Σ over the phases of rattle_index_w × duration, printed). That the same run
+//!     rattles as in lockstep is checked on the host (tests/virtual_time.rs).
+//!   - `vcan_virtual_time_c_example_tcu_runs_to_the_final_step`: the C example TCU (vcan0).
 //!
 //! By hand: `scripts/vcan-vm/nextest -p dct-bench --test vcan_e2e -- --run-ignored only`.
 
@@ -29,20 +30,27 @@ use dct_bench::summary::RunSummary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
-const IFACE: &str = "vcan0";
+/// Each test's own interface: scripts/test-all runs the virtual-time tests two at a time in
+/// the VM (a pair of processes steps one at a time, so two pairs fill its two vCPUs), and two
+/// pairs on one interface would see each other's frames. The VM has vcan0..vcan3.
+const WALL_IFACE: &str = "vcan0";
+const RUNUP_A_IFACE: &str = "vcan1";
+const RUNUP_B_IFACE: &str = "vcan2";
+const REPEAT_IFACE: &str = "vcan3";
+const C_EXAMPLE_IFACE: &str = "vcan0";
 /// The bench's IDs (BENCH_ClutchFb, BENCH_TransSpeeds, BENCH_Engine) and the TCU's
 /// (TCU_ClutchCmd, TCU_SyncCmd, TCU_Status) that must both be in the log.
 const BENCH_IDS: [&str; 3] = ["101", "108", "120"];
 const TCU_IDS: [&str; 3] = ["100", "110", "280"];
 
-/// false (after a loud SKIPPED line) when vcan0 is missing and the opt-out is set; panics
+/// false (after a loud SKIPPED line) when `iface` is missing and the opt-out is set; panics
 /// when it is missing without it.
-fn vcan_available() -> bool {
-    if Path::new("/sys/class/net").join(IFACE).exists() {
+fn vcan_available(iface: &str) -> bool {
+    if Path::new("/sys/class/net").join(iface).exists() {
         return true;
     }
     let why = format!(
-        "no {IFACE} interface on this kernel (run by scripts/test-all in the vcan VM: scripts/vcan-vm/nextest -p dct-bench -- --run-ignored only -E 'test(/vcan/)')"
+        "no {iface} interface on this kernel (run by scripts/test-all in the vcan VM: scripts/vcan-vm/nextest -p dct-bench -- --run-ignored only -E 'test(/vcan/)')"
     );
     if std::env::var("DCT_ALLOW_NO_VCAN").is_ok_and(|v| v == "1") {
         eprintln!("SKIPPED: {why} (DCT_ALLOW_NO_VCAN=1)");
@@ -95,7 +103,7 @@ impl Drop for Tcu {
 
 fn start_tcu(dir: &Path, strategy: &str, scale: f64) -> Tcu {
     let child = Command::new(env!("CARGO_BIN_EXE_dct-tcu"))
-        .args(["--iface", IFACE, "--strategy", strategy])
+        .args(["--iface", WALL_IFACE, "--strategy", strategy])
         .arg("--config")
         .arg(configs().join("tcu_reference.toml"))
         .args(["--time-scale", &scale.to_string()])
@@ -125,7 +133,7 @@ fn bench_against_tcu(dir: &Path, scenario: &Path, strategy: &str) -> WallRun {
     let o = Command::new(env!("CARGO_BIN_EXE_dct-bench"))
         .arg("run")
         .arg(scenario)
-        .args(["--iface", IFACE, "--time-scale", &scale.to_string()])
+        .args(["--iface", WALL_IFACE, "--time-scale", &scale.to_string()])
         .args(["--no-rt", "--no-plots", "--quiet", "--relax-timing"])
         .arg("--out")
         .arg(&out)
@@ -142,13 +150,13 @@ fn bench_against_tcu(dir: &Path, scenario: &Path, strategy: &str) -> WallRun {
     }
 }
 
-fn check_candump(out: &Path) {
+fn check_candump(out: &Path, iface: &str) {
     let log = std::fs::read_to_string(out.join("candump.log")).expect("candump.log");
     for id in BENCH_IDS.iter().chain(TCU_IDS.iter()) {
-        let needle = format!(" {IFACE} {id}#");
+        let needle = format!(" {iface} {id}#");
         assert!(
             log.lines().any(|l| l.contains(&needle)),
-            "no frame with ID {id} on {IFACE} in candump.log ({} lines)",
+            "no frame with ID {id} on {iface} in candump.log ({} lines)",
             log.lines().count()
         );
     }
@@ -182,7 +190,7 @@ fn check_timing_relaxed_in_vm(stdout: &str, junit: &str) {
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
 fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
-    if !vcan_available() {
+    if !vcan_available(WALL_IFACE) {
         return;
     }
     let d = tempfile::tempdir().expect("temp dir");
@@ -209,9 +217,9 @@ fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
     assert!(junit.contains("name=\"reaches gear 2\""), "{junit}");
     assert!(
         !junit.contains("<failure"),
-        "a criterion failed over {IFACE}:\n{junit}"
+        "a criterion failed over {WALL_IFACE}:\n{junit}"
     );
-    check_candump(&out);
+    check_candump(&out, WALL_IFACE);
     check_timing_relaxed_in_vm(&stdout, &junit);
     let summary: serde_json::Value =
         serde_json::from_str(&sil::read(&out, "summary.json")).expect("summary.json parses");
@@ -245,9 +253,10 @@ fn vcan_bench_and_dct_tcu_processes_shift_to_2nd() {
     }
 }
 
-/// What one full run-up over vcan0 showed.
+/// What one full run-up over vcan showed.
 struct RunUp {
     strategy: &'static str,
+    iface: &'static str,
     wall_s: f64,
     steps_per_s: f64,
     /// Σ rattle_index_w × duration over all phases (J): the figure tests/paper_results.rs prints.
@@ -265,20 +274,20 @@ fn rattle_energy(s: &RunSummary, keep: impl Fn(&str) -> bool) -> f64 {
         .sum()
 }
 
-/// The paper's 10 s run-up with strategy `strategy`, bench and dct-tcu over vcan0 in virtual
+/// The paper's 10 s run-up with strategy `strategy`, bench and dct-tcu over `iface` in virtual
 /// time: it must be the lockstep run's shift sequence (1-2, 2-3, 3-4, ending in 4th in the
 /// bench and in the TCU), with every criterion passed, no safe state and no lost bench.
-fn full_runup(strategy: &'static str) -> RunUp {
+fn full_runup(strategy: &'static str, iface: &'static str) -> RunUp {
     let d = tempfile::tempdir().expect("temp dir");
     let sc = runup(d.path(), strategy, 10.0, 4);
     let t0 = std::time::Instant::now();
-    let p = sil::pair(d.path(), "run", &sc, IFACE, strategy);
+    let p = sil::pair(d.path(), "run", &sc, iface, strategy);
     let wall_s = t0.elapsed().as_secs_f64();
     let junit = sil::read(&p.out, "junit.xml");
     assert!(junit.contains("name=\"reaches gear 4\""), "{junit}");
     assert!(
         !junit.contains("<failure"),
-        "({strategy}) a criterion failed over {IFACE}:\n{junit}"
+        "({strategy}) a criterion failed over {iface}:\n{junit}"
     );
     // Exit 0 both, and in virtual time any link loss is a fault (supervision runs on
     // simulated time).
@@ -289,7 +298,7 @@ fn full_runup(strategy: &'static str) -> RunUp {
         "({strategy}) dct-tcu ends in 4th: {}",
         p.tcu
     );
-    check_candump(&p.out);
+    check_candump(&p.out, iface);
 
     let text = sil::read(&p.out, "summary.json");
     let s: RunSummary = serde_json::from_str(&text).expect("summary.json parses");
@@ -320,6 +329,7 @@ fn full_runup(strategy: &'static str) -> RunUp {
     let shift_phase = |k: &str| matches!(k, "synchronising" | "preselect" | "crossing" | "inertia");
     let r = RunUp {
         strategy,
+        iface,
         wall_s,
         steps_per_s: step["steps_per_s"].as_f64().unwrap_or(f64::NAN),
         rattle_energy_j: rattle_energy(&s, |_| true),
@@ -330,10 +340,21 @@ fn full_runup(strategy: &'static str) -> RunUp {
 }
 
 impl RunUp {
+    /// Prints the figures; the run-up must rattle.
+    fn check_rattles(&self) {
+        self.print();
+        assert!(
+            self.rattle_energy_j > 0.0,
+            "({}) the run-up rattles; 0 J with meshes listed as rattling means the run wrote rattle_index_w = 0 in every phase (its PhaseTracker without the meshes' equivalent masses)",
+            self.strategy
+        );
+    }
+
     fn print(&self) {
         eprintln!(
-            "run-up ({}) over {IFACE} in virtual time: {:.0} s wall ({:.0} steps/s); rattle impact energy {:.2} J, in the shift phases {:.2} J",
+            "run-up ({}) over {} in virtual time: {:.0} s wall ({:.0} steps/s); rattle impact energy {:.2} J, in the shift phases {:.2} J",
             self.strategy,
+            self.iface,
             self.wall_s,
             self.steps_per_s,
             self.rattle_energy_j,
@@ -342,7 +363,7 @@ impl RunUp {
     }
 }
 
-/// The paper's run-up over SocketCAN in virtual time: strategy (a), then (b), each a full
+/// The paper's run-up over SocketCAN in virtual time, strategy (a) (and (b) below): a full
 /// 10 s run-up to 4th with dct-tcu as a separate process. That it rattles as the lockstep
 /// run does is checked on the host for the same virtual-time run in process
 /// (tests/virtual_time.rs; a lockstep run costs ~1 min of the VM's emulated floating
@@ -350,23 +371,22 @@ impl RunUp {
 /// `vcan_virtual_time_runs_repeat_and_step_as_in_process`.
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
-fn vcan_full_runup_a_and_b_reach_4th_in_virtual_time() {
-    if !vcan_available() {
-        return;
+fn vcan_virtual_time_full_runup_a_reaches_4th() {
+    if vcan_available(RUNUP_A_IFACE) {
+        full_runup("a", RUNUP_A_IFACE).check_rattles();
     }
-    let runs = [full_runup("a"), full_runup("b")];
-    for r in &runs {
-        r.print();
-        assert!(
-            r.rattle_energy_j > 0.0,
-            "({}) the run-up rattles; 0 J with meshes listed as rattling means the run wrote rattle_index_w = 0 in every phase (its PhaseTracker without the meshes' equivalent masses)",
-            r.strategy
-        );
+}
+
+#[test]
+#[ignore = "needs vcan: run by scripts/test-all in the VM"]
+fn vcan_virtual_time_full_runup_b_reaches_4th() {
+    if vcan_available(RUNUP_B_IFACE) {
+        full_runup("b", RUNUP_B_IFACE).check_rattles();
     }
 }
 
 /// Determinism over a real CAN socket: `dct-bench run --clock virtual` against `dct-tcu
-/// --clock virtual` over vcan0, twice, then the same scenario with the built-in TCU on the
+/// --clock virtual` over vcan3, twice, then the same scenario with the built-in TCU on the
 /// in-process virtual bus. All three journals (every TCU frame applied at its tick, every
 /// tick's digest) and candump logs (simulated-time stamps; the wall-timed Ready frames left
 /// out) are identical. The run-up's first 3 s: the launch and the 1-2 shift, every
@@ -374,15 +394,15 @@ fn vcan_full_runup_a_and_b_reach_4th_in_virtual_time() {
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
 fn vcan_virtual_time_runs_repeat_and_step_as_in_process() {
-    if !vcan_available() {
+    if !vcan_available(REPEAT_IFACE) {
         return;
     }
     let d = tempfile::tempdir().expect("temp dir");
     let sc = runup(d.path(), "a", 3.0, 2);
-    let runs = ["first", "second"].map(|name| sil::pair(d.path(), name, &sc, IFACE, "a"));
+    let runs = ["first", "second"].map(|name| sil::pair(d.path(), name, &sc, REPEAT_IFACE, "a"));
     for p in &runs {
         p.assert_passed_to_the_final_step();
-        check_candump(&p.out);
+        check_candump(&p.out, REPEAT_IFACE);
     }
     sil::assert_same_run(&runs[0].out, &runs[1].out);
     runs[0].assert_same_as_in_process(&sc, d.path());
@@ -394,7 +414,7 @@ fn vcan_virtual_time_runs_repeat_and_step_as_in_process() {
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
 fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
-    if !vcan_available() {
+    if !vcan_available(C_EXAMPLE_IFACE) {
         return;
     }
     let d = tempfile::tempdir().expect("temp dir");
@@ -413,12 +433,12 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
     assert!(made.success(), "make of examples/c-tcu");
     let sc = runup(d.path(), "a", 0.5, 1);
     let tcu = Command::new(&exe)
-        .args([IFACE, "20000"])
+        .args([C_EXAMPLE_IFACE, "20000"])
         .stdout(Stdio::piped())
         .spawn()
         .expect("the C TCU starts");
     let out = d.path().join("out");
-    let o = sil::bench(&sc, &out, Some(IFACE));
+    let o = sil::bench(&sc, &out, Some(C_EXAMPLE_IFACE));
     let t = tcu.wait_with_output().expect("the C TCU ends");
     let tcu_out = String::from_utf8_lossy(&t.stdout);
     eprintln!("{}\n{tcu_out}", String::from_utf8_lossy(&o.stdout));

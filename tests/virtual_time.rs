@@ -157,6 +157,36 @@ fn a_tcu_falling_silent_mid_shift_reproduces_exactly() {
     common::sil::assert_same_run(a.path(), b.path());
 }
 
+/// The bench's frame faults (a CRC corruption window, then a frozen alive counter) fall on
+/// the same ticks in virtual time every run: two runs of the shipped e2e_faults scenario step
+/// alike, frame for frame, and the TCU notices the faults both times.
+#[test]
+fn bench_frame_faults_reproduce_exactly_in_virtual_time() {
+    let d = tempfile::tempdir().unwrap();
+    let sc = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/e2e_faults.toml");
+    let (a, b) = (d.path().join("a"), d.path().join("b"));
+    for out in [&a, &b] {
+        let o = common::sil::bench(&sc, out, None);
+        let stdout = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(o.status.code(), Some(0), "{stdout}");
+        let verdicts: serde_json::Value =
+            serde_json::from_str(&read(out, "verdicts.json")).unwrap();
+        let noticed = verdicts
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|v| v["kind"] == "min_tcu_detected_faults")
+            .expect("the scenario judges the TCU's fault detection");
+        assert_eq!(noticed["outcome"], "pass", "{noticed}");
+        assert!(noticed["measured"].as_f64() >= Some(1.0), "{noticed}");
+        assert!(
+            out.join("faults.json").exists(),
+            "the faults are kept with the run"
+        );
+    }
+    common::sil::assert_same_run(&a, &b);
+}
+
 /// A scripted TCU: Ready, then for each TimeSync(k) the frames `answer(k, counter)` gives
 /// (the counter is the peer's alive counter, advanced by the script); ends on SilFinal.
 fn scripted(answer: impl Fn(u16, &mut u8) -> Vec<Frame> + Send + 'static) -> VirtualTcu {

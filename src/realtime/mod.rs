@@ -229,7 +229,25 @@ where
         }
     };
     let mut timing = outcome.report;
-    let mut tuned = tuning.as_mut().map(|t| t.restore());
+    restore_machine(&mut timing, tuning.as_mut(), off_sim_cpu);
+    timing.machine_check = machine_check;
+    let (summary, recording) = gather(scenario, &timing, outcome.task, writer, bus, &initial)?;
+    write_reports(&dir, scenario, &summary, &timing, &recording, opts.plots)?;
+    Ok(RealtimeRun {
+        dir,
+        timing,
+        summary,
+    })
+}
+
+/// Puts the machine back as the run found it (`--tune`'s changes, the other threads' CPU
+/// mask) and records in `timing` what was changed and restored.
+fn restore_machine(
+    timing: &mut TimingReport,
+    tuning: Option<&mut dct_rt::tune::Tuning>,
+    off_sim_cpu: Option<dct_rt::sched::OffSimCpu>,
+) {
+    let mut tuned = tuning.map(|t| t.restore());
     timing.grants.other_threads_cpus = off_sim_cpu.as_ref().map(|g| g.cpus.clone());
     drop(off_sim_cpu);
     if let (Some(rec), Some(to)) = (tuned.as_mut(), &timing.grants.other_threads_cpus) {
@@ -239,14 +257,6 @@ where
         ));
     }
     timing.tuning = tuned;
-    timing.machine_check = machine_check;
-    let (summary, recording) = gather(scenario, &timing, outcome.task, writer, bus, &initial)?;
-    write_reports(&dir, scenario, &summary, &timing, &recording, opts.plots)?;
-    Ok(RealtimeRun {
-        dir,
-        timing,
-        summary,
-    })
 }
 
 /// The cheap, non-measuring machine checks (one warning line when the machine is unfit);

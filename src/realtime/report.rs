@@ -270,3 +270,42 @@ pub(crate) fn run_summary(
         modes: crate::summary::scenario_modes(scenario),
     }
 }
+
+/// The console summary of a real-time run: timing, grants, the end state.
+pub fn print_console_summary(r: &super::RealtimeRun) {
+    let t = &r.timing;
+    let s = &r.summary;
+    println!(
+        "{}: {:.3} s simulated in {:.3} s wall (time scale {}), stop: {:?}",
+        s.run.scenario, s.run.duration_s, t.wall_duration_s, t.time_scale, t.stop_reason
+    );
+    println!(
+        "  ticks {}  deadline misses {} ({:.2e})  max consecutive {}  max lag {:.1} us",
+        t.ticks, t.deadline_misses, t.miss_rate, t.max_consecutive_misses, t.max_lag_us
+    );
+    println!(
+        "  wake latency p99 {:.1} us  p99.9 {:.1} us  max {:.1} us;  exec p50 {:.1} us  p99 {:.1} us  max {:.1} us",
+        t.wake_latency_us.p99,
+        t.wake_latency_us.p999,
+        t.wake_latency_us.max,
+        t.exec_us.p50,
+        t.exec_us.p99,
+        t.exec_us.max
+    );
+    println!(
+        "  SCHED_FIFO {}  SCHED_DEADLINE {}  mlockall {}  affinity {}  queue overflows {}",
+        t.grants.sched_fifo.granted,
+        t.grants.sched_deadline.granted,
+        t.grants.mlockall.granted,
+        t.grants.affinity.granted,
+        t.queue_overflows
+    );
+    println!("  {}", t.thread_cpu.summary_line());
+    println!("{}", final_line(s));
+    for line in bench_state_lines(s) {
+        println!("{line}");
+    }
+    if let Some(e) = &s.journal.error {
+        eprintln!("warning: journal: {e}");
+    }
+}

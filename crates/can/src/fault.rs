@@ -135,6 +135,76 @@ fn to_us(s: f64) -> u64 {
     (s * 1e6).round() as u64
 }
 
+/// What `fault` does to message `m`, checked: parameters in range, signals that exist and
+/// are not the E2E fields, E2E faults only on protected messages.
+fn action_of(
+    fault: &FaultKind,
+    m: &dct_signals::MessageRef<'_>,
+    fail: &dyn Fn(String) -> FaultConfigError,
+) -> Result<Action, FaultConfigError> {
+    let e2e = m.def().e2e;
+    let signal = |name: &str| -> Result<SignalHandle, FaultConfigError> {
+        let sig = m.signal(name).map_err(|e| fail(e.to_string()))?;
+        if e2e.is_some_and(|e| sig == e.counter || sig == e.crc) {
+            return Err(fail(format!(
+                "{name} is an E2E field: use counter_freeze or crc_corrupt"
+            )));
+        }
+        Ok(sig)
+    };
+    let action = match fault {
+        FaultKind::Drop => Action::Drop,
+        FaultKind::Delay { delay_ms } => {
+            if !(0.0..=MAX_DELAY_MS).contains(delay_ms) {
+                return Err(fail(format!(
+                    "delay {delay_ms} ms outside 0..={MAX_DELAY_MS}"
+                )));
+            }
+            Action::Delay {
+                delay_us: to_us(delay_ms / 1000.0),
+            }
+        }
+        FaultKind::Repeat { copies } => {
+            if !(1..=MAX_REPEAT_COPIES).contains(copies) {
+                return Err(fail(format!(
+                    "copies {copies} outside 1..={MAX_REPEAT_COPIES}"
+                )));
+            }
+            Action::Repeat { copies: *copies }
+        }
+        FaultKind::CounterFreeze | FaultKind::CrcCorrupt if e2e.is_none() => {
+            return Err(fail("message has no E2E protection".into()));
+        }
+        FaultKind::CounterFreeze => Action::CounterFreeze,
+        FaultKind::CrcCorrupt => Action::CrcCorrupt,
+        FaultKind::SignalStuck {
+            signal: name,
+            value,
+        } => {
+            if value.is_some_and(|v| !v.is_finite()) {
+                return Err(fail("stuck value must be finite".into()));
+            }
+            Action::Stuck {
+                sig: signal(name)?,
+                value: *value,
+            }
+        }
+        FaultKind::SignalOffset {
+            signal: name,
+            offset,
+        } => {
+            if !offset.is_finite() {
+                return Err(fail("offset must be finite".into()));
+            }
+            Action::Offset {
+                sig: signal(name)?,
+                offset: *offset,
+            }
+        }
+    };
+    Ok(action)
+}
+
 impl FaultInjector {
     /// No faults.
     pub fn none() -> Self {
@@ -165,66 +235,7 @@ impl FaultInjector {
                     f.start_s, f.end_s
                 )));
             }
-            let e2e = m.def().e2e;
-            let signal = |name: &str| -> Result<SignalHandle, FaultConfigError> {
-                let sig = m.signal(name).map_err(|e| fail(e.to_string()))?;
-                if e2e.is_some_and(|e| sig == e.counter || sig == e.crc) {
-                    return Err(fail(format!(
-                        "{name} is an E2E field: use counter_freeze or crc_corrupt"
-                    )));
-                }
-                Ok(sig)
-            };
-            let action = match &f.fault {
-                FaultKind::Drop => Action::Drop,
-                FaultKind::Delay { delay_ms } => {
-                    if !(0.0..=MAX_DELAY_MS).contains(delay_ms) {
-                        return Err(fail(format!(
-                            "delay {delay_ms} ms outside 0..={MAX_DELAY_MS}"
-                        )));
-                    }
-                    Action::Delay {
-                        delay_us: to_us(delay_ms / 1000.0),
-                    }
-                }
-                FaultKind::Repeat { copies } => {
-                    if !(1..=MAX_REPEAT_COPIES).contains(copies) {
-                        return Err(fail(format!(
-                            "copies {copies} outside 1..={MAX_REPEAT_COPIES}"
-                        )));
-                    }
-                    Action::Repeat { copies: *copies }
-                }
-                FaultKind::CounterFreeze | FaultKind::CrcCorrupt if e2e.is_none() => {
-                    return Err(fail("message has no E2E protection".into()));
-                }
-                FaultKind::CounterFreeze => Action::CounterFreeze,
-                FaultKind::CrcCorrupt => Action::CrcCorrupt,
-                FaultKind::SignalStuck {
-                    signal: name,
-                    value,
-                } => {
-                    if value.is_some_and(|v| !v.is_finite()) {
-                        return Err(fail("stuck value must be finite".into()));
-                    }
-                    Action::Stuck {
-                        sig: signal(name)?,
-                        value: *value,
-                    }
-                }
-                FaultKind::SignalOffset {
-                    signal: name,
-                    offset,
-                } => {
-                    if !offset.is_finite() {
-                        return Err(fail("offset must be finite".into()));
-                    }
-                    Action::Offset {
-                        sig: signal(name)?,
-                        offset: *offset,
-                    }
-                }
-            };
+            let action = action_of(&f.fault, &m, &fail)?;
             armed.push(Armed {
                 msg: m.handle(),
                 start_us: to_us(f.start_s),

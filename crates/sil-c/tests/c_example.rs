@@ -1,4 +1,5 @@
-//! examples/c-tcu built with `make tcu` (cc, with the static library of this test's build) and run
+//! examples/c-tcu built with `make tcu` (cc, with the static library of this build; `make`,
+//! which runs cargo, when there is none) and run
 //! as its own process against a scripted bench over the host-only `unix:NAME` transport.
 
 use std::path::PathBuf;
@@ -33,9 +34,9 @@ fn build(dir: &tempfile::TempDir) -> Option<PathBuf> {
     make.arg("-C")
         .arg(root().join("examples/c-tcu"))
         .arg(format!("OUT={}", out.display()));
-    // The static library of the build that made this test (cargo emits the lib's every crate
-    // type, so it is as fresh as this binary): `make tcu`, cc only. A `make` that ran cargo
-    // from inside a test would resolve the features anew and recompile for a minute.
+    // The static library of the build that made this test: `make tcu`, cc only. A `make`
+    // that runs cargo from inside a test resolves the features anew and recompiles (a
+    // minute); scripts/test-all runs `cargo build` first so that the library is there.
     match built_library() {
         Some(lib) => make.arg("tcu").arg(format!("LIB={}", lib.display())),
         None => make.arg("all"),
@@ -45,12 +46,27 @@ fn build(dir: &tempfile::TempDir) -> Option<PathBuf> {
     Some(out)
 }
 
-/// `libdct_sil_c.a` beside this test's profile directory (target/debug for the test
-/// profile), when this build made one.
+/// `libdct_sil_c.a` in this test's profile directory (target/debug for the test profile),
+/// when it is the newest build of the library there. `cargo build` copies the library up
+/// there; `cargo test` and nextest build it in deps/ only, so a copy older than the newest
+/// build in deps/ may be stale: then `None`, and make builds it.
 fn built_library() -> Option<PathBuf> {
     let exe = std::env::current_exe().ok()?;
-    let lib = exe.parent()?.parent()?.join("libdct_sil_c.a");
-    lib.is_file().then_some(lib)
+    let profile_dir = exe.parent()?.parent()?;
+    let modified = |p: &std::path::Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    let lib = profile_dir.join("libdct_sil_c.a");
+    let copied_up = modified(&lib)?;
+    let newest_build = std::fs::read_dir(profile_dir.join("deps"))
+        .ok()?
+        .filter_map(Result::ok)
+        .filter(|e| {
+            let name = e.file_name();
+            let name = name.to_string_lossy();
+            name.starts_with("libdct_sil_c-") && name.ends_with(".a")
+        })
+        .filter_map(|e| modified(&e.path()))
+        .max()?;
+    (copied_up >= newest_build).then_some(lib)
 }
 
 #[test]

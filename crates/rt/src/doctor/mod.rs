@@ -253,6 +253,65 @@ fn cell(s: &str, w: usize) -> String {
     }
 }
 
+/// A probe's row, and the longest stall's cause under it.
+fn probe_rows(p: &Probe) -> String {
+    let mut s = String::new();
+    s.push_str(&format!(
+        "{} {} {:.1} s on the executive ({:?}, spin margin {:.0} us, cpu {}): misses {} ({:.2e}), wake p99 {:.1} / p99.9 {:.1} / max {:.0} us, exec p99 {:.1} us, stalls {} (>= 1 ms {}, >= the TCU's limit {}), longest {:.2} ms\n",
+        cell("meas", 5),
+        cell(&format!("probe {}", rate_label(p.rate_hz)), 12),
+        p.duration_s,
+        p.scheduler,
+        p.spin_margin_us,
+        p.cpu.map_or("-".into(), |c| c.to_string()),
+        p.deadline_misses,
+        p.miss_rate,
+        p.wake_p99_us,
+        p.wake_p999_us,
+        p.wake_max_us,
+        p.exec_p99_us,
+        p.stalls.ge_period,
+        p.stalls.ge_1ms,
+        p.stalls.ge_tcu_limit,
+        p.max_lag_us / 1e3
+    ));
+    if let Some(l) = &p.longest_stall {
+        s.push_str(&format!(
+            "{:18}longest stall {:.2} ms at {:.2} s: {} ({})\n",
+            "",
+            l.lag_us / 1e3,
+            l.at_s,
+            l.cause,
+            l.detail
+        ));
+    }
+    s
+}
+
+/// What `--apply` / `--tune` changed and whether it was put back.
+fn tuning_rows(t: &crate::tune::TuningRecord) -> String {
+    let mut s = String::new();
+    for c in &t.changes {
+        s.push_str(&format!(
+            "{} {} {}: {} -> {} ({})\n",
+            cell("tune", 5),
+            cell("applied", 12),
+            c.what,
+            c.from,
+            c.to,
+            match (c.applied, c.restored) {
+                (false, _) => c.error.clone().unwrap_or_else(|| "not changed".into()),
+                (true, Some(true)) => "restored".into(),
+                (true, _) => format!("NOT restored: {}", c.error.clone().unwrap_or_default()),
+            }
+        ));
+    }
+    for n in &t.not_available {
+        s.push_str(&format!("{} {} {n}\n", cell("tune", 5), cell("n/a", 12)));
+    }
+    s
+}
+
 impl DoctorReport {
     /// The console table: one row per check (the figure, what the bench needs, the fix),
     /// the measured rows, then the verdict line.
@@ -291,56 +350,10 @@ impl DoctorReport {
             ));
         }
         for p in &self.probes {
-            s.push_str(&format!(
-                "{} {} {:.1} s on the executive ({:?}, spin margin {:.0} us, cpu {}): misses {} ({:.2e}), wake p99 {:.1} / p99.9 {:.1} / max {:.0} us, exec p99 {:.1} us, stalls {} (>= 1 ms {}, >= the TCU's limit {}), longest {:.2} ms\n",
-                cell("meas", 5),
-                cell(&format!("probe {}", rate_label(p.rate_hz)), 12),
-                p.duration_s,
-                p.scheduler,
-                p.spin_margin_us,
-                p.cpu.map_or("-".into(), |c| c.to_string()),
-                p.deadline_misses,
-                p.miss_rate,
-                p.wake_p99_us,
-                p.wake_p999_us,
-                p.wake_max_us,
-                p.exec_p99_us,
-                p.stalls.ge_period,
-                p.stalls.ge_1ms,
-                p.stalls.ge_tcu_limit,
-                p.max_lag_us / 1e3
-            ));
-            if let Some(l) = &p.longest_stall {
-                s.push_str(&format!(
-                    "{:18}longest stall {:.2} ms at {:.2} s: {} ({})\n",
-                    "",
-                    l.lag_us / 1e3,
-                    l.at_s,
-                    l.cause,
-                    l.detail
-                ));
-            }
+            s.push_str(&probe_rows(p));
         }
         if let Some(t) = &self.tuning {
-            for c in &t.changes {
-                s.push_str(&format!(
-                    "{} {} {}: {} -> {} ({})\n",
-                    cell("tune", 5),
-                    cell("applied", 12),
-                    c.what,
-                    c.from,
-                    c.to,
-                    match (c.applied, c.restored) {
-                        (false, _) => c.error.clone().unwrap_or_else(|| "not changed".into()),
-                        (true, Some(true)) => "restored".into(),
-                        (true, _) =>
-                            format!("NOT restored: {}", c.error.clone().unwrap_or_default()),
-                    }
-                ));
-            }
-            for n in &t.not_available {
-                s.push_str(&format!("{} {} {n}\n", cell("tune", 5), cell("n/a", 12)));
-            }
+            s.push_str(&tuning_rows(t));
         }
         s.push_str(&self.verdict_line);
         s.push('\n');
