@@ -1,13 +1,14 @@
 //! End to end over SocketCAN: `dct-bench run --iface vcanN` and `dct-tcu --iface vcanN` as
 //! two separate processes; the verdicts in junit.xml and the run's `candump -L` log (both
-//! directions' IDs) are checked. Needs vcan0..vcan3: `scripts/test-all` runs these in the
+//! directions' IDs) are checked. Needs vcan0..vcan4: `scripts/test-all` runs these in the
 //! qemu VM (docs/vcan-vm.md). Without them the tests print `SKIPPED: ...` and fail, unless
 //! `DCT_ALLOW_NO_VCAN=1`.
 //!
 //! - `vcan_bench_and_dct_tcu_processes_shift_to_2nd`: the one wall-clock run, a smoke test of
 //!   the real-time path (launch and the 1-2 shift), at `DCT_TIME_SCALE` (50 in the VM: TCG
 //!   runs floating point ~37x slower) with `DCT_IN_VM=1` (timing verdicts relaxed, and said);
-//!   dct-tcu is then stopped by SIGTERM and must exit 0 with its report. It runs alone.
+//!   dct-tcu is then stopped by SIGTERM and must exit 0 with its report. It runs alone in the
+//!   VM (.config/nextest.toml).
 //! - `vcan_virtual_time_*` run in virtual time (docs/bus.md, "Virtual time"): no time scale,
 //!   no wall clock on the simulation path, so a loaded VM cannot corrupt the run; each on an
 //!   interface of its own, two at a time.
@@ -19,7 +20,7 @@
 //!     TCU), passes every criterion, never enters the safe state, never loses the bench, and
 //!     rattles (Σ over the phases of rattle_index_w × duration, printed). That the same run
 //!     rattles as in lockstep is checked on the host (tests/virtual_time.rs).
-//!   - `vcan_virtual_time_c_example_tcu_runs_to_the_final_step`: the C example TCU (vcan0).
+//!   - `vcan_virtual_time_c_example_tcu_runs_to_the_final_step`: the C example TCU (vcan4).
 //!
 //! By hand: `scripts/vcan-vm/nextest -p dct-bench --test vcan_e2e -- --run-ignored only`.
 
@@ -30,14 +31,15 @@ use dct_bench::summary::RunSummary;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 
-/// Each test's own interface: scripts/test-all runs the virtual-time tests two at a time in
-/// the VM (a pair of processes steps one at a time, so two pairs fill its two vCPUs), and two
-/// pairs on one interface would see each other's frames. The VM has vcan0..vcan3.
+/// Each test's own interface: scripts/test-all runs the vcan tests two at a time in the VM (a
+/// virtual-time pair of processes steps one at a time, so two pairs fill its two vCPUs), and
+/// two pairs on one interface would see each other's frames. The VM has vcan0..vcan4; the
+/// wall-clock test runs alone (.config/nextest.toml), dct-can's exchange test uses vcan0.
 const WALL_IFACE: &str = "vcan0";
 const RUNUP_A_IFACE: &str = "vcan1";
 const RUNUP_B_IFACE: &str = "vcan2";
 const REPEAT_IFACE: &str = "vcan3";
-const C_EXAMPLE_IFACE: &str = "vcan0";
+const C_EXAMPLE_IFACE: &str = "vcan4";
 /// The bench's IDs (BENCH_ClutchFb, BENCH_TransSpeeds, BENCH_Engine) and the TCU's
 /// (TCU_ClutchCmd, TCU_SyncCmd, TCU_Status) that must both be in the log.
 const BENCH_IDS: [&str; 3] = ["101", "108", "120"];
