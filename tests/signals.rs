@@ -6,7 +6,7 @@
 mod common;
 
 use common::sil;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
@@ -110,28 +110,25 @@ fn assert_stopped_not_judged(status: ExitStatus, stdout: &str, out: &Path) {
     assert!(summary.is_object(), "summary.json");
 }
 
+/// dct-tcu and the bench (`bench_args` added) in virtual time over a Unix pair named after
+/// `name`, on a 60 s run-up (long enough that a signal lands mid-run whatever the machine's
+/// pace), once the run is under way; the TCU reports to `tcu.json` in the temp dir.
+fn virtual_pair(name: &str, bench_args: &[&str]) -> (tempfile::TempDir, Child, Child, PathBuf) {
+    let d = tempfile::tempdir().expect("temp dir");
+    let sc = sil::runup(d.path(), "a", 60.0, 2);
+    let iface = format!("unix:{name}-{}", std::process::id());
+    let tcu = sil::start_tcu(&iface, "a", &d.path().join("tcu.json"));
+    let out = d.path().join("run");
+    let mut args = vec!["--clock", "virtual", "--iface", &iface];
+    args.extend_from_slice(bench_args);
+    let mut bench = spawn_bench(Some(&sc), &out, &args);
+    wait_for_bytes(&out.join("candump.log"), &mut bench);
+    (d, tcu, bench, out)
+}
+
 #[test]
 fn sigterm_to_dct_tcu_stops_it_between_steps_and_the_bench_names_the_step_left_unanswered() {
-    let d = tempfile::tempdir().expect("temp dir");
-    // Long enough that the signal lands mid-run whatever the machine's pace.
-    let sc = sil::runup(d.path(), "a", 60.0, 2);
-    let iface = format!("unix:sigterm-tcu-{}", std::process::id());
-    let report = d.path().join("tcu.json");
-    let mut tcu = sil::start_tcu(&iface, "a", &report);
-    let out = d.path().join("run");
-    let mut bench = spawn_bench(
-        Some(&sc),
-        &out,
-        &[
-            "--clock",
-            "virtual",
-            "--iface",
-            &iface,
-            "--step-timeout-s",
-            "2",
-        ],
-    );
-    wait_for_bytes(&out.join("candump.log"), &mut bench);
+    let (d, mut tcu, mut bench, out) = virtual_pair("sigterm-tcu", &["--step-timeout-s", "2"]);
     signal(&tcu, "TERM");
     let tcu_status = wait_at_most(&mut tcu, Duration::from_secs(30), "dct-tcu after SIGTERM");
     assert_eq!(tcu_status.code(), Some(0), "a clean stop");
@@ -155,14 +152,7 @@ fn sigterm_to_dct_tcu_stops_it_between_steps_and_the_bench_names_the_step_left_u
 
 #[test]
 fn sigterm_to_the_bench_in_virtual_time_stops_it_between_steps_and_ends_the_tcu() {
-    let d = tempfile::tempdir().expect("temp dir");
-    let sc = sil::runup(d.path(), "a", 60.0, 2);
-    let iface = format!("unix:sigterm-bench-{}", std::process::id());
-    let report = d.path().join("tcu.json");
-    let mut tcu = sil::start_tcu(&iface, "a", &report);
-    let out = d.path().join("run");
-    let mut bench = spawn_bench(Some(&sc), &out, &["--clock", "virtual", "--iface", &iface]);
-    wait_for_bytes(&out.join("candump.log"), &mut bench);
+    let (d, mut tcu, mut bench, out) = virtual_pair("sigterm-bench", &[]);
     signal(&bench, "TERM");
     let status = wait_at_most(
         &mut bench,
