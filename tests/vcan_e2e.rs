@@ -411,8 +411,9 @@ fn vcan_virtual_time_runs_repeat_and_step_as_in_process() {
 }
 
 /// The C example TCU (examples/c-tcu, built with make) as its own process against
-/// `dct-bench run --clock virtual` over vcan0: it answers every step and ends 0 on the final
-/// one. It commands the clutches only, so the bench's criteria are not judged here.
+/// `dct-bench run --clock virtual` over vcan4: it answers every step and ends 0 on the final
+/// one, and so does the bench. It commands the clutches only, so the run-up's criteria are
+/// left out of its scenario.
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
 fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
@@ -433,7 +434,11 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
         .status()
         .expect("make runs");
     assert!(made.success(), "make of examples/c-tcu");
+    // It commands the clutches only: the run-up's criteria (gears, shifts) are not for it.
     let sc = runup(d.path(), "a", 0.5, 1);
+    let text = std::fs::read_to_string(&sc).expect("read the scenario");
+    let without_criteria = text.split("\n[[criteria]]").next().unwrap_or(&text);
+    std::fs::write(&sc, without_criteria).expect("write the scenario");
     let tcu = Command::new(&exe)
         .args([C_EXAMPLE_IFACE, "20000"])
         .stdout(Stdio::piped())
@@ -443,7 +448,10 @@ fn vcan_virtual_time_c_example_tcu_runs_to_the_final_step() {
     let o = sil::bench(&sc, &out, Some(C_EXAMPLE_IFACE));
     let t = tcu.wait_with_output().expect("the C TCU ends");
     let tcu_out = String::from_utf8_lossy(&t.stdout);
-    eprintln!("{}\n{tcu_out}", String::from_utf8_lossy(&o.stdout));
+    let bench_out = String::from_utf8_lossy(&o.stdout);
+    eprintln!("{bench_out}\n{tcu_out}");
+    // Exit 0: the step protocol held to the final step (a scenario without criteria).
+    assert_eq!(o.status.code(), Some(0), "{bench_out}");
     assert!(t.status.success(), "{tcu_out}");
     let steps: u64 = tcu_out
         .split("c-tcu: ")
