@@ -400,11 +400,7 @@ fn run_on_the_wall_clock(
         println!("  timing verdicts relaxed: {why}");
     }
     let reached_s = r.summary.run.duration_s;
-    if let Some(why) = signals
-        .stop_requested()
-        .then(|| verdicts::stopped_by_signal(reached_s, scenario.duration_s, scenario.tick_s()))
-        .flatten()
-    {
+    if let Some(why) = verdicts::stopped_by_signal(signals.stop_requested(), reached_s, scenario) {
         verdicts::judge_stopped(&r.dir, scenario, &facts, &why).context("writing the verdicts")?;
         std::process::exit(EXIT_STOPPED);
     }

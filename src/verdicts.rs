@@ -84,10 +84,12 @@ pub fn cut_short(verdicts: &mut [Verdict], why: &str) {
     }
 }
 
-/// Why a run stopped by SIGINT or SIGTERM at `reached_s` of its `planned_s` simulated
-/// seconds is not judged; `None` when it ran to its end (a signal after the last tick).
-pub fn stopped_by_signal(reached_s: f64, planned_s: f64, tick_s: f64) -> Option<String> {
-    (reached_s + 0.5 * tick_s < planned_s).then(|| {
+/// Why a run that reached `reached_s` of `scenario` is not judged, when a signal asked it to
+/// stop (`signalled`) before its end; `None` when it ran to its end (a signal after the last
+/// tick included).
+pub fn stopped_by_signal(signalled: bool, reached_s: f64, scenario: &Scenario) -> Option<String> {
+    let planned_s = scenario.duration_s;
+    (signalled && reached_s + 0.5 * scenario.tick_s() < planned_s).then(|| {
         format!("stopped by SIGINT or SIGTERM at {reached_s:.3} s of the run's {planned_s:.3} s")
     })
 }
@@ -455,13 +457,18 @@ mod tests {
 
     #[test]
     fn a_run_stopped_before_its_end_judges_nothing_one_stopped_after_its_last_tick_is_judged() {
-        let tick_s = 1e-4;
+        // The run-up: 10 s at 10 kHz.
+        let runup = Scenario::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/runup_a.toml"),
+        )
+        .expect("the run-up loads");
         assert_eq!(
-            stopped_by_signal(10.0, 10.0, tick_s),
+            stopped_by_signal(true, 10.0, &runup),
             None,
             "ran to its end"
         );
-        let why = stopped_by_signal(2.5, 10.0, tick_s).expect("stopped early");
+        assert_eq!(stopped_by_signal(false, 2.5, &runup), None, "no signal");
+        let why = stopped_by_signal(true, 2.5, &runup).expect("stopped early");
         assert!(why.contains("2.500 s of the run's 10.000 s"), "{why}");
         // A passing and a failing verdict both become NOT JUDGED: neither is evidence.
         let mut f = sound();

@@ -62,10 +62,8 @@ pub fn run(
     }
     let facts = verdicts::bus_run_facts(&r.summary, 0, Some(NO_DEADLINES.into()));
     let reached_s = r.summary.run.duration_s;
-    if let Some(why) = (r.error.is_none() && signals.stop_requested())
-        .then(|| verdicts::stopped_by_signal(reached_s, scenario.duration_s, scenario.tick_s()))
-        .flatten()
-    {
+    let signalled = r.error.is_none() && signals.stop_requested();
+    if let Some(why) = verdicts::stopped_by_signal(signalled, reached_s, scenario) {
         verdicts::judge_stopped(&r.dir, scenario, &facts, &why).context("writing the verdicts")?;
         return Ok(RunEnd::Stopped);
     }
