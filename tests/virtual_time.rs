@@ -58,7 +58,11 @@ fn run_with(
 
 fn builtin(s: &Scenario, silent_from_s: Option<f64>) -> VirtualTcu {
     let tcu = realtime::builtin_can_tcu(s, 1.0, silent_from_s).unwrap();
-    VirtualTcu::InProcess(vt::builtin_peer(tcu, Duration::from_secs(30)))
+    VirtualTcu::InProcess(vt::builtin_peer(
+        tcu,
+        Duration::from_secs(30),
+        dct_rt::RtConfig::default().virtual_poll(),
+    ))
 }
 
 #[test]

@@ -71,6 +71,10 @@ struct Cli {
     /// --clock virtual: the same before the first step (the bench may start later), wall s.
     #[arg(long, default_value_t = 60.0)]
     startup_timeout_s: f64,
+    /// --clock virtual: poll the bus this long before blocking on it, wall us (0 = block at
+    /// once). Polling keeps a VM's CPU awake between steps: waking a parked one is slow.
+    #[arg(long, default_value_t = 1000)]
+    poll_us: u32,
     /// TCU calibration.
     #[arg(long, default_value = "bench-configs/tcu_reference.toml")]
     config: PathBuf,
@@ -279,6 +283,7 @@ fn run_virtual(
     let config = SilConfig {
         bench_timeout_wall_s: cli.bench_timeout_s,
         startup_timeout_wall_s: cli.startup_timeout_s,
+        poll_before_block_wall_us: cli.poll_us,
         ..SilConfig::default()
     };
     config.validate().map_err(usage)?;

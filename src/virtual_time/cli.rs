@@ -49,6 +49,7 @@ pub fn run(
         None => VirtualTcu::InProcess(builtin_peer(
             realtime::builtin_can_tcu(scenario, base.tcu_cycle_ms, faults.tcu_silent_from_s)?,
             step_timeout,
+            rt.virtual_poll(),
         )),
     };
     let bench_faults = faults.bench_config();

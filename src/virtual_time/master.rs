@@ -69,6 +69,8 @@ pub struct Master<'a, B: BenchSide> {
     step_us: u64,
     dt_s: f64,
     timeout: Duration,
+    /// How long to poll for the TCU's frames before blocking (`[rt] virtual_poll_us`).
+    poll: Duration,
     /// What the watchdog does when the bench's supervision says the TCU is silent.
     silent_policy: Policy,
     enter_safe: bool,
@@ -93,6 +95,7 @@ impl<'a, B: BenchSide> Master<'a, B> {
         ticks: u64,
         dt_s: f64,
         timeout: Duration,
+        poll: Duration,
         silent_policy: Policy,
     ) -> Result<Self, String> {
         let tick_us = core.now_us(1);
@@ -112,6 +115,7 @@ impl<'a, B: BenchSide> Master<'a, B> {
             step_us,
             dt_s,
             timeout,
+            poll,
             silent_policy,
             enter_safe: false,
             aborted: false,
@@ -330,7 +334,7 @@ impl<'a, B: BenchSide> Master<'a, B> {
     }
 
     fn recv(&mut self, wait: Duration, k: u64) -> Result<Option<Frame>, StepError> {
-        match self.bus.recv(wait) {
+        match dct_can::recv_spinning(self.bus, self.poll.min(wait), wait) {
             Ok(r) => Ok(r.map(|r| r.frame)),
             Err(e) => Err(StepError::Bus {
                 step: k,

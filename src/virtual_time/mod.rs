@@ -55,14 +55,19 @@ pub enum VirtualTcu {
 }
 
 /// The built-in TCU under the step protocol (`bench_timeout`: how long it waits for the
-/// bench's next TimeSync): the very loop `dct-tcu --clock virtual` runs, on a node of the
+/// bench's next TimeSync; `poll`: how long it polls before blocking): the very loop `dct-tcu --clock virtual` runs, on a node of the
 /// in-process virtual bus, so an in-process run and a run over an interface step the TCU
 /// the same way (tests/virtual_time.rs compares their journals).
-pub fn builtin_peer(tcu: dct_tcu::can_tcu::CanTcu, bench_timeout: Duration) -> SilPeer {
+pub fn builtin_peer(
+    tcu: dct_tcu::can_tcu::CanTcu,
+    bench_timeout: Duration,
+    poll: Duration,
+) -> SilPeer {
     Box::new(move |node: VirtualNode| {
         let config = dct_sil::SilConfig {
             bench_timeout_wall_s: bench_timeout.as_secs_f64(),
             startup_timeout_wall_s: bench_timeout.as_secs_f64(),
+            poll_before_block_wall_us: u32::try_from(poll.as_micros()).unwrap_or(u32::MAX),
             ..dct_sil::SilConfig::default()
         };
         let never = std::sync::atomic::AtomicBool::new(false);
@@ -172,6 +177,7 @@ where
         prepared.setup.ticks,
         scenario.tick_s(),
         opts.step_timeout,
+        rt.virtual_poll(),
         rt.watchdog.silent_tcu.policy,
     )
     .map_err(anyhow::Error::msg)?;

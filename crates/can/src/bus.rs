@@ -40,3 +40,31 @@ pub trait Bus: Send + Sync {
     /// Tries to get a lost interface back; `Err(LinkDown)` while it is still gone.
     fn reconnect(&self) -> Result<(), BusError>;
 }
+
+/// Waits up to `timeout` for a frame, polling without blocking for the first `spin`.
+///
+/// A thread that parks and is woken again costs tens of µs on a VM (a futex round trip
+/// and an inter-processor interrupt). A virtual-time step hands the bus back and forth
+/// twice per simulated millisecond, so its two sides poll for a short while before they
+/// block. `spin` = 0 is a plain [`Bus::recv`].
+pub fn recv_spinning(
+    bus: &dyn Bus,
+    spin: Duration,
+    timeout: Duration,
+) -> Result<Option<RxFrame>, BusError> {
+    if !spin.is_zero() {
+        let started = std::time::Instant::now();
+        let spin = spin.min(timeout);
+        loop {
+            if let Some(rx) = bus.recv(Duration::ZERO)? {
+                return Ok(Some(rx));
+            }
+            let spun = started.elapsed();
+            if spun >= spin {
+                return bus.recv(timeout.saturating_sub(spun));
+            }
+            std::thread::yield_now();
+        }
+    }
+    bus.recv(timeout)
+}

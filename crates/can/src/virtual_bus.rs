@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
+use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TryRecvError, TrySendError};
 use dct_signals::Frame;
 
 use crate::bus::{Bus, RxFrame, TimestampSource};
@@ -157,6 +157,14 @@ impl Bus for VirtualNode {
             // A down link has nothing to read: wait as a socket would, then say so.
             std::thread::sleep(timeout.min(Duration::from_millis(10)));
             return Err(self.down());
+        }
+        if timeout.is_zero() {
+            // A poll: no deadline to compute, no backoff.
+            return match self.rx.try_recv() {
+                Ok(f) => Ok(Some(f)),
+                Err(TryRecvError::Empty) => Ok(None),
+                Err(TryRecvError::Disconnected) => Err(self.down()),
+            };
         }
         match self.rx.recv_timeout(timeout) {
             Ok(f) => Ok(Some(f)),

@@ -45,6 +45,11 @@ pub struct RtConfig {
     pub unpaced: bool,
     /// One-us buckets of the cyclictest-style histogram (`cyclictest -h`). Default 1000.
     pub histogram_buckets_us: u32,
+    /// Virtual time only: how long each side polls the bus for the other's frame before it
+    /// blocks, wall us (0..=100000; 0 = block at once). Default 1000. A vCPU that goes idle
+    /// and is woken again costs tens of us on a VM, twice per step; polling, with the CPU
+    /// yielded between polls, keeps both sides awake through a step (docs/bus.md).
+    pub virtual_poll_us: u32,
     /// The watchdog's conditions and policies.
     pub watchdog: WatchdogConfig,
 }
@@ -64,6 +69,7 @@ impl Default for RtConfig {
             max_ticks: None,
             unpaced: false,
             histogram_buckets_us: 1000,
+            virtual_poll_us: 1000,
             watchdog: WatchdogConfig::default(),
         }
     }
@@ -163,7 +169,18 @@ impl RtConfig {
                 format!("{} is outside 1..=1000000", self.histogram_buckets_us),
             );
         }
+        if self.virtual_poll_us > 100_000 {
+            return bad(
+                "virtual_poll_us",
+                format!("{} is outside 0..=100000", self.virtual_poll_us),
+            );
+        }
         self.watchdog.validate()
+    }
+
+    /// [`Self::virtual_poll_us`] as a duration.
+    pub fn virtual_poll(&self) -> std::time::Duration {
+        std::time::Duration::from_micros(u64::from(self.virtual_poll_us))
     }
 }
 
@@ -392,6 +409,12 @@ mod tests {
             ..RtConfig::default()
         };
         assert!(c.validate().unwrap_err().to_string().contains("time_scale"));
+        let c = RtConfig {
+            virtual_poll_us: 100_001,
+            ..RtConfig::default()
+        };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("virtual_poll_us"), "{e}");
         let mut c = RtConfig::default();
         c.watchdog.consecutive_misses.threshold = 0;
         assert!(c

@@ -17,6 +17,7 @@ fn quick() -> SilConfig {
         ready_resend_wall_ms: 10,
         bench_timeout_wall_s: 0.3,
         startup_timeout_wall_s: 0.3,
+        ..SilConfig::default()
     }
 }
 

@@ -28,6 +28,9 @@ pub struct SilConfig {
     pub bench_timeout_wall_s: f64,
     /// The same before the first step (the bench may start after the TCU), wall s.
     pub startup_timeout_wall_s: f64,
+    /// Poll the bus this long before blocking on it, wall us (0..=100000; 0 = block at
+    /// once): a parked thread on a VM is woken tens of us late, every step.
+    pub poll_before_block_wall_us: u32,
 }
 
 impl Default for SilConfig {
@@ -36,6 +39,7 @@ impl Default for SilConfig {
             ready_resend_wall_ms: 100,
             bench_timeout_wall_s: 10.0,
             startup_timeout_wall_s: 60.0,
+            poll_before_block_wall_us: 1000,
         }
     }
 }
@@ -55,6 +59,12 @@ impl SilConfig {
                     "{name} must be a positive number of seconds, got {v}"
                 ));
             }
+        }
+        if self.poll_before_block_wall_us > 100_000 {
+            return Err(format!(
+                "poll_before_block_wall_us must be within 0..=100000, got {}",
+                self.poll_before_block_wall_us
+            ));
         }
         Ok(())
     }
@@ -197,7 +207,8 @@ impl SilClient {
             if !self.synced {
                 slice = slice.min(next_ready.saturating_duration_since(now));
             }
-            match self.bus.recv(slice) {
+            let poll = Duration::from_micros(u64::from(self.config.poll_before_block_wall_us));
+            match dct_can::recv_spinning(self.bus.as_ref(), poll, slice) {
                 Ok(None) => {}
                 Ok(Some(rx)) => {
                     if let Some(event) = self.on_frame(rx.frame)? {

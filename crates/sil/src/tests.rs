@@ -18,6 +18,7 @@ fn quick() -> SilConfig {
         ready_resend_wall_ms: 10,
         bench_timeout_wall_s: 0.3,
         startup_timeout_wall_s: 0.3,
+        ..SilConfig::default()
     }
 }
 
@@ -268,6 +269,12 @@ fn calls_out_of_order_are_refused() {
         }
     )
     .is_err());
+    assert!(SilConfig {
+        poll_before_block_wall_us: 100_001,
+        ..SilConfig::default()
+    }
+    .validate()
+    .is_err_and(|e| e.contains("poll_before_block_wall_us")));
 }
 
 #[test]
