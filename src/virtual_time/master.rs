@@ -69,8 +69,8 @@ pub struct Master<'a, B: BenchSide> {
     step_us: u64,
     dt_s: f64,
     timeout: Duration,
-    /// How long to poll for the TCU's frames before blocking (`[rt] virtual_poll_us`).
-    poll: Duration,
+    /// Polls for the TCU's frames before blocking (`[rt] virtual_poll_us`).
+    poller: dct_can::PollThenBlock,
     /// What the watchdog does when the bench's supervision says the TCU is silent.
     silent_policy: Policy,
     enter_safe: bool,
@@ -115,7 +115,7 @@ impl<'a, B: BenchSide> Master<'a, B> {
             step_us,
             dt_s,
             timeout,
-            poll,
+            poller: dct_can::PollThenBlock::new(poll),
             silent_policy,
             enter_safe: false,
             aborted: false,
@@ -334,7 +334,7 @@ impl<'a, B: BenchSide> Master<'a, B> {
     }
 
     fn recv(&mut self, wait: Duration, k: u64) -> Result<Option<Frame>, StepError> {
-        match dct_can::recv_spinning(self.bus, self.poll.min(wait), wait) {
+        match self.poller.recv(self.bus, wait) {
             Ok(r) => Ok(r.map(|r| r.frame)),
             Err(e) => Err(StepError::Bus {
                 step: k,

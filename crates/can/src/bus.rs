@@ -41,30 +41,124 @@ pub trait Bus: Send + Sync {
     fn reconnect(&self) -> Result<(), BusError>;
 }
 
-/// Waits up to `timeout` for a frame, polling without blocking for the first `spin`.
+/// Receives for one side of a step hand-off: polls the bus without blocking (yielding the
+/// CPU between polls) for up to `max_poll`, then blocks, but polls only while the waits are
+/// short.
 ///
-/// A thread that parks and is woken again costs tens of µs on a VM (a futex round trip
-/// and an inter-processor interrupt). A virtual-time step hands the bus back and forth
-/// twice per simulated millisecond, so its two sides poll for a short while before they
-/// block. `spin` = 0 is a plain [`Bus::recv`].
-pub fn recv_spinning(
-    bus: &dyn Bus,
-    spin: Duration,
-    timeout: Duration,
-) -> Result<Option<RxFrame>, BusError> {
-    if !spin.is_zero() {
+/// A thread that parks and is woken again costs tens of us on a VM (a futex round trip and
+/// an inter-processor interrupt). A virtual-time step hands the bus back and forth twice
+/// per simulated millisecond, so when the other side answers within `max_poll` polling
+/// keeps both awake. When it does not (a slow or oversubscribed machine, such as a TCG VM
+/// where a step takes milliseconds), polling only burns a CPU the other side may need: so
+/// after a wait longer than `max_poll` the next receive blocks at once, and polling resumes
+/// after the next short wait.
+#[derive(Debug, Clone)]
+pub struct PollThenBlock {
+    max_poll: Duration,
+    /// How long the last receive that got a frame waited.
+    last_wait: Duration,
+}
+
+impl PollThenBlock {
+    /// `max_poll` = 0: every receive blocks at once (a plain [`Bus::recv`]).
+    pub fn new(max_poll: Duration) -> Self {
+        Self {
+            max_poll,
+            last_wait: Duration::ZERO,
+        }
+    }
+
+    /// Whether the next receive will poll first.
+    pub fn polls(&self) -> bool {
+        !self.max_poll.is_zero() && self.last_wait <= self.max_poll
+    }
+
+    /// Waits up to `timeout` for a frame; `Ok(None)` when none came.
+    pub fn recv(&mut self, bus: &dyn Bus, timeout: Duration) -> Result<Option<RxFrame>, BusError> {
         let started = std::time::Instant::now();
-        let spin = spin.min(timeout);
+        let poll = if self.polls() {
+            self.max_poll.min(timeout)
+        } else {
+            Duration::ZERO
+        };
+        let got = poll_then_block(bus, poll, timeout, started)?;
+        if got.is_some() {
+            self.last_wait = started.elapsed();
+        }
+        Ok(got)
+    }
+}
+
+fn poll_then_block(
+    bus: &dyn Bus,
+    poll: Duration,
+    timeout: Duration,
+    started: std::time::Instant,
+) -> Result<Option<RxFrame>, BusError> {
+    if !poll.is_zero() {
         loop {
             if let Some(rx) = bus.recv(Duration::ZERO)? {
                 return Ok(Some(rx));
             }
-            let spun = started.elapsed();
-            if spun >= spin {
-                return bus.recv(timeout.saturating_sub(spun));
+            let polled = started.elapsed();
+            if polled >= poll {
+                return bus.recv(timeout.saturating_sub(polled));
             }
             std::thread::yield_now();
         }
     }
     bus.recv(timeout)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::virtual_bus::VirtualBus;
+
+    fn frame() -> Frame {
+        Frame::new(0x123, false, false, &[1]).expect("a valid frame")
+    }
+
+    #[test]
+    fn polls_while_waits_are_short_and_blocks_after_a_long_one() {
+        let bus = VirtualBus::new("vbus");
+        let (me, other) = (bus.node(8), bus.node(8));
+        let mut poller = PollThenBlock::new(Duration::from_millis(1));
+        assert!(poller.polls());
+        other.send(&frame()).unwrap();
+        let got = poller.recv(&me, Duration::from_secs(5)).unwrap();
+        assert_eq!(got.map(|r| r.frame), Some(frame()));
+        assert!(poller.polls(), "a frame that was waiting: a short wait");
+
+        // The other side answers only after 30 ms: the poll phase runs out, the receive
+        // blocks and still gets the frame, and the next receive does not poll.
+        let late = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(30));
+            other.send(&frame()).unwrap();
+            other
+        });
+        let got = poller.recv(&me, Duration::from_secs(5)).unwrap();
+        assert_eq!(got.map(|r| r.frame), Some(frame()));
+        assert!(!poller.polls(), "after a wait longer than the poll budget");
+        let other = late.join().unwrap();
+
+        // A short wait again (the frame is there): polling resumes.
+        other.send(&frame()).unwrap();
+        assert!(poller.recv(&me, Duration::from_secs(5)).unwrap().is_some());
+        assert!(poller.polls());
+    }
+
+    #[test]
+    fn a_timeout_returns_none_and_zero_never_polls() {
+        let bus = VirtualBus::new("vbus");
+        let me = bus.node(8);
+        let _other = bus.node(8);
+        let mut poller = PollThenBlock::new(Duration::from_millis(1));
+        assert_eq!(poller.recv(&me, Duration::from_millis(5)).unwrap(), None);
+        assert!(
+            poller.polls(),
+            "a timeout says nothing about how the other side answers"
+        );
+        assert!(!PollThenBlock::new(Duration::ZERO).polls());
+    }
 }

@@ -25,7 +25,7 @@ pub mod supervision;
 pub mod transmitter;
 pub mod virtual_bus;
 
-pub use bus::{recv_spinning, Bus, RxFrame, TimestampSource};
+pub use bus::{Bus, PollThenBlock, RxFrame, TimestampSource};
 pub use clock::{Clock, ManualClock, SystemClock, WallClock};
 pub use dct_signals::Frame;
 pub use error::BusError;

@@ -48,7 +48,8 @@ pub struct RtConfig {
     /// Virtual time only: how long each side polls the bus for the other's frame before it
     /// blocks, wall us (0..=100000; 0 = block at once). Default 1000. A vCPU that goes idle
     /// and is woken again costs tens of us on a VM, twice per step; polling, with the CPU
-    /// yielded between polls, keeps both sides awake through a step (docs/bus.md).
+    /// yielded between polls, keeps both sides awake through a step; after a longer wait the
+    /// next receive blocks at once (docs/bus.md, "Speed").
     pub virtual_poll_us: u32,
     /// The watchdog's conditions and policies.
     pub watchdog: WatchdogConfig,

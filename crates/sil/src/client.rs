@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use dct_can::{Bus, BusError};
+use dct_can::{Bus, BusError, PollThenBlock};
 use dct_messages::{BenchTimeSync, Message, StepDoneKind, TcuStepDone};
 use dct_signals::Frame;
 
@@ -118,6 +118,7 @@ pub struct SilCounts {
 pub struct SilClient {
     bus: Arc<dyn Bus>,
     config: SilConfig,
+    poller: PollThenBlock,
     /// The step the next `BENCH_TimeSync` must carry.
     next_k: u16,
     /// The step in progress (between `wait_step` and `step_done`).
@@ -140,9 +141,11 @@ impl SilClient {
     /// A client on `bus`; nothing is sent until the first [`SilClient::wait_step`].
     pub fn new(bus: Arc<dyn Bus>, config: SilConfig) -> Result<Self, SilError> {
         config.validate().map_err(SilError::Config)?;
+        let poll = Duration::from_micros(u64::from(config.poll_before_block_wall_us));
         Ok(Self {
             bus,
             config,
+            poller: PollThenBlock::new(poll),
             next_k: 0,
             current: None,
             synced: false,
@@ -207,8 +210,14 @@ impl SilClient {
             if !self.synced {
                 slice = slice.min(next_ready.saturating_duration_since(now));
             }
-            let poll = Duration::from_micros(u64::from(self.config.poll_before_block_wall_us));
-            match dct_can::recv_spinning(self.bus.as_ref(), poll, slice) {
+            // Polling pays only between steps; the handshake waits for a bench that may not
+            // have started yet.
+            let got = if self.synced {
+                self.poller.recv(self.bus.as_ref(), slice)
+            } else {
+                self.bus.recv(slice)
+            };
+            match got {
                 Ok(None) => {}
                 Ok(Some(rx)) => {
                     if let Some(event) = self.on_frame(rx.frame)? {
