@@ -10,7 +10,7 @@
 //! sample, so every impact peak stays visible and drawing stays cheap.
 
 mod campaign;
-mod common;
+pub(crate) mod common;
 mod rattle_map;
 mod relative_motion;
 mod scalogram;

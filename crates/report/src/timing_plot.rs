@@ -9,25 +9,18 @@ use dct_rt::{HistBin, TimingReport};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
+use crate::plots::common::{draw_err, framed_legend, white_canvas, FONT};
 use crate::plots::PlotError;
 
 /// Size of `timing.png`, pixels.
 pub const TIMING_SIZE_PX: (u32, u32) = (1400, 1000);
 
-const FONT: &str = "sans-serif";
 /// Lowest latency drawn, us: log axes cannot show 0; smaller values sit on this floor.
 const FLOOR_US: f64 = 0.05;
 const DEADLINE: RGBColor = RGBColor(214, 39, 40);
 const WAKE: RGBColor = RGBColor(31, 119, 180);
 const EXEC: RGBColor = RGBColor(44, 160, 44);
 const TURNAROUND: RGBColor = RGBColor(255, 127, 14);
-
-fn draw_err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PlotError + '_ {
-    move |e| PlotError::Draw {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    }
-}
 
 /// Write `timing.png` for `report` to `path`. A report without ticks is an error and
 /// writes no file.
@@ -44,8 +37,7 @@ pub fn timing_png(path: &Path, report: &TimingReport) -> Result<(), PlotError> {
         )));
     }
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, TIMING_SIZE_PX).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
+    let root = white_canvas(path, TIMING_SIZE_PX)?;
     let title = format!(
         "{} Hz (x{} time scale), {} ticks, {} deadline misses ({:.2e}), max {} in a row, max lag {:.0} us  |  {} {}, FIFO {}, mlockall {}, cpu {}",
         report.rate_hz,
@@ -164,13 +156,7 @@ where
         )))?
         .label(format!("deadline {deadline_us:.0} us"))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], DEADLINE.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
+    framed_legend(chart, SeriesLabelPosition::UpperRight, 13)
 }
 
 fn over_run_panel(
@@ -237,13 +223,7 @@ fn over_run_panel(
             "deadline {deadline_us:.0} us (dots: blocks with a miss)"
         ))
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], DEADLINE.stroke_width(2)));
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font((FONT, 13))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
+    framed_legend(&mut chart, SeriesLabelPosition::UpperLeft, 13)
 }
 
 fn format_us(v: f64) -> String {

@@ -1,9 +1,13 @@
 //! What every plot shares: the error type, input checks, axis ranges, the per-pixel
-//! reduction of long series, colours, and the shaded time windows (shift phases).
+//! reduction of long series, colours, the canvas, chart, grid and legend set-up, and the
+//! shaded time windows (shift phases).
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+use plotters::chart::MeshStyle;
 use plotters::coord::types::RangedCoordf64;
+use plotters::coord::{CoordTranslate, Shift};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -57,6 +61,71 @@ pub(crate) fn draw_err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PlotE
         path: path.to_path_buf(),
         message: e.to_string(),
     }
+}
+
+/// The picture at `path`, `size_px` (width, height), filled white: every plot's canvas.
+pub(crate) fn white_canvas(
+    path: &Path,
+    size_px: (u32, u32),
+) -> Result<DrawingArea<BitMapBackend<'_>, Shift>, PlotError> {
+    let root = BitMapBackend::new(path, size_px).into_drawing_area();
+    root.fill(&WHITE).map_err(draw_err(path))?;
+    Ok(root)
+}
+
+/// The chart most plots draw on `area`: `caption` over it (`caption_px` high), 15 px
+/// margins, label areas `label_areas_px` (below the x axis, left of the y axis), and the
+/// axes `x` and `y`.
+pub(crate) fn captioned_chart<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, Shift>,
+    caption: &str,
+    caption_px: u32,
+    label_areas_px: (u32, u32),
+    (x, y): (Range<f64>, Range<f64>),
+) -> Result<TimeChart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+    ChartBuilder::on(area)
+        .caption(caption, (FONT, caption_px))
+        .margin(15)
+        .x_label_area_size(label_areas_px.0)
+        .y_label_area_size(label_areas_px.1)
+        .build_cartesian_2d(x, y)
+}
+
+/// The grid of the plots over numbers: tick text `label_px` high, axis names `desc_px`,
+/// light grid lines pale enough for the curves to stay in front.
+pub(crate) fn light_grid<'m, 'a, 'b, X: Ranged, Y: Ranged, DB: DrawingBackend>(
+    mesh: &'m mut MeshStyle<'a, 'b, X, Y, DB>,
+    label_px: u32,
+    desc_px: u32,
+) -> &'m mut MeshStyle<'a, 'b, X, Y, DB> {
+    mesh.label_style((FONT, label_px))
+        .axis_desc_style((FONT, desc_px))
+        .light_line_style(RGBColor(238, 238, 238))
+}
+
+/// The series legend in a framed, nearly opaque white box at `position`: readable over
+/// the curves it names.
+pub(crate) fn framed_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+    font_px: u32,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font((FONT, font_px))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+}
+
+/// A curve's legend mark: a 24 px stroke of `colour`, `width_px` wide, from the legend's
+/// anchor (backend pixels).
+pub(crate) fn line_mark(
+    colour: RGBColor,
+    width_px: u32,
+) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(width_px))
 }
 
 /// Colours of successive curves: flywheel black, then odd (blue) and even (red) branch,

@@ -6,7 +6,10 @@ use std::path::Path;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::common::{check_windows, draw_err, tick_label, widen, PlotError, TimeWindow, FONT};
+use super::common::{
+    check_windows, draw_err, light_grid, tick_label, white_canvas, widen, PlotError, TimeWindow,
+    FONT,
+};
 
 /// State of one mesh over one time span, as the plant's rattle metrics classify it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -172,8 +175,7 @@ fn render(
     let n = mesh_names.len();
     let size = rattle_map_size_px(n);
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
+    let root = white_canvas(path, size)?;
     let body = root.titled(title, (FONT, 26)).map_err(&e)?;
     let (map_area, legend_area) =
         body.split_vertically(body.dim_in_pixel().1.saturating_sub(LEGEND_H_PX));
@@ -186,17 +188,12 @@ fn render(
         .y_label_area_size(110)
         .build_cartesian_2d(t_lo..t_hi, 0.0..n as f64)
         .map_err(&e)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("time [s]")
         .x_label_formatter(&|v| tick_label(*v))
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
         .disable_y_mesh()
-        .y_labels(0)
-        .light_line_style(RGBColor(238, 238, 238))
-        .draw()
-        .map_err(&e)?;
+        .y_labels(0);
+    light_grid(&mut mesh, 16, 18).draw().map_err(&e)?;
 
     // Row 0 is at the top: the first mesh named is the first read.
     for (i, row) in cells.iter().enumerate() {

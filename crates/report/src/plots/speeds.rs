@@ -5,8 +5,9 @@ use std::path::Path;
 use plotters::prelude::*;
 
 use super::common::{
-    check_series, check_windows, draw_err, envelope, finite_range, label_windows, shade_windows,
-    tick_label, time_range, widen, PlotError, TimeWindow, FONT, SERIES_COLOURS,
+    captioned_chart, check_series, check_windows, draw_err, envelope, finite_range, framed_legend,
+    label_windows, light_grid, line_mark, shade_windows, tick_label, time_range, white_canvas,
+    widen, PlotError, TimeWindow, SERIES_COLOURS,
 };
 
 /// Size of [`speeds_png`]'s picture, (width, height) in pixels.
@@ -47,24 +48,15 @@ fn draw_panel(
 ) -> Result<(), PlotError> {
     let e = draw_err(path);
     let (t_lo, t_hi) = time_range(t_s)?;
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, (FONT, if label { 26 } else { 20 }))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(85)
-        .build_cartesian_2d(t_lo..t_hi, y.0..y.1)
-        .map_err(&e)?;
-    chart
-        .configure_mesh()
-        .x_desc("time [s]")
+    let caption_px = if label { 26 } else { 20 };
+    let axes = (t_lo..t_hi, y.0..y.1);
+    let mut chart = captioned_chart(area, caption, caption_px, (50, 85), axes).map_err(&e)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc("time [s]")
         .y_desc(y.2)
         .x_label_formatter(&|v| tick_label(*v))
-        .y_label_formatter(&|v| tick_label(*v))
-        .label_style((FONT, 16))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(238, 238, 238))
-        .draw()
-        .map_err(&e)?;
+        .y_label_formatter(&|v| tick_label(*v));
+    light_grid(&mut mesh, 16, 18).draw().map_err(&e)?;
     shade_windows(&mut chart, windows).map_err(&e)?;
     let (plot_w_px, _) = chart.plotting_area().dim_in_pixel();
     for (k, (name, values)) in series.iter().enumerate() {
@@ -81,21 +73,12 @@ fn draw_panel(
             )
             .map_err(&e)?
             .label(*name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
-            });
+            .legend(line_mark(colour, 3));
     }
     if label {
         label_windows(&mut chart, windows).map_err(&e)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font((FONT, 16))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(&e)
+    framed_legend(&mut chart, SeriesLabelPosition::LowerRight, 16).map_err(&e)
 }
 
 /// Plot `series` (name, one value per `t_s` sample, in the unit `y_label` names, e.g.
@@ -147,8 +130,7 @@ fn render(
         SPEEDS_SIZE_PX
     };
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, size).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
+    let root = white_canvas(path, size)?;
     let (top, bottom) = match lower {
         Some(_) => {
             let (t, b) = root.split_vertically(size.1 - LOWER_PANEL_H_PX);
