@@ -3,11 +3,13 @@
 
 use std::path::Path;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use super::common::{
-    check_series, check_windows, draw_err, envelope, finite_range, label_windows, shade_windows,
-    significant, tick_label, time_range, PlotError, TimeWindow, FONT,
+    check_series, check_windows, draw_err, envelope, finite_range, framed_legend, label_windows,
+    light_grid, line_mark, shade_windows, significant, tick_label, time_range, white_canvas,
+    PlotError, TimeChart, TimeWindow, FONT,
 };
 
 const WIDTH_PX: u32 = 1400;
@@ -38,119 +40,179 @@ pub fn relative_motion_png(
     half_backlash_m: f64,
     windows: &[TimeWindow],
 ) -> Result<(), PlotError> {
-    let (t_lo, t_hi) = time_range(t_s)?;
+    let t_range = time_range(t_s)?;
     check_series(t_s.len(), pairs, "gear pair")?;
     check_windows(windows)?;
-    if !(half_backlash_m.is_finite() && half_backlash_m >= 0.0) {
-        return Err(PlotError::Invalid(format!(
-            "half backlash must be finite and >= 0 m, got {half_backlash_m}"
-        )));
-    }
+    check_half_backlash(half_backlash_m)?;
     let b_um = half_backlash_m * 1e6;
-    // Per panel: symmetric about zero, so the band sits in the middle of every panel.
-    let mut half_ranges_um = Vec::with_capacity(pairs.len());
-    for (name, x_m) in pairs {
-        let (lo, hi) =
-            finite_range(x_m.iter().copied()).ok_or_else(|| PlotError::NoFiniteData {
-                what: format!("gear pair '{name}'"),
-            })?;
-        let peak_um = lo.abs().max(hi.abs()) * 1e6;
-        let half = (1.15 * peak_um).max(1.6 * b_um).max(1.0);
-        if !half.is_finite() {
-            return Err(PlotError::Invalid(format!(
-                "gear pair '{name}': displacement too large to draw"
-            )));
-        }
-        half_ranges_um.push(half);
-    }
+    let half_ranges_um = panel_half_ranges_um(pairs, b_um)?;
 
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, relative_motion_size_px(pairs.len())).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
+    let root = white_canvas(path, relative_motion_size_px(pairs.len()))?;
     let body = root.titled(title, (FONT, 26)).map_err(&e)?;
     let panels = body.split_evenly((pairs.len(), 1));
-    let last = pairs.len() - 1;
-    for (k, ((panel, (name, x_m)), half)) in
-        panels.iter().zip(pairs).zip(&half_ranges_um).enumerate()
-    {
-        let mut chart = ChartBuilder::on(panel)
-            .caption(*name, (FONT, 18))
+    let stack = Stack {
+        t_s,
+        t_range,
+        b_um,
+        windows,
+        last: pairs.len() - 1,
+    };
+    for (k, ((panel, pair), half_um)) in panels.iter().zip(pairs).zip(&half_ranges_um).enumerate() {
+        stack.draw_panel(panel, k, *pair, *half_um).map_err(&e)?;
+    }
+    root.present().map_err(&e)
+}
+
+fn check_half_backlash(half_backlash_m: f64) -> Result<(), PlotError> {
+    if half_backlash_m.is_finite() && half_backlash_m >= 0.0 {
+        Ok(())
+    } else {
+        Err(PlotError::Invalid(format!(
+            "half backlash must be finite and >= 0 m, got {half_backlash_m}"
+        )))
+    }
+}
+
+/// Each panel's half height (µm): symmetric about zero, so that the band sits in the middle
+/// of every panel, with room above the pair's largest excursion and around the band.
+fn panel_half_ranges_um(pairs: &[(&str, &[f64])], b_um: f64) -> Result<Vec<f64>, PlotError> {
+    pairs
+        .iter()
+        .map(|(name, x_m)| {
+            let (lo, hi) =
+                finite_range(x_m.iter().copied()).ok_or_else(|| PlotError::NoFiniteData {
+                    what: format!("gear pair '{name}'"),
+                })?;
+            let peak_um = lo.abs().max(hi.abs()) * 1e6;
+            let half = (1.15 * peak_um).max(1.6 * b_um).max(1.0);
+            if half.is_finite() {
+                Ok(half)
+            } else {
+                Err(PlotError::Invalid(format!(
+                    "gear pair '{name}': displacement too large to draw"
+                )))
+            }
+        })
+        .collect()
+}
+
+/// What the stacked panels share: the time axis, the backlash band and the windows.
+struct Stack<'a> {
+    t_s: &'a [f64],
+    t_range: (f64, f64),
+    b_um: f64,
+    windows: &'a [TimeWindow<'a>],
+    /// Index of the bottom panel, the one with the time axis's name.
+    last: usize,
+}
+
+impl Stack<'_> {
+    /// Panel `k` (0 at the top): one pair's motion over the band; the top panel also
+    /// names the windows and carries the legend.
+    fn draw_panel<'a, DB: DrawingBackend + 'a>(
+        &self,
+        area: &'a DrawingArea<DB, Shift>,
+        k: usize,
+        (name, x_m): (&str, &[f64]),
+        half_um: f64,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let mut chart = self.panel_chart(area, k, name, half_um)?;
+        shade_windows(&mut chart, self.windows)?;
+        if self.b_um > 0.0 {
+            self.draw_backlash_band(&mut chart)?;
+        }
+        self.draw_motion(&mut chart, x_m)?;
+        if k == 0 {
+            label_windows(&mut chart, self.windows)?;
+            framed_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
+        }
+        Ok(())
+    }
+
+    /// The panel's chart and grid, ±`half_um` high; only the bottom one names the time axis
+    /// (the others leave it the room of its tick text).
+    fn panel_chart<'a, DB: DrawingBackend>(
+        &self,
+        area: &'a DrawingArea<DB, Shift>,
+        k: usize,
+        name: &str,
+        half_um: f64,
+    ) -> Result<TimeChart<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
+        let (t_lo, t_hi) = self.t_range;
+        let bottom = k == self.last;
+        let mut chart = ChartBuilder::on(area)
+            .caption(name, (FONT, 18))
             .margin_left(15)
             .margin_right(20)
             .margin_top(2)
-            .x_label_area_size(if k == last { 45 } else { 22 })
+            .x_label_area_size(if bottom { 45 } else { 22 })
             .y_label_area_size(85)
-            .build_cartesian_2d(t_lo..t_hi, -half..*half)
-            .map_err(&e)?;
+            .build_cartesian_2d(t_lo..t_hi, -half_um..half_um)?;
         let mut mesh = chart.configure_mesh();
         mesh.y_desc("x [µm]")
             .x_label_formatter(&|v| tick_label(*v))
-            .y_label_formatter(&|v| tick_label(*v))
-            .label_style((FONT, 14))
-            .axis_desc_style((FONT, 16))
-            .light_line_style(RGBColor(238, 238, 238))
-            .y_labels(5);
-        if k == last {
+            .y_label_formatter(&|v| tick_label(*v));
+        light_grid(&mut mesh, 14, 16).y_labels(5);
+        if bottom {
             mesh.x_desc("time [s]");
         }
-        mesh.draw().map_err(&e)?;
-        shade_windows(&mut chart, windows).map_err(&e)?;
+        mesh.draw()?;
+        Ok(chart)
+    }
 
-        if b_um > 0.0 {
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(t_lo, -b_um), (t_hi, b_um)],
-                    RGBColor(120, 120, 120).mix(0.15).filled(),
-                )))
-                .map_err(&e)?
-                .label(format!(
-                    "backlash |x| < b = {} µm (teeth apart)",
-                    significant(b_um, 3)
-                ))
-                .legend(|(x, y)| {
-                    Rectangle::new(
-                        [(x, y - 6), (x + 24, y + 6)],
-                        RGBColor(120, 120, 120).mix(0.3).filled(),
-                    )
-                });
-            for edge in [-b_um, b_um] {
-                chart
-                    .draw_series(DashedLineSeries::new(
-                        [(t_lo, edge), (t_hi, edge)],
-                        8,
-                        5,
-                        BAND_EDGE.stroke_width(1),
-                    ))
-                    .map_err(&e)?;
-            }
+    /// The band |x| < b (teeth apart), grey, with its edges dashed.
+    fn draw_backlash_band<DB: DrawingBackend>(
+        &self,
+        chart: &mut TimeChart<'_, DB>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let ((t_lo, t_hi), b_um) = (self.t_range, self.b_um);
+        chart
+            .draw_series(std::iter::once(Rectangle::new(
+                [(t_lo, -b_um), (t_hi, b_um)],
+                RGBColor(120, 120, 120).mix(0.15).filled(),
+            )))?
+            .label(format!(
+                "backlash |x| < b = {} µm (teeth apart)",
+                significant(b_um, 3)
+            ))
+            .legend(|(x, y)| {
+                Rectangle::new(
+                    [(x, y - 6), (x + 24, y + 6)],
+                    RGBColor(120, 120, 120).mix(0.3).filled(),
+                )
+            });
+        for edge in [-b_um, b_um] {
+            chart.draw_series(DashedLineSeries::new(
+                [(t_lo, edge), (t_hi, edge)],
+                8,
+                5,
+                BAND_EDGE.stroke_width(1),
+            ))?;
         }
+        Ok(())
+    }
 
+    /// The pair's relative displacement `x_m`, drawn in µm, reduced to the panel's pixels.
+    fn draw_motion<DB: DrawingBackend>(
+        &self,
+        chart: &mut TimeChart<'_, DB>,
+        x_m: &[f64],
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let (t_lo, t_hi) = self.t_range;
         let (plot_w_px, _) = chart.plotting_area().dim_in_pixel();
         let x_um: Vec<f64> = x_m.iter().map(|x| x * 1e6).collect();
-        let lines = envelope(t_s, &x_um, t_lo, t_hi, plot_w_px as usize);
+        let lines = envelope(self.t_s, &x_um, t_lo, t_hi, plot_w_px as usize);
         chart
             .draw_series(
                 lines
                     .into_iter()
                     .map(|line| PathElement::new(line, CURVE.stroke_width(1))),
-            )
-            .map_err(&e)?
+            )?
             .label("x = r_p·θ_p − r_w·θ_w")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], CURVE.stroke_width(2)));
-
-        if k == 0 {
-            label_windows(&mut chart, windows).map_err(&e)?;
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(&e)?;
-        }
+            .legend(line_mark(CURVE, 2));
+        Ok(())
     }
-    root.present().map_err(&e)
 }
 
 #[cfg(test)]
