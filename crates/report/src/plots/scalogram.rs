@@ -3,10 +3,14 @@
 
 use std::path::Path;
 
+use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::common::{draw_err, significant, tick_label, widen, PlotError, FONT};
+use super::common::{
+    captioned_chart, draw_err, line_mark, significant, tick_label, white_canvas, widen, PlotError,
+    TimeChart, FONT,
+};
 use crate::wavelet::Scalogram;
 
 /// Size of [`scalogram_png`]'s picture, (width, height) in pixels.
@@ -55,52 +59,19 @@ pub fn scalogram_png(
     magnitude_unit: &str,
     overlays: &[Overlay],
 ) -> Result<(), PlotError> {
-    let t = scalogram.t_s();
-    let f = scalogram.freqs_hz();
-    if t.is_empty() || f.is_empty() {
-        return Err(PlotError::Empty {
-            what: "scalogram".into(),
-        });
-    }
-    let (t_lo, t_hi) = widen(t[0], t[t.len() - 1], 0.0)?;
-    let (f_lo, f_hi) = if f.len() > 1 {
-        (f[0], f[f.len() - 1])
-    } else {
-        (f[0] / 1.1, f[0] * 1.1)
-    };
+    let (t_range, f_range) = axis_ranges(scalogram)?;
+    let ((t_lo, t_hi), (f_lo, f_hi)) = (t_range, f_range);
     let peak = scalogram.max_magnitude();
 
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, SCALOGRAM_SIZE_PX).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
+    let root = white_canvas(path, SCALOGRAM_SIZE_PX)?;
     let (main, bar) = root.split_horizontally(SCALOGRAM_SIZE_PX.0 - COLOUR_BAR_W_PX);
-
-    let mut chart = ChartBuilder::on(&main)
-        .caption(title, (FONT, 26))
-        .margin(15)
-        .x_label_area_size(50)
-        .y_label_area_size(85)
-        // Linear in log10(f): the axis ticks are drawn by hand at 1-2-5 values, which
-        // plotters' own log axis leaves out below the first decade mark.
-        .build_cartesian_2d(t_lo..t_hi, f_lo.log10()..f_hi.log10())
-        .map_err(&e)?;
-
+    // Linear in log10(f): the axis ticks are drawn by hand at 1-2-5 values, which
+    // plotters' own log axis leaves out below the first decade mark.
+    let axes = (t_lo..t_hi, f_lo.log10()..f_hi.log10());
+    let mut chart = captioned_chart(&main, title, 26, (50, 85), axes).map_err(&e)?;
     // The raster first: the axes and lines go over it.
-    let area = chart.plotting_area().strip_coord_spec();
-    let (w_px, h_px) = area.dim_in_pixel();
-    let pooled = pool_columns(scalogram, w_px as usize, (t_lo, t_hi));
-    for py in 0..h_px {
-        // Pixel row centre -> frequency on the log axis (top = f_hi).
-        let frac = (f64::from(py) + 0.5) / f64::from(h_px.max(1));
-        let f_px = (f_hi.ln() - frac * (f_hi.ln() - f_lo.ln())).exp();
-        let (lo_row, hi_row, w_hi) = bracket(f, f_px);
-        for (px, (lo, hi)) in pooled[lo_row].iter().zip(&pooled[hi_row]).enumerate() {
-            let m = (1.0 - w_hi) * lo + w_hi * hi;
-            area.draw_pixel((px as i32, py as i32), &colour_of(m, peak))
-                .map_err(&e)?;
-        }
-    }
-
+    draw_raster(&chart, scalogram, t_range, f_range).map_err(&e)?;
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -113,11 +84,70 @@ pub fn scalogram_png(
         .axis_desc_style((FONT, 18))
         .draw()
         .map_err(&e)?;
-    draw_log_frequency_ticks(&root, &chart, (f_lo, f_hi)).map_err(&e)?;
+    draw_log_frequency_ticks(&root, &chart, f_range).map_err(&e)?;
+    draw_overlays(&mut chart, overlays, t_range, f_range).map_err(&e)?;
+    draw_colour_bar(&bar, peak, magnitude_unit).map_err(&e)?;
+    root.present().map_err(&e)
+}
 
+/// An axis's ends, (lo, hi).
+type Ends = (f64, f64);
+
+/// The time axis (s) and the frequency axis (Hz): the grid's ends, or ±10 % around a
+/// single frequency.
+fn axis_ranges(scalogram: &Scalogram) -> Result<(Ends, Ends), PlotError> {
+    let t = scalogram.t_s();
+    let f = scalogram.freqs_hz();
+    if t.is_empty() || f.is_empty() {
+        return Err(PlotError::Empty {
+            what: "scalogram".into(),
+        });
+    }
+    let t_range = widen(t[0], t[t.len() - 1], 0.0)?;
+    let f_range = if f.len() > 1 {
+        (f[0], f[f.len() - 1])
+    } else {
+        (f[0] / 1.1, f[0] * 1.1)
+    };
+    Ok((t_range, f_range))
+}
+
+/// The magnitudes pixel by pixel: each pixel row's frequency on the log axis interpolated
+/// between the two grid rows around it, each column the largest value it covers.
+fn draw_raster<DB: DrawingBackend>(
+    chart: &TimeChart<'_, DB>,
+    scalogram: &Scalogram,
+    t_range: (f64, f64),
+    (f_lo, f_hi): (f64, f64),
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let peak = scalogram.max_magnitude();
+    let area = chart.plotting_area().strip_coord_spec();
+    let (w_px, h_px) = area.dim_in_pixel();
+    let pooled = pool_columns(scalogram, w_px as usize, t_range);
+    for py in 0..h_px {
+        // Pixel row centre -> frequency on the log axis (top = f_hi).
+        let frac = (f64::from(py) + 0.5) / f64::from(h_px.max(1));
+        let f_px = (f_hi.ln() - frac * (f_hi.ln() - f_lo.ln())).exp();
+        let (lo_row, hi_row, w_hi) = bracket(scalogram.freqs_hz(), f_px);
+        for (px, (lo, hi)) in pooled[lo_row].iter().zip(&pooled[hi_row]).enumerate() {
+            let m = (1.0 - w_hi) * lo + w_hi * hi;
+            area.draw_pixel((px as i32, py as i32), &colour_of(m, peak))?;
+        }
+    }
+    Ok(())
+}
+
+/// The overlay lines (on the log frequency axis) and, when there are any, their legend on
+/// a dark box that the white line stands out on.
+fn draw_overlays<'a, DB: DrawingBackend + 'a>(
+    chart: &mut TimeChart<'a, DB>,
+    overlays: &[Overlay],
+    t_range: (f64, f64),
+    f_range: (f64, f64),
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     for (k, overlay) in overlays.iter().enumerate() {
         let colour = OVERLAY_COLOURS[k % OVERLAY_COLOURS.len()];
-        let lines = overlay_lines(overlay.points, (t_lo, t_hi), (f_lo, f_hi));
+        let lines = overlay_lines(overlay.points, t_range, f_range);
         let lines: Vec<Vec<(f64, f64)>> = lines
             .into_iter()
             .map(|l| l.into_iter().map(|(t, f)| (t, f.log10())).collect())
@@ -127,25 +157,20 @@ pub fn scalogram_png(
                 lines
                     .into_iter()
                     .map(move |line| PathElement::new(line, colour.stroke_width(2))),
-            )
-            .map_err(&e)?
+            )?
             .label(overlay.label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(3))
-            });
+            .legend(line_mark(colour, 3));
     }
-    if !overlays.is_empty() {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FONT, 16).into_font().color(&WHITE))
-            .background_style(BLACK.mix(0.6))
-            .border_style(WHITE)
-            .draw()
-            .map_err(&e)?;
+    if overlays.is_empty() {
+        return Ok(());
     }
-    draw_colour_bar(&bar, peak, magnitude_unit).map_err(&e)?;
-    root.present().map_err(&e)
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font((FONT, 16).into_font().color(&WHITE))
+        .background_style(BLACK.mix(0.6))
+        .border_style(WHITE)
+        .draw()
 }
 
 /// Per pixel column, the largest magnitude of the scalogram columns it covers (or the
@@ -281,12 +306,8 @@ fn log_ticks(f_lo: f64, f_hi: f64) -> Vec<f64> {
 }
 
 fn draw_log_frequency_ticks<DB: DrawingBackend>(
-    root: &DrawingArea<DB, plotters::coord::Shift>,
-    chart: &ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
+    root: &DrawingArea<DB, Shift>,
+    chart: &TimeChart<'_, DB>,
     (f_lo, f_hi): (f64, f64),
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let style = TextStyle::from((FONT, 16).into_font()).pos(Pos::new(HPos::Right, VPos::Center));
@@ -303,7 +324,7 @@ fn draw_log_frequency_ticks<DB: DrawingBackend>(
 }
 
 fn draw_colour_bar<DB: DrawingBackend>(
-    area: &DrawingArea<DB, plotters::coord::Shift>,
+    area: &DrawingArea<DB, Shift>,
     peak: f64,
     unit: &str,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
