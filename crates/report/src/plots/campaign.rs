@@ -2,30 +2,17 @@
 //! over two axes (a heatmap with the value in each cell), and one strategy against another
 //! per case (a scatter with the diagonal: points below it are better for the second).
 
+use std::ops::Range;
 use std::path::Path;
 
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::common::{
-    draw_err, finite_range, significant, tick_label, widen, PlotError, TimeChart, FONT,
-    SERIES_COLOURS,
+    captioned_chart, draw_err, finite_range, framed_legend, light_grid, line_mark, significant,
+    tick_label, white_canvas, widen, PlotError, TimeChart, FONT, SERIES_COLOURS,
 };
 use super::scalogram::viridis;
-
-/// The series legend, in a framed box at `position`.
-fn legend<'a, DB: DrawingBackend + 'a>(
-    chart: &mut TimeChart<'a, DB>,
-    position: SeriesLabelPosition,
-) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    chart
-        .configure_series_labels()
-        .position(position)
-        .label_font((FONT, 15))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-}
 
 /// Size of every campaign plot, (width, height) in pixels.
 pub const CAMPAIGN_PLOT_SIZE_PX: (u32, u32) = (1100, 700);
@@ -47,6 +34,45 @@ pub fn metric_png(
     series: &[(&str, Vec<(f64, f64)>)],
     lines: bool,
 ) -> Result<(), PlotError> {
+    let axes = metric_axes(x, y_label, series)?;
+    let e = draw_err(path);
+    let root = white_canvas(path, CAMPAIGN_PLOT_SIZE_PX)?;
+    let mut chart = captioned_chart(&root, title, 24, (60, 90), axes).map_err(&e)?;
+    let (x_desc, names) = match x {
+        XAxis::Numeric(d) => (d, None),
+        XAxis::Categories(d, n) => (d, Some(n)),
+    };
+    let x_fmt = |v: &f64| match names {
+        Some(n) => category_label(n, *v),
+        None => tick_label(*v),
+    };
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x_desc)
+        .y_desc(y_label)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&|v| tick_label(*v));
+    light_grid(&mut mesh, 15, 18);
+    if let Some(n) = names {
+        mesh.x_labels(n.len().max(1) * 2 + 1);
+    }
+    mesh.draw().map_err(&e)?;
+    for (k, (name, points)) in series.iter().enumerate() {
+        let colour = SERIES_COLOURS[(k + 1) % SERIES_COLOURS.len()];
+        draw_metric_series(&mut chart, name, points, colour, lines).map_err(&e)?;
+    }
+    if series.len() > 1 || series.first().is_some_and(|s| !s.0.is_empty()) {
+        framed_legend(&mut chart, SeriesLabelPosition::UpperRight, 15).map_err(&e)?;
+    }
+    root.present().map_err(&e)
+}
+
+/// The axes of a metric plot: the finite points' x (or one slot per category) and y from
+/// zero (or below) up, both with a margin.
+fn metric_axes(
+    x: XAxis,
+    y_label: &str,
+    series: &[(&str, Vec<(f64, f64)>)],
+) -> Result<(Range<f64>, Range<f64>), PlotError> {
     let all = || series.iter().flat_map(|(_, p)| p.iter().copied());
     let (x_lo, x_hi) = finite_range(all().map(|p| p.0)).ok_or_else(|| PlotError::NoFiniteData {
         what: "x values".into(),
@@ -59,80 +85,56 @@ pub fn metric_png(
         XAxis::Numeric(_) => widen(x_lo, x_hi, 0.05)?,
     };
     let (y_lo, y_hi) = widen(y_lo.min(0.0), y_hi, 0.08)?;
-    let e = draw_err(path);
-    let root = BitMapBackend::new(path, CAMPAIGN_PLOT_SIZE_PX).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 24))
-        .margin(15)
-        .x_label_area_size(60)
-        .y_label_area_size(90)
-        .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)
-        .map_err(&e)?;
-    let (x_desc, names) = match x {
-        XAxis::Numeric(d) => (d, None),
-        XAxis::Categories(d, n) => (d, Some(n)),
-    };
-    let x_fmt = |v: &f64| match names {
-        Some(n) => {
-            let i = v.round();
-            if (v - i).abs() < 1e-9 && i >= 0.0 && (i as usize) < n.len() {
-                n[i as usize].clone()
-            } else {
-                String::new()
-            }
-        }
-        None => tick_label(*v),
-    };
-    let mut mesh = chart.configure_mesh();
-    mesh.x_desc(x_desc)
-        .y_desc(y_label)
-        .x_label_formatter(&x_fmt)
-        .y_label_formatter(&|v| tick_label(*v))
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(238, 238, 238));
-    if let Some(n) = names {
-        mesh.x_labels(n.len().max(1) * 2 + 1);
+    Ok((x_lo..x_hi, y_lo..y_hi))
+}
+
+/// The category name at an axis tick `v`; none between the categories.
+fn category_label(names: &[String], v: f64) -> String {
+    let i = v.round();
+    if (v - i).abs() < 1e-9 && i >= 0.0 && (i as usize) < names.len() {
+        names[i as usize].clone()
+    } else {
+        String::new()
     }
-    mesh.draw().map_err(&e)?;
-    for (k, (name, points)) in series.iter().enumerate() {
-        let colour = SERIES_COLOURS[(k + 1) % SERIES_COLOURS.len()];
-        if lines {
-            let mut segments: Vec<Vec<(f64, f64)>> = vec![vec![]];
-            for &(px, py) in points {
-                if px.is_finite() && py.is_finite() {
-                    if let Some(s) = segments.last_mut() {
-                        s.push((px, py));
-                    }
-                } else {
-                    segments.push(vec![]);
+}
+
+/// One series: its finite points as markers, joined (when `lines`) by a line broken at
+/// each non-finite point.
+fn draw_metric_series<'a, DB: DrawingBackend + 'a>(
+    chart: &mut TimeChart<'a, DB>,
+    name: &str,
+    points: &[(f64, f64)],
+    colour: RGBColor,
+    lines: bool,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    if lines {
+        let mut segments: Vec<Vec<(f64, f64)>> = vec![vec![]];
+        for &(px, py) in points {
+            if px.is_finite() && py.is_finite() {
+                if let Some(s) = segments.last_mut() {
+                    s.push((px, py));
                 }
+            } else {
+                segments.push(vec![]);
             }
-            chart
-                .draw_series(
-                    segments
-                        .into_iter()
-                        .filter(|s| s.len() > 1)
-                        .map(move |s| PathElement::new(s, colour.stroke_width(2))),
-                )
-                .map_err(&e)?;
         }
-        chart
-            .draw_series(
-                points
-                    .iter()
-                    .filter(|p| p.0.is_finite() && p.1.is_finite())
-                    .map(move |&p| Circle::new(p, 5, colour.filled())),
-            )
-            .map_err(&e)?
-            .label(*name)
-            .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
+        chart.draw_series(
+            segments
+                .into_iter()
+                .filter(|s| s.len() > 1)
+                .map(move |s| PathElement::new(s, colour.stroke_width(2))),
+        )?;
     }
-    if series.len() > 1 || series.first().is_some_and(|s| !s.0.is_empty()) {
-        legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(&e)?;
-    }
-    root.present().map_err(&e)
+    chart
+        .draw_series(
+            points
+                .iter()
+                .filter(|p| p.0.is_finite() && p.1.is_finite())
+                .map(move |&p| Circle::new(p, 5, colour.filled())),
+        )?
+        .label(name)
+        .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
+    Ok(())
 }
 
 /// A heatmap of `values[row][column]` (rows: `y_names` bottom to top, columns: `x_names`),
@@ -146,6 +148,36 @@ pub fn heatmap_png(
     values: &[Vec<Option<f64>>],
     unit: &str,
 ) -> Result<(), PlotError> {
+    check_heatmap_shape(x_names, y_names, values)?;
+    let e = draw_err(path);
+    let root = white_canvas(path, CAMPAIGN_PLOT_SIZE_PX)?;
+    let (nx, ny) = (x_names.len(), y_names.len());
+    let axes = (-0.5..nx as f64 - 0.5, -0.5..ny as f64 - 0.5);
+    let caption = format!("{title} [{unit}]");
+    let mut chart = captioned_chart(&root, &caption, 24, (60, 110), axes).map_err(&e)?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_labels(nx * 2 + 1)
+        .y_labels(ny * 2 + 1)
+        .x_label_formatter(&|v| category_label(x_names, *v))
+        .y_label_formatter(&|v| category_label(y_names, *v))
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 18))
+        .draw()
+        .map_err(&e)?;
+    draw_cells(&mut chart, values).map_err(&e)?;
+    root.present().map_err(&e)
+}
+
+/// Both axes have names, and `values` has a row per y name of a value per x name.
+fn check_heatmap_shape(
+    x_names: &[String],
+    y_names: &[String],
+    values: &[Vec<Option<f64>>],
+) -> Result<(), PlotError> {
     if x_names.is_empty() || y_names.is_empty() {
         return Err(PlotError::Empty {
             what: "heatmap axes".into(),
@@ -158,40 +190,17 @@ pub fn heatmap_png(
             x_names.len()
         )));
     }
+    Ok(())
+}
+
+/// Each cell filled on viridis from the smallest to the largest finite value and labelled
+/// with its value (dark text on the light end), grey and "-" without one.
+fn draw_cells<DB: DrawingBackend>(
+    chart: &mut TimeChart<'_, DB>,
+    values: &[Vec<Option<f64>>],
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let (lo, hi) = finite_range(values.iter().flatten().flatten().copied()).unwrap_or((0.0, 1.0));
     let span = if hi > lo { hi - lo } else { 1.0 };
-    let e = draw_err(path);
-    let root = BitMapBackend::new(path, CAMPAIGN_PLOT_SIZE_PX).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let (nx, ny) = (x_names.len(), y_names.len());
-    let mut chart = ChartBuilder::on(&root)
-        .caption(format!("{title} [{unit}]"), (FONT, 24))
-        .margin(15)
-        .x_label_area_size(60)
-        .y_label_area_size(110)
-        .build_cartesian_2d(-0.5..nx as f64 - 0.5, -0.5..ny as f64 - 0.5)
-        .map_err(&e)?;
-    let name_at = |names: &[String], v: f64| {
-        let i = v.round();
-        if (v - i).abs() < 1e-9 && i >= 0.0 && (i as usize) < names.len() {
-            names[i as usize].clone()
-        } else {
-            String::new()
-        }
-    };
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .x_labels(nx * 2 + 1)
-        .y_labels(ny * 2 + 1)
-        .x_label_formatter(&|v| name_at(x_names, *v))
-        .y_label_formatter(&|v| name_at(y_names, *v))
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 18))
-        .draw()
-        .map_err(&e)?;
     let text = TextStyle::from((FONT, 15).into_font()).pos(Pos::new(HPos::Center, VPos::Center));
     for (r, row) in values.iter().enumerate() {
         for (c, v) in row.iter().enumerate() {
@@ -203,23 +212,19 @@ pub fn heatmap_png(
                 }
                 _ => (RGBColor(200, 200, 200), "-".to_string(), true),
             };
-            chart
-                .draw_series(std::iter::once(Rectangle::new(
-                    [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
-                    fill.filled(),
-                )))
-                .map_err(&e)?;
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(x - 0.5, y - 0.5), (x + 0.5, y + 0.5)],
+                fill.filled(),
+            )))?;
             let colour = if dark { BLACK } else { WHITE };
-            chart
-                .draw_series(std::iter::once(Text::new(
-                    label,
-                    (x, y),
-                    text.color(&colour),
-                )))
-                .map_err(&e)?;
+            chart.draw_series(std::iter::once(Text::new(
+                label,
+                (x, y),
+                text.color(&colour),
+            )))?;
         }
     }
-    root.present().map_err(&e)
+    Ok(())
 }
 
 /// One strategy against another: each point a pair of cases that differ only in the
@@ -238,26 +243,14 @@ pub fn paired_png(
     })?;
     let (lo, hi) = widen(lo.min(0.0), hi, 0.08)?;
     let e = draw_err(path);
-    let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
-    root.fill(&WHITE).map_err(&e)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 22))
-        .margin(15)
-        .x_label_area_size(60)
-        .y_label_area_size(90)
-        .build_cartesian_2d(lo..hi, lo..hi)
-        .map_err(&e)?;
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
+    let root = white_canvas(path, (800, 800))?;
+    let mut chart = captioned_chart(&root, title, 22, (60, 90), (lo..hi, lo..hi)).map_err(&e)?;
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(x_label)
         .y_desc(y_label)
         .x_label_formatter(&|v| tick_label(*v))
-        .y_label_formatter(&|v| tick_label(*v))
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 18))
-        .light_line_style(RGBColor(238, 238, 238))
-        .draw()
-        .map_err(&e)?;
+        .y_label_formatter(&|v| tick_label(*v));
+    light_grid(&mut mesh, 15, 18).draw().map_err(&e)?;
     chart
         .draw_series(std::iter::once(PathElement::new(
             vec![(lo, lo), (hi, hi)],
@@ -265,12 +258,7 @@ pub fn paired_png(
         )))
         .map_err(&e)?
         .label("equal (y = x)")
-        .legend(|(x, y)| {
-            PathElement::new(
-                vec![(x, y), (x + 24, y)],
-                RGBColor(150, 150, 150).stroke_width(2),
-            )
-        });
+        .legend(line_mark(RGBColor(150, 150, 150), 2));
     let colour = SERIES_COLOURS[1];
     chart
         .draw_series(
@@ -282,7 +270,7 @@ pub fn paired_png(
         .map_err(&e)?
         .label("case pair")
         .legend(move |(x, y)| Circle::new((x + 10, y), 5, colour.filled()));
-    legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(&e)?;
+    framed_legend(&mut chart, SeriesLabelPosition::UpperLeft, 15).map_err(&e)?;
     root.present().map_err(&e)
 }
 
