@@ -31,6 +31,7 @@
 
 mod contention;
 mod paired_stats;
+mod report;
 
 use anyhow::Context;
 use contention::{loadavg, process_cpu_s, wait_for_quiet, Sampler};
@@ -38,7 +39,6 @@ use dct_bench::{realtime, replay};
 use dct_can::{spawn_flood_on, FloodConfig};
 use dct_rt::RtShared;
 use dct_scenario::Scenario;
-use paired_stats::{hodges_lehmann, median, range, sign_test_p, wilcoxon_p};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -139,6 +139,15 @@ impl Row {
     }
 }
 
+/// The run directory's name and the row's: "plain 3", "flood 3".
+fn run_name(flood: bool, n: usize) -> (String, String) {
+    let kind = if flood { "flood" } else { "plain" };
+    (format!("{kind}-{n}"), format!("{kind} {n}"))
+}
+
+/// Run `n` of its kind (with the flood or without), attempt `attempt` of its pair: the
+/// bench's real-time loop as `dct-bench run` makes it, with the contention sampler and the
+/// load average around it.
 fn one_run(
     a: &Args,
     scenario: &Scenario,
@@ -150,10 +159,9 @@ fn one_run(
         .rt
         .clone()
         .unwrap_or_else(realtime::bench_rt_defaults);
+    let (dir_name, name) = run_name(flood, n);
     let opts = realtime::RealtimeOptions {
-        out: a
-            .out
-            .join(format!("{}-{n}", if flood { "flood" } else { "plain" })),
+        out: a.out.join(dir_name),
         duration_s: Some(a.seconds),
         live_status: false,
         unprivileged: a.unprivileged,
@@ -163,27 +171,7 @@ fn one_run(
     let rt = realtime::rt_config_for(scenario, base, &opts);
     let tcu = realtime::builtin_tcu(scenario, opts.tcu_cycle_ms)?;
     let sent = Arc::new(AtomicU64::new(0));
-    let rate_hz = a.rate_hz;
-    let sent_in = sent.clone();
-    // The TCU node as `dct-bench run` builds it, plus (for the flood run) a flooder on the
-    // same node for exactly as long as the TCU runs.
-    let node: realtime::TcuNode = Box::new(move |env: realtime::TcuNodeEnv| {
-        let flooder = if flood {
-            let cfg = FloodConfig {
-                rate_hz,
-                duration: None,
-                ..FloodConfig::default()
-            };
-            Some(spawn_flood_on(env.bus.clone(), cfg).context("cannot start the flood")?)
-        } else {
-            None
-        };
-        let report = tcu(env);
-        if let Some(f) = flooder {
-            sent_in.store(f.stop(), Ordering::Relaxed);
-        }
-        report
-    });
+    let node = tcu_node_with_flood(tcu, flood.then_some(a.rate_hz), sent.clone());
     let load_before = loadavg();
     let sampler = Sampler::start().context("cannot start the sampler thread")?;
     let cpu0 = process_cpu_s();
@@ -195,39 +183,94 @@ fn one_run(
         replay::bench_frames_for,
         RtShared::new(),
     )?;
-    let cpu_s = process_cpu_s() - cpu0;
-    let contenders = sampler.stop();
-    let t = &r.timing;
-    let link = &r.summary.bus.link.counts;
-    let bench = r.summary.bus.bench.as_ref();
-    Ok(Row {
-        name: format!("{} {n}", if flood { "flood" } else { "plain" }),
-        flood,
-        ticks: t.ticks,
-        misses: t.deadline_misses,
-        miss_rate: t.miss_rate,
-        max_consecutive: t.max_consecutive_misses,
-        max_lag_us: t.max_lag_us,
-        wake_p99_us: t.wake_latency_us.p99,
-        turnaround_p99_us: t.turnaround_us.p99,
-        sched_fifo: t.grants.sched_fifo.granted,
-        flood_sent: sent.load(Ordering::Relaxed),
-        rx_frames: link.rx_frames,
-        rx_unknown: link.rx_unknown_id,
-        rx_queue_overflow: link.rx_queue_overflow,
-        sim_frames: bench.map_or(0, |b| {
-            b.rx.applied + b.rx.rejected + b.rx.stale + b.rx.invalid + b.rx.foreign
-        }),
-        sim_unknown: bench.map_or(0, |b| b.supervision.unknown_id),
-        sim_rejected: bench.map_or(0, |b| b.rx.rejected),
-        safe_state: r.summary.watchdog.safe_state_tick.is_some(),
-        cpu_s,
-        wall_s: t.wall_duration_s,
+    let around = Around {
+        cpu_s: process_cpu_s() - cpu0,
+        contenders: sampler.stop(),
         load_before,
         load_after: loadavg(),
-        contenders,
-        attempt,
+        flood_sent: sent.load(Ordering::Relaxed),
+    };
+    Ok(Row::of_run(name, flood, attempt, &r, around))
+}
+
+/// The TCU node as `dct-bench run` builds it, plus (with `flood_rate_hz`) a flooder on the
+/// same node for exactly as long as the TCU runs; the frames it sent end up in `sent`.
+fn tcu_node_with_flood(
+    tcu: realtime::TcuNode,
+    flood_rate_hz: Option<f64>,
+    sent: Arc<AtomicU64>,
+) -> realtime::TcuNode {
+    Box::new(move |env: realtime::TcuNodeEnv| {
+        let flooder = match flood_rate_hz {
+            Some(rate_hz) => {
+                let cfg = FloodConfig {
+                    rate_hz,
+                    duration: None,
+                    ..FloodConfig::default()
+                };
+                Some(spawn_flood_on(env.bus.clone(), cfg).context("cannot start the flood")?)
+            }
+            None => None,
+        };
+        let report = tcu(env);
+        if let Some(f) = flooder {
+            sent.store(f.stop(), Ordering::Relaxed);
+        }
+        report
     })
+}
+
+/// What was measured around a run rather than by it.
+struct Around {
+    cpu_s: f64,
+    contenders: Vec<String>,
+    load_before: f64,
+    load_after: f64,
+    flood_sent: u64,
+}
+
+impl Row {
+    /// The row of run `r`: its timing, what the rx and sim threads saw of the bus, and
+    /// what was measured around it.
+    fn of_run(
+        name: String,
+        flood: bool,
+        attempt: usize,
+        r: &realtime::RealtimeRun,
+        around: Around,
+    ) -> Row {
+        let t = &r.timing;
+        let link = &r.summary.bus.link.counts;
+        let bench = r.summary.bus.bench.as_ref();
+        Row {
+            name,
+            flood,
+            ticks: t.ticks,
+            misses: t.deadline_misses,
+            miss_rate: t.miss_rate,
+            max_consecutive: t.max_consecutive_misses,
+            max_lag_us: t.max_lag_us,
+            wake_p99_us: t.wake_latency_us.p99,
+            turnaround_p99_us: t.turnaround_us.p99,
+            sched_fifo: t.grants.sched_fifo.granted,
+            flood_sent: around.flood_sent,
+            rx_frames: link.rx_frames,
+            rx_unknown: link.rx_unknown_id,
+            rx_queue_overflow: link.rx_queue_overflow,
+            sim_frames: bench.map_or(0, |b| {
+                b.rx.applied + b.rx.rejected + b.rx.stale + b.rx.invalid + b.rx.foreign
+            }),
+            sim_unknown: bench.map_or(0, |b| b.supervision.unknown_id),
+            sim_rejected: bench.map_or(0, |b| b.rx.rejected),
+            safe_state: r.summary.watchdog.safe_state_tick.is_some(),
+            cpu_s: around.cpu_s,
+            wall_s: t.wall_duration_s,
+            load_before: around.load_before,
+            load_after: around.load_after,
+            contenders: around.contenders,
+            attempt,
+        }
+    }
 }
 
 fn main() -> anyhow::Result<()> {
@@ -242,9 +285,23 @@ fn main() -> anyhow::Result<()> {
         if a.unprivileged { ", unprivileged" } else { "" },
         a.out.display()
     );
-    // Every run made, in order; `pairs` holds the index of each pair's last attempt.
+    let (runs, pairs) = run_pairs(&a, &scenario)?;
+    report::print_runs(&runs);
+    report::print_comparisons(&runs, &pairs);
+    report::print_bus_totals(&runs);
+    report::print_cpu_and_load(&runs);
+    Ok(())
+}
+
+/// A pair's two runs, as indices into the runs made, in the order they ran.
+type Pair = (usize, usize);
+
+/// Every run made, in order, and the indices (plain, flood or flood, plain) of each pair's
+/// last attempt. A pair is run again while one of its runs was contended, up to
+/// `--retries` times; every second pair runs the flood first.
+fn run_pairs(a: &Args, scenario: &Scenario) -> anyhow::Result<(Vec<Row>, Vec<Pair>)> {
     let mut runs: Vec<Row> = Vec::new();
-    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    let mut pairs: Vec<Pair> = Vec::new();
     for pair in 0..a.pairs {
         let order = if pair % 2 == 0 {
             [false, true]
@@ -252,30 +309,11 @@ fn main() -> anyhow::Result<()> {
             [true, false]
         };
         for attempt in 0..=a.retries {
-            let busy = wait_for_quiet(a.quiet_wait_s);
-            if !busy.is_empty() {
-                eprintln!(
-                    "  still real-time threads of other processes after {} s: {}",
-                    a.quiet_wait_s,
-                    busy.join(", ")
-                );
-            }
+            wait_for_other_rt_threads(a.quiet_wait_s);
             let first = runs.len();
             for flood in order {
-                let row = one_run(&a, &scenario, flood, pair + 1, attempt)?;
-                eprintln!(
-                    "  {:<9} try {} misses {:>7}  load {:.2} -> {:.2}{}",
-                    row.name,
-                    attempt + 1,
-                    row.misses,
-                    row.load_before,
-                    row.load_after,
-                    if row.contended() {
-                        format!("  CONTENDED by {}", row.contenders.join(", "))
-                    } else {
-                        String::new()
-                    }
-                );
+                let row = one_run(a, scenario, flood, pair + 1, attempt)?;
+                report::print_progress(&row);
                 runs.push(row);
             }
             let clean = !runs[first..].iter().any(Row::contended);
@@ -285,167 +323,18 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
-
-    println!(
-        "{:<9} {:>3} {:>7} {:>8} {:>7} {:>5} {:>9} {:>8} {:>8} {:>5} | {:>7} {:>7} {:>7} {:>4} | {:>6} {:>6} {:>6} | {:>6} {:>6} {:>11}",
-        "run", "try", "ticks", "misses", "rate", "maxc", "maxlag_us", "wake99", "turn99", "fifo",
-        "flood", "rx_all", "rx_unk", "rxov", "sim_fr", "sim_uk", "sim_rj", "cpu_s", "wall_s",
-        "load1"
-    );
-    for r in &runs {
-        println!(
-            "{:<9} {:>3} {:>7} {:>8} {:>7.1e} {:>5} {:>9.0} {:>8.1} {:>8.1} {:>5} | {:>7} {:>7} {:>7} {:>4} | {:>6} {:>6} {:>6} | {:>6.2} {:>6.2} {:>5.2}-{:<5.2}{}{}",
-            r.name,
-            r.attempt + 1,
-            r.ticks,
-            r.misses,
-            r.miss_rate,
-            r.max_consecutive,
-            r.max_lag_us,
-            r.wake_p99_us,
-            r.turnaround_p99_us,
-            r.sched_fifo,
-            r.flood_sent,
-            r.rx_frames,
-            r.rx_unknown,
-            r.rx_queue_overflow,
-            r.sim_frames,
-            r.sim_unknown,
-            r.sim_rejected,
-            r.cpu_s,
-            r.wall_s,
-            r.load_before,
-            r.load_after,
-            if r.safe_state { "  safe-state" } else { "" },
-            if r.contended() {
-                format!("  CONTENDED: {}", r.contenders.join(", "))
-            } else {
-                String::new()
-            },
-        );
-    }
-    println!(
-        "columns: try = attempt of the pair; maxc = max consecutive misses; wake99/turn99 = wake \
-         latency / turnaround p99, us; flood = frames the flooder sent; rx_all / rx_unk / rxov = \
-         the bench's rx thread: frames taken off the bus / of those unknown IDs (counted, \
-         dropped) / lost on a full rx queue; sim_fr / sim_uk / sim_rj = the sim thread: frames \
-         taken from its rx queue / unknown IDs seen / frames refused; cpu_s = process CPU time; \
-         load1 = 1-min load average before-after; safe-state = the watchdog's deadline policy \
-         put the bench in its safe state; CONTENDED = another process had real-time threads"
-    );
-
-    let clean_pairs: Vec<(&Row, &Row)> = pairs
-        .iter()
-        .map(|&(i, j)| (&runs[i], &runs[j]))
-        .filter(|(x, y)| !x.contended() && !y.contended())
-        .map(|(x, y)| if x.flood { (y, x) } else { (x, y) })
-        .collect();
-    println!(
-        "uncontended pairs (both runs without another process's real-time threads): {} of {}",
-        clean_pairs.len(),
-        pairs.len()
-    );
-    if !clean_pairs.is_empty() {
-        let p: Vec<&Row> = clean_pairs.iter().map(|(p, _)| *p).collect();
-        let f: Vec<&Row> = clean_pairs.iter().map(|(_, f)| *f).collect();
-        compare("uncontended pairs", &p, &f);
-    }
-    let p: Vec<&Row> = runs.iter().filter(|r| !r.flood).collect();
-    let f: Vec<&Row> = runs.iter().filter(|r| r.flood).collect();
-    compare("every run (contended too)", &p, &f);
-
-    let sum = |f: fn(&Row) -> u64, flood: bool| -> u64 {
-        runs.iter().filter(|r| r.flood == flood).map(f).sum()
-    };
-    println!(
-        "bus, flood runs: {} flood frames sent, {} counted and dropped as unknown IDs by the rx \
-         thread, {} lost on a full rx queue; the sim thread took {} frames off its queue (plain \
-         runs: {}), saw {} unknown IDs and refused {} frames",
-        sum(|r| r.flood_sent, true),
-        sum(|r| r.rx_unknown, true),
-        sum(|r| r.rx_queue_overflow, true),
-        sum(|r| r.sim_frames, true),
-        sum(|r| r.sim_frames, false),
-        sum(|r| r.sim_unknown, true),
-        sum(|r| r.sim_rejected, true),
-    );
-    println!(
-        "known frames at the rx thread (rx_all - rx_unk) vs frames the sim thread took: flood runs \
-         {} vs {}, plain runs {} vs {}",
-        sum(|r| r.rx_frames - r.rx_unknown, true),
-        sum(|r| r.sim_frames, true),
-        sum(|r| r.rx_frames - r.rx_unknown, false),
-        sum(|r| r.sim_frames, false),
-    );
-    let cpu = |flood: bool| -> f64 {
-        let v: Vec<f64> = runs
-            .iter()
-            .filter(|r| r.flood == flood)
-            .map(|r| r.cpu_s / r.wall_s.max(1e-9))
-            .collect();
-        median(&v)
-    };
-    let loads: Vec<f64> = runs
-        .iter()
-        .flat_map(|r| [r.load_before, r.load_after])
-        .collect();
-    let (llo, lhi) = range(&loads);
-    println!(
-        "process CPU per wall second, median: plain {:.2}, flood {:.2}; 1-min load average over \
-         the runs {llo:.2}..{lhi:.2} (median {:.2}) on {} CPUs",
-        cpu(false),
-        cpu(true),
-        median(&loads),
-        std::thread::available_parallelism().map_or(0, |n| n.get())
-    );
-    Ok(())
+    Ok((runs, pairs))
 }
 
-/// Medians and ranges of the misses with and without the flood; for paired rows (same
-/// length, pairwise neighbours in time) also the paired differences and their test.
-fn compare(what: &str, plain: &[&Row], flooded: &[&Row]) {
-    let m = |v: &[&Row]| -> Vec<f64> { v.iter().map(|r| r.misses as f64).collect() };
-    let (pm, fm) = (m(plain), m(flooded));
-    let ((plo, phi), (flo, fhi)) = (range(&pm), range(&fm));
-    let (mp, mf) = (median(&pm), median(&fm));
-    println!(
-        "{what}: deadline misses, median plain {mp:.0} (n {}, range {plo:.0}..{phi:.0}), median \
-         flood {mf:.0} (n {}, range {flo:.0}..{fhi:.0}), ratio of medians flood/plain {:.2}",
-        pm.len(),
-        fm.len(),
-        mf / mp.max(1.0)
-    );
-    if what.contains("pairs") && pm.len() == fm.len() {
-        let diffs: Vec<f64> = fm.iter().zip(&pm).map(|(f, p)| f - p).collect();
-        let above = diffs.iter().filter(|&&d| d > 0.0).count();
-        let nonzero = diffs.iter().filter(|&&d| d != 0.0).count();
-        println!(
-            "{what}: paired differences flood - plain {:?}, median {:+.0}; flood above plain in \
-             {above} of {}; exact two-sided p: sign test {:.3}, Wilcoxon signed-rank {:.3}",
-            diffs.iter().map(|d| *d as i64).collect::<Vec<_>>(),
-            median(&diffs),
-            diffs.len(),
-            sign_test_p(above, nonzero),
-            wilcoxon_p(&diffs)
-        );
-        let (hl, lo, hi) = hodges_lehmann(&diffs);
-        println!(
-            "{what}: flood effect on misses per run (Hodges-Lehmann): {hl:+.0}, 95 % CI \
-             {lo:+.0} .. {hi:+.0} (of {} ticks a run)",
-            plain.first().map_or(0, |r| r.ticks)
-        );
-        let ratios: Vec<f64> = fm
-            .iter()
-            .zip(&pm)
-            .map(|(f, p)| ((f + 1.0) / (p + 1.0)).ln())
-            .collect();
-        let (hl, lo, hi) = hodges_lehmann(&ratios);
-        println!(
-            "{what}: flood/plain miss ratio (Hodges-Lehmann on log ratios): {:.2}, 95 % CI \
-             {:.2} .. {:.2}",
-            hl.exp(),
-            lo.exp(),
-            hi.exp()
+/// Waits up to `quiet_wait_s` for other processes' real-time threads to go; says which
+/// are left.
+fn wait_for_other_rt_threads(quiet_wait_s: f64) {
+    let busy = wait_for_quiet(quiet_wait_s);
+    if !busy.is_empty() {
+        eprintln!(
+            "  still real-time threads of other processes after {} s: {}",
+            quiet_wait_s,
+            busy.join(", ")
         );
     }
 }

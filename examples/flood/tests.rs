@@ -1,4 +1,4 @@
-use super::*;
+use super::paired_stats::{hodges_lehmann, median, sign_test_p, wilcoxon_p};
 
 #[test]
 fn exact_tests_match_hand_counts() {
