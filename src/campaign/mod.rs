@@ -115,11 +115,8 @@ fn prepare_out(
             done.len()
         );
     }
-    std::fs::create_dir_all(store::cases_dir(out))
-        .with_context(|| format!("cannot create {}", out.display()))?;
     store::remove_leftovers(out);
-    let json = serde_json::to_vec_pretty(record)?;
-    store::write_atomic(&out.join("campaign.json"), &json)?;
+    store::start_campaign_dir(out, record)?;
     Ok(done)
 }
 
@@ -167,20 +164,9 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
         .iter()
         .filter(|c| shard.is_none_or(|s| s.contains(c.index)))
         .collect();
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+    let jobs = run::jobs_or_every_core(args.jobs);
     if args.check {
-        println!(
-            "{}: {} cases resolved and valid{} (hash {})",
-            args.campaign.display(),
-            campaign.cases.len(),
-            shard
-                .map(|s| format!(", {} in shard {s}", mine.len()))
-                .unwrap_or_default(),
-            campaign.record.hash
-        );
+        print_check(args, &campaign, shard, mine.len());
         return Ok(0);
     }
     if args.keep_runs {
@@ -198,16 +184,13 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
     let load_before = load_average();
     let started = std::time::Instant::now();
     if !args.quiet {
-        eprintln!(
-            "campaign `{}`: {} cases{}, {} to run ({} done before) on {jobs} workers -> {}",
-            campaign.record.name,
+        let counts = (mine.len(), pending.len(), jobs);
+        print_start(
+            &campaign.record.name,
             campaign.cases.len(),
-            shard
-                .map(|s| format!(", shard {s}: {}", mine.len()))
-                .unwrap_or_default(),
-            pending.len(),
-            mine.len() - pending.len(),
-            out.display()
+            shard,
+            counts,
+            &out,
         );
     }
     let opts = run::RunOptions {
@@ -227,15 +210,52 @@ fn sweep(args: &SweepArgs) -> anyhow::Result<i32> {
         wall_s: wall,
     };
     let timing = write_run_info(&out, shard, &counts, &load_before, &results)?;
+    let shard_line =
+        shard.map(|s| format!("{s}: {} of {} cases", mine.len(), campaign.cases.len()));
     finish(
         &out,
         &campaign.record,
         results,
-        shard
-            .map(|s| format!("{s}: {} of {} cases", mine.len(), campaign.cases.len()))
-            .as_deref(),
+        shard_line.as_deref(),
         &timing,
     )
+}
+
+/// `--check`: the cases resolved (those of the shard too) and the campaign's hash.
+fn print_check(
+    args: &SweepArgs,
+    campaign: &resolve::ResolvedCampaign,
+    shard: Option<shard::Shard>,
+    n_mine: usize,
+) {
+    println!(
+        "{}: {} cases resolved and valid{} (hash {})",
+        args.campaign.display(),
+        campaign.cases.len(),
+        shard
+            .map(|s| format!(", {n_mine} in shard {s}"))
+            .unwrap_or_default(),
+        campaign.record.hash
+    );
+}
+
+/// The line a sweep starts with: its cases (`mine` of them this shard's), how many are left
+/// to run, on `jobs` workers, into `out`.
+fn print_start(
+    name: &str,
+    n_cases: usize,
+    shard: Option<shard::Shard>,
+    (n_mine, n_pending, jobs): (usize, usize, usize),
+    out: &Path,
+) {
+    eprintln!(
+        "campaign `{name}`: {n_cases} cases{}, {n_pending} to run ({} done before) on {jobs} workers -> {}",
+        shard
+            .map(|s| format!(", shard {s}: {n_mine}"))
+            .unwrap_or_default(),
+        n_mine - n_pending,
+        out.display()
+    );
 }
 
 /// How many cases this run computed and took over, on how many workers, in what time.

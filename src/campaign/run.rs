@@ -18,6 +18,14 @@ use std::sync::Mutex;
 /// `--keep-runs` writes every this-many-th tick to a case's `series.csv` (1 kHz at 10 kHz).
 pub const KEPT_SERIES_EVERY: usize = 10;
 
+/// Workers for a campaign's cases: as many as asked for, by default one per core; at
+/// least one.
+pub fn jobs_or_every_core(requested: Option<usize>) -> usize {
+    requested
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1)
+}
+
 /// How to run the cases.
 #[derive(Debug, Clone)]
 pub struct RunOptions {

@@ -74,6 +74,18 @@ pub fn cases_dir(out: &Path) -> PathBuf {
     out.join("cases")
 }
 
+/// Starts a campaign directory: its `cases/` folder and `campaign.json` (the resolved
+/// campaign, which later runs and merges check their own against).
+pub fn start_campaign_dir(out: &Path, record: &CampaignRecord) -> anyhow::Result<()> {
+    std::fs::create_dir_all(cases_dir(out))
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    write_atomic(
+        &out.join("campaign.json"),
+        &serde_json::to_vec_pretty(record)?,
+    )?;
+    Ok(())
+}
+
 /// Records one finished case.
 pub fn write_case(out: &Path, r: &CaseResult) -> anyhow::Result<()> {
     let path = cases_dir(out).join(format!("{}.json", r.id));

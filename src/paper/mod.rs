@@ -90,10 +90,7 @@ pub fn reproduce(opts: &PaperOptions) -> anyhow::Result<PaperReport> {
 /// but a row's outcome is not the one its explanation was written for (listed), 2 nothing
 /// usable (a scenario or campaign missing or broken, a run that diverged).
 pub fn paper_cmd(args: &PaperArgs) -> i32 {
-    let jobs = args
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+    let jobs = crate::campaign::run::jobs_or_every_core(args.jobs);
     let opts = PaperOptions {
         out: args.out.clone(),
         configs: args.configs.clone(),
