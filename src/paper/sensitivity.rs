@@ -188,51 +188,12 @@ pub fn run_sweep(
     let source = configs
         .join("campaigns")
         .join(format!("{}.toml", spec.campaign));
-    let file = cut_down(spec, CampaignFile::load(&source)?, size)?;
-    let campaign = resolve::resolve(&source, file).map_err(|errors| {
-        anyhow::anyhow!(
-            "{}: {} case(s) invalid: {}",
-            spec.name,
-            errors.len(),
-            errors.join("; ")
-        )
-    })?;
+    let campaign = resolve_cut_down(spec, &source, size)?;
     let dir = out.join("sweeps").join(spec.name);
-    if dir.exists() {
-        // A report directory is rewritten whole: results of another bench version or
-        // calibration must not be mixed in.
-        std::fs::remove_dir_all(&dir).with_context(|| format!("cannot clear {}", dir.display()))?;
-    }
-    std::fs::create_dir_all(store::cases_dir(&dir))
-        .with_context(|| format!("cannot create {}", dir.display()))?;
-    store::write_atomic(
-        &dir.join("campaign.json"),
-        &serde_json::to_vec_pretty(&campaign.record)?,
-    )?;
-    let cases: Vec<&resolve::ResolvedCase> = campaign.cases.iter().collect();
-    let opts = run::RunOptions {
-        out: dir.clone(),
-        jobs,
-        keep_runs: false,
-        quiet: true,
-    };
-    let mut done = run::run_all(&cases, &campaign.record.hash, &opts)?;
-    done.sort_by_key(|r| r.index);
+    fresh_sweep_dir(&dir, &campaign.record)?;
+    let done = run_cases(&campaign, &dir, jobs)?;
     let refs: Vec<&CaseResult> = done.iter().collect();
-    results::write(&dir, &campaign.record, &refs)?;
-    let timing = report::Timing {
-        lines: vec![format!(
-            "{} cases, sum of case wall times {:.1} s",
-            refs.len(),
-            refs.iter().map(|r| r.wall_s).sum::<f64>()
-        )],
-    };
-    report::write(
-        &dir,
-        &Design::new(&campaign.record, refs.clone()),
-        None,
-        &timing,
-    )?;
+    write_results(&dir, &campaign.record, &refs)?;
     let swept = refs
         .iter()
         .map(|r| {
@@ -259,6 +220,70 @@ pub fn run_sweep(
         cases: swept,
         dir,
     })
+}
+
+/// The shipped campaign at `source` cut down to `spec` and every case resolved and
+/// validated, as `dct-bench sweep` does.
+fn resolve_cut_down(
+    spec: &SweepSpec,
+    source: &Path,
+    size: SweepSize,
+) -> anyhow::Result<resolve::ResolvedCampaign> {
+    let file = cut_down(spec, CampaignFile::load(source)?, size)?;
+    resolve::resolve(source, file).map_err(|errors| {
+        anyhow::anyhow!(
+            "{}: {} case(s) invalid: {}",
+            spec.name,
+            errors.len(),
+            errors.join("; ")
+        )
+    })
+}
+
+/// `dir` emptied (or made) for the sweep's campaign `record`.
+fn fresh_sweep_dir(dir: &Path, record: &resolve::CampaignRecord) -> anyhow::Result<()> {
+    if dir.exists() {
+        // A report directory is rewritten whole: results of another bench version or
+        // calibration must not be mixed in.
+        std::fs::remove_dir_all(dir).with_context(|| format!("cannot clear {}", dir.display()))?;
+    }
+    store::start_campaign_dir(dir, record)
+}
+
+/// Every case of `campaign` run quietly on `jobs` workers, without run directories; the
+/// results in case order.
+fn run_cases(
+    campaign: &resolve::ResolvedCampaign,
+    dir: &Path,
+    jobs: usize,
+) -> anyhow::Result<Vec<CaseResult>> {
+    let cases: Vec<&resolve::ResolvedCase> = campaign.cases.iter().collect();
+    let opts = run::RunOptions {
+        out: dir.to_path_buf(),
+        jobs,
+        keep_runs: false,
+        quiet: true,
+    };
+    let mut done = run::run_all(&cases, &campaign.record.hash, &opts)?;
+    done.sort_by_key(|r| r.index);
+    Ok(done)
+}
+
+/// The sweep's results.csv and report.md.
+fn write_results(
+    dir: &Path,
+    record: &resolve::CampaignRecord,
+    results: &[&CaseResult],
+) -> anyhow::Result<()> {
+    results::write(dir, record, results)?;
+    let timing = report::Timing {
+        lines: vec![format!(
+            "{} cases, sum of case wall times {:.1} s",
+            results.len(),
+            results.iter().map(|r| r.wall_s).sum::<f64>()
+        )],
+    };
+    report::write(dir, &Design::new(record, results.to_vec()), None, &timing)
 }
 
 /// Runs the three sweeps.
