@@ -5,7 +5,7 @@ use super::figures::{
     FIG6_CROSSING_1_2, FIG7_RUNNING_2,
 };
 use super::runs::PaperRuns;
-use crate::summary::RunSummary;
+use crate::summary::{PhaseRecord, RunSummary};
 
 /// Figs. 4-7: the rattle map of the 1-2 shift of run-up (a).
 pub fn rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
@@ -39,25 +39,48 @@ fn fig4_row(runs: &PaperRuns) -> Result<Row, String> {
 
 /// Fig. 5, 2nd pre-selected: its rattling pairs, and whether it is the worst phase.
 fn fig5_rows(s: &RunSummary) -> Result<Vec<Row>, String> {
-    let mut rows = Vec::new();
+    Ok(vec![preselect_row(s)?, worst_phase_row(s)?])
+}
+
+/// The phases of the 1-2 shift, in order.
+const SHIFT_1_2_PHASES: [&str; 5] = [
+    "running 1",
+    "synchronising 2",
+    "preselect 2",
+    "crossing 1-2",
+    "running 2",
+];
+
+/// A mesh's impacts per second in a phase and the share of its 20 ms windows with impacts
+/// (0 for a mesh the phase has no figure of).
+fn impacts_and_persistence(p: &PhaseRecord, mesh: &str) -> (f64, f64) {
+    (
+        p.impacts_per_s.get(mesh).copied().unwrap_or(0.0),
+        p.rattle_persistence.get(mesh).copied().unwrap_or(0.0),
+    )
+}
+
+/// Fig. 5's rattling pairs in `preselect 2`, with g4's and g6's impacts that stay below
+/// the rattle threshold.
+fn preselect_row(s: &RunSummary) -> Result<Row, String> {
     let pre = need(s, "preselect 2")?;
     let paper = owned(&FIG5_PRESELECT_2);
     let ours = sorted(&pre.rattling);
     let soft: Vec<String> = ["g4", "g6"]
         .iter()
         .map(|m| {
+            let (per_s, persistence) = impacts_and_persistence(pre, m);
             format!(
-                "{m} {:.0} impacts/s in {:.0} % of the 20 ms windows",
-                pre.impacts_per_s.get(*m).copied().unwrap_or(0.0),
-                100.0 * pre.rattle_persistence.get(*m).copied().unwrap_or(0.0)
+                "{m} {per_s:.0} impacts/s in {:.0} % of the 20 ms windows",
+                100.0 * persistence
             )
         })
         .collect();
     let g46_impact = ["g4", "g6"].iter().all(|m| {
-        pre.impacts_per_s.get(*m).copied().unwrap_or(0.0) > 100.0
-            && pre.rattle_persistence.get(*m).copied().unwrap_or(0.0) > 0.9
+        let (per_s, persistence) = impacts_and_persistence(pre, m);
+        per_s > 100.0 && persistence > 0.9
     });
-    rows.push(Row {
+    Ok(Row {
         figure: "Fig. 5".into(),
         what: "2nd pre-selected (dog engaged, 1st running): rattling pairs".into(),
         paper: set_text(&paper),
@@ -73,17 +96,16 @@ fn fig5_rows(s: &RunSummary) -> Result<Vec<Row>, String> {
         holds: ["g2", "g3", "g5", "we_d"].iter().all(|m| ours.iter().any(|o| o == m))
             && !ours.iter().any(|o| o == "g4" || o == "g6")
             && g46_impact,
-    });
-    let worst = [
-        "running 1",
-        "synchronising 2",
-        "preselect 2",
-        "crossing 1-2",
-        "running 2",
-    ]
-    .iter()
-    .map(|n| need(s, n).map(|p| (n.to_string(), p.rattling.len(), p.rattle_index_w)))
-    .collect::<Result<Vec<_>, _>>()?;
+    })
+}
+
+/// Fig. 5's claim that the pre-selection is the worst phase of the 1-2 shift: the phases
+/// with the most rattling pairs, and the worst by impact power.
+fn worst_phase_row(s: &RunSummary) -> Result<Row, String> {
+    let worst = SHIFT_1_2_PHASES
+        .iter()
+        .map(|n| need(s, n).map(|p| (n.to_string(), p.rattling.len(), p.rattle_index_w)))
+        .collect::<Result<Vec<_>, _>>()?;
     let max = worst.iter().map(|w| w.1).max().unwrap_or(0);
     let worst_names: Vec<String> = worst
         .iter()
@@ -95,7 +117,7 @@ fn fig5_rows(s: &RunSummary) -> Result<Vec<Row>, String> {
         .max_by(|a, b| a.2.total_cmp(&b.2))
         .map_or("-".into(), |w| format!("{} {:.2} W", w.0, w.2));
     let pre_worst = worst_names.iter().any(|n| n == "preselect 2");
-    rows.push(Row {
+    Ok(Row {
         figure: "Fig. 5".into(),
         what: "the worst phase of the 1-2 shift (most rattling pairs)".into(),
         paper: "the pre-selection of 2nd (its unloaded gears on both shafts)".into(),
@@ -120,8 +142,7 @@ fn fig5_rows(s: &RunSummary) -> Result<Vec<Row>, String> {
             && worst_names.len() > 1
             && max == 4
             && by_power.starts_with("running 1 "),
-    });
-    Ok(rows)
+    })
 }
 
 /// Figs. 6-7: the crossing and 2nd running.
