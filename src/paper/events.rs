@@ -8,7 +8,7 @@ use crate::summary::{PhaseRecord, RunSummary};
 use dct_model::driveline::{pinion, F};
 use dct_report::wavelet;
 use std::f64::consts::PI;
-use std::ops::Range;
+use std::ops::{Range, RangeInclusive};
 
 /// A phase of a run by its name ("crossing 1-2").
 pub fn phase<'a>(s: &'a RunSummary, name: &str) -> Option<&'a PhaseRecord> {
@@ -76,19 +76,16 @@ pub fn ridge_against_mesh_frequency(
     t1_s: f64,
 ) -> Result<RidgeCheck, String> {
     let rec = &run.recording;
-    let x_um: Vec<f64> = rec.mesh_x_m.iter().map(|x| x[g - 1] * 1e6).collect();
     // 1.7 % bins: finer than the ridge's width, so that "within one bin" is a sharp check.
     let freqs = wavelet::log_spaced_hz(50.0, 3000.0, 240);
     let bin = (freqs[1] / freqs[0]).ln();
-    let pool_s = 1.0 / 200.0;
     let opts = wavelet::MorletOptions {
         omega0: 12.0,
-        output_rate_hz: Some(1.0 / pool_s),
+        output_rate_hz: Some(1.0 / RIDGE_POOL_S),
         t_start_s: 0.0,
     };
-    let scal =
-        wavelet::morlet_scalogram_with(&x_um, rate_hz, &freqs, &opts).map_err(|e| e.to_string())?;
-    let rev_hz = |k: usize, body: usize| rec.speed_rad_s[k][body].abs() / (2.0 * PI);
+    let scal = wavelet::morlet_scalogram_with(&mesh_motion_um(rec, g), rate_hz, &freqs, &opts)
+        .map_err(|e| e.to_string())?;
     let last = rec.t_s.len().saturating_sub(1);
     let (i0, i1) = match (scal.time_index(t0_s + 0.02), scal.time_index(t1_s - 0.02)) {
         (Some(a), Some(b)) => (a, b),
@@ -103,54 +100,87 @@ pub fn ridge_against_mesh_frequency(
         mean_mesh_hz: 0.0,
         mean_shaft_rpm: 0.0,
     };
-    // Distance (in bins) from a frequency to the interval [lo, hi].
-    let bins_from = |f: f64, lo: f64, hi: f64| (lo / f).ln().max((f / hi).ln()).max(0.0) / bin;
     for ti in i0..=i1 {
         let t = scal.t_s()[ti];
         let k0 = ((t * rate_hz) as usize).min(last);
-        let k1 = (((t + pool_s) * rate_hz) as usize).min(last);
-        let range = |body: usize, scale: f64| {
-            (k0..=k1)
-                .map(|k| scale * rev_hz(k, body))
-                .fold((f64::INFINITY, 0.0f64), |(lo, hi), f| {
-                    (lo.min(f), hi.max(f))
-                })
-        };
-        let (mesh_lo, mesh_hi) = range(pinion(g), teeth);
-        let (crank_lo, crank_hi) = range(F, 1.0);
-        let order = (0.5 * mesh_lo / crank_hi).floor().max(1.0) * 2.0;
-        let coincides = [order, order + 2.0].iter().any(|&o| {
-            bins_from(o * crank_lo, mesh_lo, mesh_hi) < 2.0
-                || bins_from(o * crank_hi, mesh_lo, mesh_hi) < 2.0
-        });
-        if mesh_lo < 4.0 * freqs[0] || coincides {
+        let k1 = (((t + RIDGE_POOL_S) * rate_hz) as usize).min(last);
+        let mesh = rev_hz_range(rec, k0..=k1, pinion(g), teeth);
+        let crank = rev_hz_range(rec, k0..=k1, F, 1.0);
+        if mesh.0 < 4.0 * freqs[0] || engine_order_near(mesh, crank, bin) {
             c.skipped += 1;
             continue;
         }
         // The ridge above the engine's 4th order and the wheel's slow drift across its backlash.
-        let lowest = freqs
-            .iter()
-            .position(|&f| f >= (4.0 * crank_lo).min(0.5 * mesh_lo))
-            .unwrap_or(0);
-        let ridge = (lowest..freqs.len())
-            .max_by(|&i, &j| {
-                scal.magnitude(i, ti)
-                    .unwrap_or(0.0)
-                    .total_cmp(&scal.magnitude(j, ti).unwrap_or(0.0))
-            })
-            .map_or(0.0, |i| freqs[i]);
-        let off = bins_from(ridge, mesh_lo, mesh_hi);
-        c.checked += 1;
-        c.within += usize::from(off <= 1.0);
-        c.worst_bins = c.worst_bins.max(off);
-        c.mean_mesh_hz += 0.5 * (mesh_lo + mesh_hi);
-        c.mean_shaft_rpm += 30.0 * (mesh_lo + mesh_hi) / teeth;
+        let ridge = ridge_hz(&scal, ti, &freqs, (4.0 * crank.0).min(0.5 * mesh.0));
+        c.add(bins_from(ridge, mesh, bin), mesh, teeth);
     }
     if c.checked > 0 {
         c.mean_mesh_hz /= c.checked as f64;
         c.mean_shaft_rpm /= c.checked as f64;
     }
     Ok(c)
+}
+
+/// The ridge scalogram's output period: each output sample is the maximum over this much
+/// of the record (s).
+const RIDGE_POOL_S: f64 = 1.0 / 200.0;
+
+impl RidgeCheck {
+    /// One instant checked: the ridge `off_bins` from the mesh band `mesh_hz` (lo, hi).
+    fn add(&mut self, off_bins: f64, (mesh_lo, mesh_hi): (f64, f64), teeth: f64) {
+        self.checked += 1;
+        self.within += usize::from(off_bins <= 1.0);
+        self.worst_bins = self.worst_bins.max(off_bins);
+        self.mean_mesh_hz += 0.5 * (mesh_lo + mesh_hi);
+        self.mean_shaft_rpm += 30.0 * (mesh_lo + mesh_hi) / teeth;
+    }
+}
+
+/// Gear `g`'s relative motion along the pitch line, in µm.
+fn mesh_motion_um(rec: &Recording, g: usize) -> Vec<f64> {
+    rec.mesh_x_m.iter().map(|x| x[g - 1] * 1e6).collect()
+}
+
+/// The lowest and highest revolutions per second of `body` over `ticks`, times `scale`
+/// (the teeth: a mesh frequency), Hz.
+fn rev_hz_range(
+    rec: &Recording,
+    ticks: RangeInclusive<usize>,
+    body: usize,
+    scale: f64,
+) -> (f64, f64) {
+    ticks
+        .map(|k| scale * (rec.speed_rad_s[k][body].abs() / (2.0 * PI)))
+        .fold((f64::INFINITY, 0.0f64), |(lo, hi), f| {
+            (lo.min(f), hi.max(f))
+        })
+}
+
+/// Distance, in bins of `bin` (the log of the grid's ratio), from frequency `f` to the band
+/// (lo, hi); 0 inside it.
+fn bins_from(f: f64, (lo, hi): (f64, f64), bin: f64) -> f64 {
+    (lo / f).ln().max((f / hi).ln()).max(0.0) / bin
+}
+
+/// Whether an engine order (2, 4, 6, ... x crank speed; the two at and above the mesh band)
+/// lies within two bins of the mesh band: there the ridge could be the engine's.
+fn engine_order_near(mesh: (f64, f64), (crank_lo, crank_hi): (f64, f64), bin: f64) -> bool {
+    let order = (0.5 * mesh.0 / crank_hi).floor().max(1.0) * 2.0;
+    [order, order + 2.0].iter().any(|&o| {
+        bins_from(o * crank_lo, mesh, bin) < 2.0 || bins_from(o * crank_hi, mesh, bin) < 2.0
+    })
+}
+
+/// The frequency of the largest magnitude at output sample `ti`, from `floor_hz` up.
+fn ridge_hz(scal: &wavelet::Scalogram, ti: usize, freqs: &[f64], floor_hz: f64) -> f64 {
+    let lowest = freqs.iter().position(|&f| f >= floor_hz).unwrap_or(0);
+    (lowest..freqs.len())
+        .max_by(|&i, &j| {
+            scal.magnitude(i, ti)
+                .unwrap_or(0.0)
+                .total_cmp(&scal.magnitude(j, ti).unwrap_or(0.0))
+        })
+        .map_or(0.0, |i| freqs[i])
 }
 
 /// Mean Morlet magnitude (um) of a gear's relative motion over `t0_s..t1_s` in 50-3000 Hz:
@@ -162,7 +192,7 @@ pub fn mean_scalogram_magnitude_um(
     t0_s: f64,
     t1_s: f64,
 ) -> Result<f64, String> {
-    let x_um: Vec<f64> = rec.mesh_x_m.iter().map(|x| x[g - 1] * 1e6).collect();
+    let x_um = mesh_motion_um(rec, g);
     let freqs = wavelet::log_spaced_hz(50.0, 3000.0, 48);
     let opts = wavelet::MorletOptions {
         omega0: 6.0,
