@@ -105,7 +105,16 @@ fn phase_shaft_rms(r: &Run, name: &str, body: usize) -> Result<f64, String> {
 
 /// Figs. 9-10: the timeline and the shaft-speed fluctuations.
 fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String> {
-    let mut rows = Vec::new();
+    Ok(vec![
+        timeline_row(runs, timeline)?,
+        fig9_row(runs)?,
+        fig10_row(runs)?,
+        reduction_row(runs)?,
+    ])
+}
+
+/// Figs. 9-12's instants: how far the reference and the paper-timeline calibrations are off.
+fn timeline_row(runs: &PaperRuns, timeline: &Timeline) -> Result<Row, String> {
     let worst_ref = timeline.worst_reference_off_s();
     let worst_tuned = timeline.worst_timeline_off_s();
     let fmt = |v: Option<f64>| v.map_or("an event missing".into(), |v| format!("{v:.2} s"));
@@ -118,7 +127,7 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
         .first()
         .copied()
         .unwrap_or(f64::NAN);
-    rows.push(Row {
+    Ok(Row {
         figure: "Figs. 9-12".into(),
         what: "timeline: synchronisations and crossings (12 instants, section *Timeline*)".into(),
         paper: "2nd synchronised at 2 s, crossings 2.3-2.6, 4.6-4.9, 8.0-8.3 s, 3rd pre-selected at 4.3 s, 4th at 7.7 s".into(),
@@ -134,7 +143,11 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
         ),
         holds: worst_tuned.is_some_and(|w| w <= TOLERANCE_S)
             && worst_ref.is_some_and(|w| w > TOLERANCE_S),
-    });
+    })
+}
+
+/// Fig. 9: run-up (a)'s even shaft across the phases of the 1-2 shift.
+fn fig9_row(runs: &PaperRuns) -> Result<Row, String> {
     let a = &runs.a;
     let (run1, sync2, cross, run2) = (
         phase_shaft_rms(a, "running 1", CL2)?,
@@ -142,7 +155,7 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
         phase_shaft_rms(a, "crossing 1-2", CL2)?,
         phase_shaft_rms(a, "running 2", CL2)?,
     );
-    rows.push(Row {
+    Ok(Row {
         figure: "Fig. 9".into(),
         what: "(a) even shaft: fluctuation rises when 2nd's synchronisation starts, Cl2's engagement reduces it".into(),
         paper: "a sudden increase at 2 s (green box), then reduced in the torque phase (no figure)".into(),
@@ -155,7 +168,11 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
         ),
         why: "The even shaft is at rest before (open clutch without drag in the paper preset), so the synchronisation starts its fluctuation. Once Cl2 carries torque the even shaft takes the engine's firing pulses (the loaded shaft fluctuates most here: `running 2`), so the crossing rises further. The paper's synchroniser is its eq. 20 spring-damper from the first instant, which swings the even shaft harder than this model's cone (docs/model.md): against that swing its crossing looks calmer.".into(),
         holds: sync2 > 2.0 * run1 && cross > sync2 && run2 > cross,
-    });
+    })
+}
+
+/// Fig. 10: run-up (b)'s 1-2 crossing against (a)'s, and the even shaft just before it.
+fn fig10_row(runs: &PaperRuns) -> Result<Row, String> {
     let both = |r: &Run, name: &str| -> Result<f64, String> {
         Ok(phase_shaft_rms(r, name, CL1)? + phase_shaft_rms(r, name, CL2)?)
     };
@@ -168,7 +185,7 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
         phase_shaft_rms(&runs.b, "running 1", CL2)?,
     );
     let ratio = cb / ca.max(1e-12);
-    rows.push(Row {
+    Ok(Row {
         figure: "Fig. 10".into(),
         what: "(b) the 1-2 engagement without large fluctuations of the two shafts".into(),
         paper: "not accompanied by large fluctuations (no figure)".into(),
@@ -181,9 +198,7 @@ fn speed_rows(runs: &PaperRuns, timeline: &Timeline) -> Result<Vec<Row>, String>
         ),
         why: "Both crossings start with 2nd engaged and run the same clutch ramps: their fluctuation is the engine's pulses reaching the even shaft through Cl2, alike in both. What (b) removes is the synchronisation's swing just before (2nd engaged since the start): lower there, as the paper says.".into(),
         holds: (0.8..1.25).contains(&ratio) && before_b < before_a,
-    });
-    rows.push(reduction_row(runs)?);
-    Ok(rows)
+    })
 }
 
 /// Section 7.2's ~40 %: the odd shaft's speed fluctuation in the 3rd-gear pre-selection.
