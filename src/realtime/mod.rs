@@ -27,11 +27,10 @@ pub use tcu_node::{
 };
 
 use crate::bench_side::BenchSide;
-use crate::plant_core::PlantCore;
 use crate::recording::Recording;
 use anyhow::Context;
 use dct_rt::{Clock, LiveStatus, Policy, RtConfig, RtShared, TimingReport};
-use dct_scenario::Scenario;
+use dct_scenario::{Scenario, TcuClock};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
@@ -175,36 +174,18 @@ where
     let off_sim_cpu = dct_rt::sched::keep_off_sim_cpu(rt);
     // `--tune`: machine settings for this run, put back when `tuning` is restored or dropped:
     // on every return below, and after Ctrl-C / SIGTERM (they end the loop, not the process).
-    let mut tuning = match &opts.tune {
-        Some(root) => Some(
-            dct_rt::tune::Tuning::apply(root, dct_rt::doctor::candidate_cpu(rt))
-                .map_err(anyhow::Error::msg)?,
-        ),
-        None => None,
-    };
+    let mut tuning = tune_for_run(rt, opts)?;
     let machine_check = machine_check(rt, opts);
-    let iface = match &tcu {
-        TcuPlacement::Virtual(_) => None,
-        TcuPlacement::Interface(i) => Some(i.as_str()),
-    };
-    let prepared = setup::prepare_run_dir(scenario, rt, opts, iface, dct_scenario::TcuClock::Wall)?;
+    let iface = tcu.interface();
+    let (prepared, core) =
+        setup::start_plant(scenario, rt, opts, iface, TcuClock::Wall, make_bench)?;
     let dir = prepared.dir.clone();
     let scenario = &prepared.recorded.scenario;
-    let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;
-    let core = PlantCore::new(scenario, bench).map_err(anyhow::Error::msg)?;
     let initial = *core.outputs();
 
     let (port, bus) = setup::start_bus(tcu, rt, &dir, opts.clock.clone())?;
     let (rec_tx, rec_rx) = crossbeam_channel::bounded(RECORD_QUEUE);
-    let writer = writer::start_writer_napping(
-        &dir,
-        scenario,
-        prepared.setup.series_every,
-        rec_rx,
-        bus_priority(rt).saturating_sub(1),
-        core.mesh_equivalent_masses_kg(),
-        writer::writer_poll(rt.time_scale),
-    )?;
+    let writer = start_wall_writer(&prepared, rec_rx, rt, core.mesh_equivalent_masses_kg())?;
     let live = Arc::new(LiveBench::default());
     let task = SimTask::new(
         core,
@@ -238,6 +219,40 @@ where
         timing,
         summary,
     })
+}
+
+/// The writer thread of a wall-clock run: one priority below the bus threads (it must not
+/// delay frames), napping between polls by the run's time scale.
+fn start_wall_writer(
+    prepared: &setup::PreparedRun,
+    queue: crossbeam_channel::Receiver<Record>,
+    rt: &RtConfig,
+    equivalent_masses_kg: [f64; dct_model::driveline::MESH_COUNT],
+) -> anyhow::Result<std::thread::JoinHandle<writer::WriterOutput>> {
+    writer::start_writer_napping(
+        &prepared.dir,
+        &prepared.recorded.scenario,
+        prepared.setup.series_every,
+        queue,
+        bus_priority(rt).saturating_sub(1),
+        equivalent_masses_kg,
+        writer::writer_poll(rt.time_scale),
+    )
+}
+
+/// `--tune`: the machine tuned for a sim thread on the run's CPU (put back when restored or
+/// dropped); None without `--tune`.
+fn tune_for_run(
+    rt: &RtConfig,
+    opts: &RealtimeOptions,
+) -> anyhow::Result<Option<dct_rt::tune::Tuning>> {
+    opts.tune
+        .as_ref()
+        .map(|root| {
+            dct_rt::tune::Tuning::apply(root, dct_rt::doctor::candidate_cpu(rt))
+                .map_err(anyhow::Error::msg)
+        })
+        .transpose()
 }
 
 /// Puts the machine back as the run found it (`--tune`'s changes, the other threads' CPU

@@ -4,6 +4,8 @@
 
 use super::tcu_node::{TcuNodeEnv, TcuPlacement};
 use super::{bus_priority, fifo_for_this_thread, RealtimeOptions, CANDUMP_FILE};
+use crate::bench_side::BenchSide;
+use crate::plant_core::PlantCore;
 use crate::run_config::{RecordedConfig, RunSetup, CONFIG_FILE};
 use anyhow::Context;
 use dct_can::{link, Bus, Clock, LinkConfig, LinkHandle, LinkReport, SimPort};
@@ -60,6 +62,28 @@ pub fn prepare_run_dir(
         setup,
         recorded,
     })
+}
+
+/// A run's start, whatever its clock: the run directory with `config.json`, and the plant
+/// core over the bench side `make_bench` builds for the scenario as recorded (the very bits
+/// replay will read back). The run goes on with `.recorded.scenario`.
+pub fn start_plant<B, F>(
+    scenario: &Scenario,
+    rt: &RtConfig,
+    opts: &RealtimeOptions,
+    iface: Option<&str>,
+    clock: dct_scenario::TcuClock,
+    make_bench: F,
+) -> anyhow::Result<(PreparedRun, PlantCore<B>)>
+where
+    B: BenchSide,
+    F: Fn(&Scenario) -> Result<B, String>,
+{
+    let prepared = prepare_run_dir(scenario, rt, opts, iface, clock)?;
+    let scenario = &prepared.recorded.scenario;
+    let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;
+    let core = PlantCore::new(scenario, bench).map_err(anyhow::Error::msg)?;
+    Ok((prepared, core))
 }
 
 /// The bus of a run besides the bench's port: its link threads, and the TCU's thread when

@@ -30,6 +30,16 @@ pub enum TcuPlacement {
     Interface(String),
 }
 
+impl TcuPlacement {
+    /// The CAN interface the TCU is on; None for a node on the virtual bus.
+    pub fn interface(&self) -> Option<&str> {
+        match self {
+            TcuPlacement::Virtual(_) => None,
+            TcuPlacement::Interface(i) => Some(i),
+        }
+    }
+}
+
 /// The built-in TCU: the reference TCU behind its frames ([`dct_tcu::can_tcu::CanTcu`]) with
 /// the scenario's calibration, stepping every `cycle_ms` of TCU time on its own thread.
 pub fn builtin_tcu(scenario: &Scenario, cycle_ms: f64) -> anyhow::Result<TcuNode> {

@@ -22,7 +22,6 @@ pub use errors::StepError;
 pub use report::StepReport;
 
 use crate::bench_side::BenchSide;
-use crate::plant_core::PlantCore;
 use crate::realtime::{setup, writer, RealtimeOptions, RealtimeSummary, CANDUMP_FILE};
 use anyhow::Context;
 use dct_can::{Bus, VirtualBus, VirtualNode};
@@ -52,6 +51,16 @@ pub enum VirtualTcu {
     InProcess(SilPeer),
     /// On a CAN interface (`dct-tcu --clock virtual` or a TCU of its own).
     Interface(String),
+}
+
+impl VirtualTcu {
+    /// The interface the TCU is on; None for a TCU in process.
+    pub fn interface(&self) -> Option<&str> {
+        match self {
+            VirtualTcu::InProcess(_) => None,
+            VirtualTcu::Interface(i) => Some(i),
+        }
+    }
 }
 
 /// The built-in TCU under the step protocol (`bench_timeout`: how long it waits for the
@@ -137,21 +146,17 @@ where
     B: BenchSide,
     F: Fn(&Scenario) -> Result<B, String>,
 {
-    let iface = match &tcu {
-        VirtualTcu::InProcess(_) => None,
-        VirtualTcu::Interface(i) => Some(i.clone()),
-    };
-    let prepared = setup::prepare_run_dir(
+    let iface = tcu.interface();
+    let (prepared, core) = setup::start_plant(
         scenario,
         rt,
         &opts.base,
-        iface.as_deref(),
+        iface,
         TcuClock::Virtual,
+        make_bench,
     )?;
     let dir = prepared.dir.clone();
     let scenario = &prepared.recorded.scenario;
-    let bench = make_bench(scenario).map_err(anyhow::Error::msg)?;
-    let core = PlantCore::new(scenario, bench).map_err(anyhow::Error::msg)?;
     let initial = *core.outputs();
     let (bus, peer) = open_bus(tcu)?;
     let (rec_tx, rec_rx) = crossbeam_channel::bounded(crate::realtime::RECORD_QUEUE);
