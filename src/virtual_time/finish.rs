@@ -3,7 +3,7 @@
 //! No timing reports: deadlines say nothing in virtual time.
 
 use super::master::Master;
-use super::{StepError, VirtualRun};
+use super::{StepError, StepReport, VirtualRun};
 use crate::bench_side::BenchSide;
 use crate::realtime::report::{run_summary, BusSection, JournalSection, WatchdogSection};
 use crate::realtime::writer::WriterOutput;
@@ -51,23 +51,9 @@ pub fn finish<B: BenchSide>(
     report.finish(ended.wall, master.shares, scenario.tick_s());
     report.error = ended.error.clone();
     let bench = master.core.bench();
-    let link = LinkReport {
-        iface: master.bus_name().to_string(),
-        fd: false,
-        counts: LinkCounts {
-            rx_frames: report.tcu_frames,
-            tx_frames: report.bench_frames,
-            log_errors: u64::from(log_error.is_some()),
-            ..LinkCounts::default()
-        },
-        outages: vec![],
-        down_total_s: 0.0,
-        down_at_end: false,
-        periods: vec![],
-    };
     let (tcu, tcu_error) = ended.peer;
     let bus = BusSection {
-        link,
+        link: master_link(master.bus_name(), &report, log_error.is_some()),
         bench: bench.bus_report(),
         tcu,
         tcu_error,
@@ -86,14 +72,11 @@ pub fn finish<B: BenchSide>(
         // 0: virtual time, no wall period.
         time_scale: 0.0,
         bus,
-        watchdog: WatchdogSection {
-            stop_reason: ended.stop_reason,
-            deadline_misses: 0,
-            max_consecutive_misses: 0,
-            safe_state_tick: out.safe_state_tick,
-            tcu_silent_at_end: bench.health().is_silent(),
-            policy_actions: dct_rt::watchdog::PolicyActions::default(),
-        },
+        watchdog: watchdog_section(
+            ended.stop_reason,
+            out.safe_state_tick,
+            bench.health().is_silent(),
+        ),
         journal,
         tcu_fault_reports: out.tcu_fault_reports,
         // The bench is the time master: it is never late for the TCU.
@@ -112,4 +95,41 @@ pub fn finish<B: BenchSide>(
         summary,
         error: ended.error,
     })
+}
+
+/// The link section of a virtual-time run: no link threads, the master counts the frames
+/// itself (the TCU's in, the bench's out), and a candump log it could not write is a log
+/// error.
+fn master_link(iface: &str, report: &StepReport, log_failed: bool) -> LinkReport {
+    LinkReport {
+        iface: iface.to_string(),
+        fd: false,
+        counts: LinkCounts {
+            rx_frames: report.tcu_frames,
+            tx_frames: report.bench_frames,
+            log_errors: u64::from(log_failed),
+            ..LinkCounts::default()
+        },
+        outages: vec![],
+        down_total_s: 0.0,
+        down_at_end: false,
+        periods: vec![],
+    }
+}
+
+/// The watchdog section of a virtual-time run: no deadlines, so no misses and no policy
+/// actions; how the run stopped and whether the TCU was silent at its end.
+fn watchdog_section(
+    stop_reason: StopReason,
+    safe_state_tick: Option<u64>,
+    tcu_silent_at_end: bool,
+) -> WatchdogSection {
+    WatchdogSection {
+        stop_reason,
+        deadline_misses: 0,
+        max_consecutive_misses: 0,
+        safe_state_tick,
+        tcu_silent_at_end,
+        policy_actions: dct_rt::watchdog::PolicyActions::default(),
+    }
 }
