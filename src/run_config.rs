@@ -3,7 +3,7 @@
 
 use crate::replay::ReplayError;
 use dct_rt::RtConfig;
-use dct_scenario::{DriverProfile, PlantSpec, Scenario, TcuClock, TcuKind};
+use dct_scenario::{DriverProfile, PlantSpec, Scenario, TcuClock};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -53,7 +53,7 @@ struct ScenarioRecord {
     source: PathBuf,
     duration_s: f64,
     rate_hz: f64,
-    plant: PlantRecord,
+    plant: PlantSpec,
     driver: DriverProfile,
     rattle: dct_model::rattle::RattleThresholds,
     #[serde(default)]
@@ -62,22 +62,6 @@ struct ScenarioRecord {
     rt: Option<RtConfig>,
     #[serde(default)]
     criteria: Vec<dct_scenario::criteria::CriterionSpec>,
-}
-
-#[derive(Deserialize)]
-enum PlantRecord {
-    DriveLine {
-        params: Box<dct_model::DriveLineParams>,
-        initial: dct_model::InitialState,
-        tcu: Box<dct_tcu::TcuConfig>,
-        tcu_kind: TcuKind,
-        interface: Option<String>,
-        #[serde(default)]
-        clock: TcuClock,
-    },
-    Rig {
-        params: Box<dct_model::RigParams>,
-    },
 }
 
 #[derive(Deserialize)]
@@ -98,24 +82,6 @@ impl RecordedConfig {
         let c: ConfigRecord =
             serde_json::from_str(text).map_err(|e| format!("config.json: {e}"))?;
         let s = c.scenario;
-        let plant = match s.plant {
-            PlantRecord::DriveLine {
-                params,
-                initial,
-                tcu,
-                tcu_kind,
-                interface,
-                clock,
-            } => PlantSpec::DriveLine {
-                params,
-                initial,
-                tcu,
-                tcu_kind,
-                interface,
-                clock,
-            },
-            PlantRecord::Rig { params } => PlantSpec::Rig { params },
-        };
         Ok(RecordedConfig {
             scenario: Scenario {
                 name: s.name,
@@ -123,7 +89,7 @@ impl RecordedConfig {
                 source: s.source,
                 duration_s: s.duration_s,
                 rate_hz: s.rate_hz,
-                plant,
+                plant: s.plant,
                 driver: s.driver,
                 rattle: s.rattle,
                 quality: s.quality,

@@ -84,8 +84,10 @@ pub struct ScenarioFile {
     pub faults: Option<crate::faults::ScenarioFaults>,
 }
 
-/// The plant a scenario runs.
-#[derive(Debug, Clone, Serialize)]
+/// The plant a scenario runs. Deserialize reads back what Serialize wrote (a run's
+/// `config.json`; one written before `clock` existed reads as the wall clock): a plant is
+/// made from scenario files by [`Scenario::load`].
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub enum PlantSpec {
     DriveLine {
         params: Box<DriveLineParams>,
@@ -94,6 +96,7 @@ pub enum PlantSpec {
         tcu_kind: TcuKind,
         interface: Option<String>,
         /// `[tcu] clock`.
+        #[serde(default)]
         clock: TcuClock,
     },
     Rig {
