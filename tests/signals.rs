@@ -5,34 +5,20 @@
 
 mod common;
 
-use common::sil;
+use common::{child, sil};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// `kill -SIG pid`.
-fn signal(child: &Child, sig: &str) {
-    let ok = Command::new("kill")
-        .args([&format!("-{sig}"), &child.id().to_string()])
-        .status()
-        .expect("kill runs");
-    assert!(ok.success(), "kill -{sig} {}", child.id());
+/// `kill -SIG pid`, which must succeed (the child is still running).
+fn signal(process: &Child, sig: &str) {
+    assert!(child::signal(process, sig), "kill -{sig} {}", process.id());
 }
 
 /// Waits for `child` at most `limit`; kills it and panics when it does not end.
-fn wait_at_most(child: &mut Child, limit: Duration, what: &str) -> ExitStatus {
-    let deadline = Instant::now() + limit;
-    loop {
-        if let Some(s) = child.try_wait().expect("try_wait") {
-            return s;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what} did not end within {limit:?}: a hang");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+fn wait_at_most(process: &mut Child, limit: Duration, what: &str) -> ExitStatus {
+    child::wait_or_kill(process, limit)
+        .unwrap_or_else(|| panic!("{what} did not end within {limit:?}: a hang"))
 }
 
 /// Waits until `file` has bytes (the run is under way), at most 60 s, while `child` runs.

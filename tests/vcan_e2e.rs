@@ -26,6 +26,7 @@
 
 mod common;
 
+use common::child;
 use common::sil::{self, configs, runup};
 use dct_bench::summary::RunSummary;
 use std::path::{Path, PathBuf};
@@ -77,28 +78,16 @@ impl Tcu {
     /// SIGTERM: dct-tcu must stop cleanly and write its report; its exit code (None when it
     /// had to be killed after 30 s).
     fn stop(mut self) -> Option<i32> {
-        let mut child = self.0.take()?;
-        let _ = Command::new("kill")
-            .args(["-TERM", &child.id().to_string()])
-            .status();
-        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(30);
-        while std::time::Instant::now() < deadline {
-            if let Ok(Some(s)) = child.try_wait() {
-                return s.code();
-            }
-            std::thread::sleep(std::time::Duration::from_millis(100));
-        }
-        let _ = child.kill();
-        let _ = child.wait();
-        None
+        let mut process = self.0.take()?;
+        child::signal(&process, "TERM");
+        child::wait_or_kill(&mut process, std::time::Duration::from_secs(30))?.code()
     }
 }
 
 impl Drop for Tcu {
     fn drop(&mut self) {
-        if let Some(mut child) = self.0.take() {
-            let _ = child.kill();
-            let _ = child.wait();
+        if let Some(mut process) = self.0.take() {
+            child::kill_and_reap(&mut process);
         }
     }
 }

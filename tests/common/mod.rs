@@ -1,6 +1,8 @@
-//! Helpers shared by the bus tests: the repo root, shipped scenarios, the plant and the codec.
+//! Helpers shared by the bus tests: the repo root, shipped scenarios, the plant and the codec;
+//! child processes ([`child`]) and the software-in-the-loop pair ([`sil`]).
 #![allow(dead_code)]
 
+pub mod child;
 pub mod sil;
 
 use dct_model::DriveLine;
