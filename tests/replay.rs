@@ -129,11 +129,20 @@ fn a_corrupted_journal_fails_replay_naming_the_tick() {
         .iter()
         .filter(|(_, f)| f.id == 0x100)
         .collect();
-    let (tick, frame) = clutch
-        .windows(2)
-        .skip(clutch.len() / 2)
-        .find(|w| w[0].1.data()[2..] != w[1].1.data()[2..])
-        .map(|w| *w[1])
+    // A command that changes, applied before any safe state (which ignores commands) and
+    // alone in its tick (a second one in the same tick would replace it anyway): on a loaded
+    // machine the real-time run may have entered its safe state or bunched frames.
+    let safe_from = journal.safe_state_tick.unwrap_or(u64::MAX);
+    let changes = |i: usize| {
+        let (t, f) = clutch[i];
+        f.data()[2..] != clutch[i - 1].1.data()[2..]
+            && *t < safe_from
+            && clutch.get(i + 1).is_none_or(|next| next.0 != *t)
+    };
+    let (tick, frame) = (clutch.len() / 2..clutch.len())
+        .chain(1..clutch.len() / 2)
+        .find(|&i| changes(i))
+        .map(|i| *clutch[i])
         .expect("a clutch command that changes");
     let gone = tmp.path().join("frame-dropped");
     copy_run(tmp.path(), &gone);

@@ -1,46 +1,53 @@
 //! `[quality]`: how a run measures shift quality and shaft-speed oscillation (bands, filters,
-//! windows), and the figures it gives per shift and per launch. Every key is optional; the
-//! defaults are the ones docs/scenarios.md ("Shift quality") explains.
+//! windows), and the figures it gives per shift and per launch. The defaults are the file
+//! `bench-configs/quality.toml` (built in); a scenario's `[quality]` overrides single keys of
+//! it (docs/scenarios.md, "Shift quality").
 
 use serde::{Deserialize, Serialize};
 
-/// The measurement settings of `[quality]`.
+/// The shipped defaults, `bench-configs/quality.toml`.
+pub const SHIPPED_QUALITY_TOML: &str = include_str!("../../../bench-configs/quality.toml");
+
+/// The measurement settings of `[quality]` (what each key means: bench-configs/quality.toml).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(deny_unknown_fields)]
 pub struct QualitySettings {
     /// Band of the input-shaft speed oscillation (Hz, low and high edge of a 2nd-order
-    /// Butterworth band-pass run forward and backward). 20 Hz: below the 1st torsional mode
-    /// in 1st gear (33 Hz on the paper preset), above what a synchronisation ramp of 50 ms or
-    /// more puts in; 250 Hz: above the 2nd engine order at 6000 rpm (200 Hz), far below the
-    /// second torsional mode (1.3 kHz and up).
+    /// Butterworth band-pass run forward and backward).
     pub oscillation_band_hz: [f64; 2],
-    /// Low-pass (Hz, 2nd-order Butterworth) on the vehicle acceleration before it is
-    /// differentiated into jerk and its dip is read: the 10-30 Hz of shift-quality practice,
-    /// above the shuffle, below the tick-to-tick contact chatter.
+    /// Low-pass (Hz, 2nd-order Butterworth) on the vehicle acceleration before jerk and dip.
     pub acceleration_lowpass_hz: f64,
-    /// Band (Hz) of the shuffle (the vehicle's 1st mode, 2-10 Hz on the vehicle preset).
+    /// Band (Hz) of the shuffle (the vehicle's 1st mode).
     pub shuffle_band_hz: [f64; 2],
-    /// How long after a shift (or launch) ends the shuffle is watched (s); cut short by the
-    /// next shift or the end of the run.
+    /// How long after a shift (or launch) ends the shuffle is watched (s).
     pub shuffle_window_s: f64,
     /// An acceleration dip is given only where the acceleration before the shift was at
-    /// least this (m/s^2): a dip of a coasting vehicle's near-zero acceleration means nothing.
+    /// least this (m/s^2).
     pub dip_min_reference_m_s2: f64,
 }
 
 impl Default for QualitySettings {
+    /// The shipped defaults. The file is built in and checked by a unit test, so this cannot
+    /// fail at run time.
     fn default() -> QualitySettings {
-        QualitySettings {
-            oscillation_band_hz: [20.0, 250.0],
-            acceleration_lowpass_hz: 30.0,
-            shuffle_band_hz: [1.0, 20.0],
-            shuffle_window_s: 1.5,
-            dip_min_reference_m_s2: 0.2,
-        }
+        QualitySettings::with_overrides(None).expect("bench-configs/quality.toml is valid")
     }
 }
 
 impl QualitySettings {
+    /// The shipped defaults with the keys of a scenario's `[quality]` table put over them;
+    /// `Err` names an unknown key or a value of the wrong type.
+    pub fn with_overrides(overrides: Option<&toml::Table>) -> Result<QualitySettings, String> {
+        let mut table: toml::Table = toml::from_str(SHIPPED_QUALITY_TOML)
+            .map_err(|e| format!("bench-configs/quality.toml: {e}"))?;
+        if let Some(o) = overrides {
+            for (key, value) in o {
+                table.insert(key.clone(), value.clone());
+            }
+        }
+        QualitySettings::deserialize(toml::Value::Table(table)).map_err(|e| e.to_string())
+    }
+
     /// Checks the bands against each other and against the tick rate: `Err((key, why))`.
     pub fn validate(&self, rate_hz: f64) -> Result<(), (String, String)> {
         let nyquist = rate_hz / 2.0;
@@ -106,4 +113,52 @@ pub struct ShiftQuality {
     pub slip_time_s: f64,
     /// End of the shuffle watch (s): the figures above cover `t_start_s` to this.
     pub watched_to_s: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn table(text: &str) -> toml::Table {
+        toml::from_str(text).expect("test TOML")
+    }
+
+    #[test]
+    fn the_shipped_defaults_parse_and_hold_at_10_khz() {
+        let q = QualitySettings::with_overrides(None).expect("shipped file");
+        q.validate(10_000.0).expect("valid at 10 kHz");
+        assert_eq!(q, QualitySettings::default());
+        // Every key is in the file: a struct field without one would fail to deserialise.
+        let shipped = table(SHIPPED_QUALITY_TOML);
+        assert_eq!(shipped.len(), 5, "{shipped:?}");
+    }
+
+    #[test]
+    fn a_scenario_key_overrides_only_itself() {
+        let base = QualitySettings::default();
+        let q = QualitySettings::with_overrides(Some(&table("shuffle_window_s = 0.5")))
+            .expect("override");
+        assert_eq!(q.shuffle_window_s, 0.5);
+        assert_ne!(base.shuffle_window_s, 0.5);
+        assert_eq!(
+            QualitySettings {
+                shuffle_window_s: base.shuffle_window_s,
+                ..q
+            },
+            base
+        );
+    }
+
+    #[test]
+    fn unknown_keys_and_wrong_types_are_refused_by_name() {
+        let e = QualitySettings::with_overrides(Some(&table("shuffle_windw_s = 1.0")))
+            .expect_err("unknown key");
+        assert!(e.contains("shuffle_windw_s"), "{e}");
+        let e = QualitySettings::with_overrides(Some(&table("oscillation_band_hz = 20.0")))
+            .expect_err("a number for a band");
+        assert!(
+            e.contains("oscillation_band_hz") || e.contains("array"),
+            "{e}"
+        );
+    }
 }

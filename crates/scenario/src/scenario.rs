@@ -70,9 +70,10 @@ pub struct ScenarioFile {
     #[serde(default)]
     pub driver: DriverProfile,
     pub rattle: RattleThresholds,
-    /// `[quality]`: shift-quality and oscillation measurement (all keys optional).
+    /// `[quality]`: shift-quality and oscillation measurement, keys over the shipped
+    /// defaults of bench-configs/quality.toml (all optional).
     #[serde(default)]
-    pub quality: crate::quality::QualitySettings,
+    pub quality: Option<toml::Table>,
     /// The real-time executive for `dct-bench run` (rate from `rate_hz`; watchdog policies).
     #[serde(default)]
     pub rt: Option<dct_rt::RtConfig>,
@@ -155,6 +156,7 @@ impl Scenario {
         sources: &dyn Sources,
     ) -> Result<Scenario, ConfigError> {
         f.validate_settings(path)?;
+        let quality = f.quality_settings(path)?;
         let plant = f.resolve_plant(path, sources)?;
         Ok(Scenario {
             name: f.name,
@@ -165,7 +167,7 @@ impl Scenario {
             plant,
             driver: f.driver,
             rattle: f.rattle,
-            quality: f.quality,
+            quality,
             rt: f.rt,
             criteria: f.criteria,
         })
@@ -178,6 +180,18 @@ fn invalid(path: &Path, key: &str, message: String) -> ConfigError {
 }
 
 impl ScenarioFile {
+    /// `[quality]` over the shipped defaults, checked against the tick rate.
+    fn quality_settings(
+        &self,
+        path: &Path,
+    ) -> Result<crate::quality::QualitySettings, ConfigError> {
+        let q = crate::quality::QualitySettings::with_overrides(self.quality.as_ref())
+            .map_err(|m| invalid(path, "quality", m))?;
+        q.validate(self.rate_hz)
+            .map_err(|(k, m)| invalid(path, &k, m))?;
+        Ok(q)
+    }
+
     /// Checks the keys of the scenario file itself (not the files it names), in file order.
     fn validate_settings(&self, path: &Path) -> Result<(), ConfigError> {
         let bad = |key: &str, msg: String| invalid(path, key, msg);
@@ -207,9 +221,6 @@ impl ScenarioFile {
         if let Some(rt) = &self.rt {
             rt.validate().map_err(|e| bad("rt", e.to_string()))?;
         }
-        self.quality
-            .validate(self.rate_hz)
-            .map_err(|(k, m)| bad(&k, m))?;
         let t = &self.rattle;
         if !(t.rattle_impacts_per_s > 0.0
             && (0.0..=1.0).contains(&t.loaded_contact_fraction)
