@@ -5,7 +5,7 @@ use crate::recording::SeriesRow;
 use dct_model::driveline::{BODY_NAMES, MESH_NAMES};
 use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Columns after the speeds and the meshes, in order.
 const TAIL_HEADER: &str = ",clutch1_torque_nm,clutch2_torque_nm,clutch1_slip_rad_s,clutch2_slip_rad_s,clutch1_force_n,clutch2_force_n,fork_odd_mm,fork_even_mm,engaged_odd,engaged_even,engine_torque_nm,output_torque_nm,tcu_phase,tcu_gear";
@@ -14,17 +14,28 @@ const TAIL_HEADER: &str = ",clutch1_torque_nm,clutch2_torque_nm,clutch1_slip_rad
 /// the drive cycle), for the disk check of `crate::memory`.
 pub const ROW_BYTES: u64 = 500;
 
-/// A `series.csv` being written: the header, then every `every`-th tick offered.
+/// A `series.csv` being written: the header, then every `every`-th tick offered. It is
+/// written as `PATH.partial` and renamed to `PATH` by [`SeriesCsv::finish`]: a run that
+/// fails midway leaves its rows under the `.partial` name, kept but never mistaken for a
+/// whole run's series.
 pub struct SeriesCsv {
     w: BufWriter<File>,
+    path: PathBuf,
     every: u64,
     offered: u64,
 }
 
+/// Where a file streamed to `path` stands until it is complete: `path` + `.partial`.
+pub fn partial_path(path: &Path) -> PathBuf {
+    let mut name = path.as_os_str().to_os_string();
+    name.push(".partial");
+    PathBuf::from(name)
+}
+
 impl SeriesCsv {
-    /// Creates `path` and writes the header.
+    /// Creates `path.partial` and writes the header.
     pub fn create(path: &Path, every: usize) -> std::io::Result<SeriesCsv> {
-        let mut w = BufWriter::with_capacity(1 << 16, File::create(path)?);
+        let mut w = BufWriter::with_capacity(1 << 16, File::create(partial_path(path))?);
         write!(w, "t_s")?;
         for b in BODY_NAMES {
             write!(w, ",speed_{b}_rad_s")?;
@@ -35,6 +46,7 @@ impl SeriesCsv {
         writeln!(w, "{TAIL_HEADER}")?;
         Ok(SeriesCsv {
             w,
+            path: path.to_path_buf(),
             every: every.max(1) as u64,
             offered: 0,
         })
@@ -50,9 +62,11 @@ impl SeriesCsv {
         Ok(())
     }
 
-    /// Flushes and closes the file; an error here is a lost series (disk full).
+    /// Flushes and closes the file and gives it its final name; an error here is a lost
+    /// series (disk full).
     pub fn finish(mut self) -> std::io::Result<()> {
-        self.w.flush()
+        self.w.flush()?;
+        std::fs::rename(partial_path(&self.path), &self.path)
     }
 }
 
@@ -84,4 +98,45 @@ fn write_row(w: &mut impl Write, r: &SeriesRow) -> std::io::Result<()> {
         r.phase.name(),
         r.gear
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(t_s: f64) -> SeriesRow {
+        let o = dct_model::DriveLineOutputs {
+            time_s: t_s,
+            ..Default::default()
+        };
+        SeriesRow::of(&o, &dct_tcu::TcuOutputs::default())
+    }
+
+    fn lines(path: &Path) -> usize {
+        std::fs::read_to_string(path).map_or(0, |s| s.lines().count())
+    }
+
+    #[test]
+    fn a_series_is_partial_until_finished() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("series.csv");
+        let mut s = SeriesCsv::create(&path, 2).expect("create");
+        for k in 0..5 {
+            s.offer(&row(k as f64 * 1e-4)).expect("row");
+        }
+        // A run that stops here (an error, a panic unwinding) drops the writer unfinished.
+        drop(s);
+        assert!(!path.exists(), "no series.csv for a run that did not end");
+        assert_eq!(
+            lines(&partial_path(&path)),
+            1 + 3,
+            "header + ticks 0, 2, 4 kept"
+        );
+
+        let mut s = SeriesCsv::create(&path, 1).expect("create again");
+        s.offer(&row(0.0)).expect("row");
+        s.finish().expect("finish");
+        assert_eq!(lines(&path), 2);
+        assert!(!partial_path(&path).exists(), "renamed, not copied");
+    }
 }

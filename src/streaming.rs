@@ -16,6 +16,8 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 /// What a streamed run writes: the series (every `series_every`-th tick) and the plots.
+/// `series.csv` and `driver.csv` carry a `.partial` suffix until [`Self::finish`]: a run that
+/// stops midway leaves them so.
 pub struct StreamingRecorder {
     dir: PathBuf,
     series: Option<SeriesCsv>,
@@ -58,6 +60,8 @@ impl StreamingRecorder {
         }
         if let Some(mut d) = self.driver {
             d.flush()?;
+            let path = self.dir.join("driver.csv");
+            std::fs::rename(crate::series_csv::partial_path(&path), &path)?;
         }
         let data = PlotData::from_envelope(self.envelope);
         plots::time_plots_of(&self.dir, scenario, summary, &data)?;
@@ -84,9 +88,12 @@ impl TickSink for StreamingRecorder {
     fn driver_row(&mut self, row: &DriverRow) -> std::io::Result<()> {
         let w = match &mut self.driver {
             Some(w) => w,
-            None => self
-                .driver
-                .insert(driver_trace::create_csv(&self.dir.join("driver.csv"))?),
+            None => {
+                self.driver
+                    .insert(driver_trace::create_csv(&crate::series_csv::partial_path(
+                        &self.dir.join("driver.csv"),
+                    ))?)
+            }
         };
         driver_trace::write_row(w, row)
     }
