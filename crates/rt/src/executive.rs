@@ -358,6 +358,17 @@ mod tests {
             .map(|b| b.count)
             .sum();
         assert_eq!(hist_total, 50);
+        // The helper threads are still alive when the loop's last CPU snapshot is taken.
+        let names: Vec<&str> = out
+            .report
+            .thread_cpu
+            .threads
+            .iter()
+            .map(|t| t.name.as_str())
+            .collect();
+        for want in ["dct-sim", "dct-watchdog", "dct-stalls"] {
+            assert!(names.contains(&want), "{want} not in {names:?}");
+        }
     }
 
     #[test]

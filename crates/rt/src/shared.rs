@@ -14,6 +14,10 @@ use crate::error::RtError;
 pub enum LoopState {
     NotStarted,
     Running,
+    /// The loop has stopped ticking; the run's helper threads stay up until `Finished`, so
+    /// the sim thread can still read their CPU times (a thread that has ended has no
+    /// `/proc` entry to read).
+    Ended,
     Finished,
 }
 
@@ -179,6 +183,7 @@ impl RtShared {
         match self.state.load(Ordering::Acquire) {
             0 => LoopState::NotStarted,
             1 => LoopState::Running,
+            2 => LoopState::Ended,
             _ => LoopState::Finished,
         }
     }
@@ -254,8 +259,15 @@ impl RtShared {
         self.state.store(1, Ordering::Release);
     }
 
+    pub(crate) fn mark_ended(&self) {
+        // Never back from Finished: a guard may have finished the run already.
+        let _ = self
+            .state
+            .compare_exchange(1, 2, Ordering::AcqRel, Ordering::Acquire);
+    }
+
     pub(crate) fn mark_finished(&self) {
-        self.state.store(2, Ordering::Release);
+        self.state.store(3, Ordering::Release);
     }
 
     pub(crate) fn publish(&self, p: &TickPublish) {

@@ -248,11 +248,12 @@ impl<C: Clock> TickLoop<C> {
         self.stop
     }
 
-    /// Run until the task finishes, `max_ticks`, the stop flag or a watchdog abort.
+    /// Run until the task finishes, `max_ticks`, the stop flag or a watchdog abort. The
+    /// loop is then `Ended`; `finish` makes it `Finished`, which ends the helper threads.
     pub fn run<T: TickTask + ?Sized>(&mut self, task: &mut T) -> StopReason {
         loop {
             if let Some(r) = self.run_tick(task) {
-                self.shared.mark_finished();
+                self.shared.mark_ended();
                 return r;
             }
         }
@@ -335,6 +336,8 @@ mod tests {
         let mut l = TickLoop::new(&cfg(5), clock.clone(), shared.clone()).unwrap();
         let mut task = Scripted::new(&clock, |_| 10_000);
         assert_eq!(l.run(&mut task), StopReason::MaxTicks);
+        // Ended, not Finished: the helper threads outlive the loop until `finish`.
+        assert_eq!(shared.loop_state(), crate::shared::LoopState::Ended);
         assert_eq!(task.seen.len(), 5);
         for (k, c) in task.seen.iter().enumerate() {
             assert_eq!(c.tick, k as u64);
