@@ -55,7 +55,7 @@ pub trait Bus: Send + Sync {
 #[derive(Debug, Clone)]
 pub struct PollThenBlock {
     max_poll: Duration,
-    /// How long the last receive that got a frame waited.
+    /// How long the last receive that waited for its frame waited.
     last_wait: Duration,
 }
 
@@ -76,6 +76,11 @@ impl PollThenBlock {
     /// Waits up to `timeout` for a frame; `Ok(None)` when none came.
     pub fn recv(&mut self, bus: &dyn Bus, timeout: Duration) -> Result<Option<RxFrame>, BusError> {
         let started = std::time::Instant::now();
+        // A frame already queued (the rest of a burst) says nothing about how fast the other
+        // side answers: only a receive that had to wait moves the choice.
+        if let Some(rx) = bus.recv(Duration::ZERO)? {
+            return Ok(Some(rx));
+        }
         let poll = if self.polls() {
             self.max_poll.min(timeout)
         } else {
@@ -114,38 +119,129 @@ fn poll_then_block(
 mod tests {
     use super::*;
     use crate::virtual_bus::VirtualBus;
+    use std::sync::Mutex;
 
     fn frame() -> Frame {
         Frame::new(0x123, false, false, &[1]).expect("a valid frame")
     }
 
+    /// How the next frame arrives on the scripted bus.
+    #[derive(Clone, Copy)]
+    enum Arrival {
+        /// Already queued: the first non-blocking read gets it.
+        Queued,
+        /// Comes after the receive has started waiting, this long after.
+        After(Duration),
+    }
+
+    /// A bus whose frames arrive as scripted: the outcome of each step does not depend on
+    /// how two threads happen to be scheduled.
+    struct ScriptedBus {
+        next: Mutex<Vec<Arrival>>,
+        /// When the frame now awaited becomes available.
+        due: Mutex<Option<std::time::Instant>>,
+    }
+
+    impl ScriptedBus {
+        fn new(mut arrivals: Vec<Arrival>) -> Self {
+            arrivals.reverse();
+            Self {
+                next: Mutex::new(arrivals),
+                due: Mutex::new(None),
+            }
+        }
+    }
+
+    impl Bus for ScriptedBus {
+        fn name(&self) -> &str {
+            "scripted"
+        }
+        fn fd_capable(&self) -> bool {
+            false
+        }
+        fn send(&self, _: &Frame) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn recv(&self, timeout: Duration) -> Result<Option<RxFrame>, BusError> {
+            let mut due = self.due.lock().unwrap();
+            let at = match *due {
+                Some(at) => at,
+                None => {
+                    let now = std::time::Instant::now();
+                    let at = match self.next.lock().unwrap().pop() {
+                        None => return Ok(None),
+                        Some(Arrival::Queued) => now,
+                        Some(Arrival::After(d)) => now + d,
+                    };
+                    *due = Some(at);
+                    at
+                }
+            };
+            let now = std::time::Instant::now();
+            if at > now {
+                if now + timeout < at {
+                    std::thread::sleep(timeout);
+                    return Ok(None);
+                }
+                std::thread::sleep(at - now);
+            }
+            *due = None;
+            Ok(Some(RxFrame {
+                frame: frame(),
+                timestamp_ns: 0,
+                source: TimestampSource::User,
+            }))
+        }
+        fn reconnect(&self) -> Result<(), BusError> {
+            Ok(())
+        }
+    }
+
     #[test]
     fn polls_while_waits_are_short_and_blocks_after_a_long_one() {
+        // A generous budget: a loaded test machine must not turn the short waits long.
+        let budget = Duration::from_millis(100);
+        let bus = ScriptedBus::new(vec![
+            Arrival::After(Duration::from_millis(300)),
+            Arrival::Queued,
+            Arrival::Queued,
+            Arrival::After(Duration::from_millis(2)),
+        ]);
+        let mut poller = PollThenBlock::new(budget);
+        assert!(poller.polls());
+
+        // The other side answers only after 300 ms: the poll phase runs out, the receive
+        // blocks and still gets the frame, and the next receive does not poll.
+        let got = poller.recv(&bus, Duration::from_secs(5)).unwrap();
+        assert_eq!(got.map(|r| r.frame), Some(frame()));
+        assert!(!poller.polls(), "after a wait longer than the poll budget");
+
+        // The rest of a burst, already queued: no evidence either way, still blocking.
+        for _ in 0..2 {
+            assert!(poller.recv(&bus, Duration::from_secs(5)).unwrap().is_some());
+            assert!(!poller.polls(), "a queued frame must not resume polling");
+        }
+
+        // A receive that waited, briefly: polling resumes.
+        assert!(poller.recv(&bus, Duration::from_secs(5)).unwrap().is_some());
+        assert!(poller.polls(), "after a short wait");
+    }
+
+    #[test]
+    fn frames_on_a_real_bus_arrive_through_the_poller() {
         let bus = VirtualBus::new("vbus");
         let (me, other) = (bus.node(8), bus.node(8));
         let mut poller = PollThenBlock::new(Duration::from_millis(1));
-        assert!(poller.polls());
         other.send(&frame()).unwrap();
         let got = poller.recv(&me, Duration::from_secs(5)).unwrap();
         assert_eq!(got.map(|r| r.frame), Some(frame()));
-        assert!(poller.polls(), "a frame that was waiting: a short wait");
-
-        // The other side answers only after 30 ms: the poll phase runs out, the receive
-        // blocks and still gets the frame, and the next receive does not poll.
         let late = std::thread::spawn(move || {
             std::thread::sleep(Duration::from_millis(30));
             other.send(&frame()).unwrap();
-            other
         });
         let got = poller.recv(&me, Duration::from_secs(5)).unwrap();
         assert_eq!(got.map(|r| r.frame), Some(frame()));
-        assert!(!poller.polls(), "after a wait longer than the poll budget");
-        let other = late.join().unwrap();
-
-        // A short wait again (the frame is there): polling resumes.
-        other.send(&frame()).unwrap();
-        assert!(poller.recv(&me, Duration::from_secs(5)).unwrap().is_some());
-        assert!(poller.polls());
+        late.join().unwrap();
     }
 
     #[test]
