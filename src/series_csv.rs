@@ -32,6 +32,14 @@ pub fn partial_path(path: &Path) -> PathBuf {
     PathBuf::from(name)
 }
 
+/// Flushes `w`, the writer of `partial_path(path)`, and gives the file its final name `path`;
+/// an error here is a lost file (disk full).
+pub fn finish_partial(mut w: impl Write, path: &Path) -> std::io::Result<()> {
+    w.flush()?;
+    drop(w);
+    std::fs::rename(partial_path(path), path)
+}
+
 impl SeriesCsv {
     /// Creates `path.partial` and writes the header.
     pub fn create(path: &Path, every: usize) -> std::io::Result<SeriesCsv> {
@@ -64,9 +72,8 @@ impl SeriesCsv {
 
     /// Flushes and closes the file and gives it its final name; an error here is a lost
     /// series (disk full).
-    pub fn finish(mut self) -> std::io::Result<()> {
-        self.w.flush()?;
-        std::fs::rename(partial_path(&self.path), &self.path)
+    pub fn finish(self) -> std::io::Result<()> {
+        finish_partial(self.w, &self.path)
     }
 }
 

@@ -12,7 +12,7 @@ use crate::summary::RunSummary;
 use dct_report::wavelet::StreamingScalogram;
 use dct_scenario::Scenario;
 use dct_tcu::TcuOutputs;
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 /// What a streamed run writes: the series (every `series_every`-th tick) and the plots.
@@ -58,10 +58,8 @@ impl StreamingRecorder {
         if let Some(s) = self.series {
             s.finish()?;
         }
-        if let Some(mut d) = self.driver {
-            d.flush()?;
-            let path = self.dir.join("driver.csv");
-            std::fs::rename(crate::series_csv::partial_path(&path), &path)?;
+        if let Some(d) = self.driver {
+            crate::series_csv::finish_partial(d, &self.dir.join("driver.csv"))?;
         }
         let data = PlotData::from_envelope(self.envelope);
         plots::time_plots_of(&self.dir, scenario, summary, &data)?;
