@@ -310,22 +310,25 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn streamed_scalogram_matches_the_whole_signal_transform() {
-        let x = signal(150_000);
+    /// The largest difference between the streamed and the whole-signal scalogram of `x`, as
+    /// a share of the whole one's peak, over `(worst_anywhere, worst_near_a_block_edge)`;
+    /// three edge-effect widths from the signal's two ends left out (the whole transform's
+    /// own zero padding is there).
+    fn streamed_vs_whole(x: &[f64]) -> (f64, f64) {
         let freqs = log_spaced_hz(20.0, 3000.0, 40);
         let opts = MorletOptions {
             omega0: 6.0,
             output_rate_hz: Some(200.0),
             t_start_s: 0.0,
         };
-        let whole = morlet_scalogram_with(&x, FS_HZ, &freqs, &opts).expect("whole");
+        let columns = x.len() / 50;
+        let whole = morlet_scalogram_with(x, FS_HZ, &freqs, &opts).expect("whole");
         let mut s =
-            StreamingScalogram::new(FS_HZ, &freqs, &opts, x.len() as u64, 3000).expect("setup");
+            StreamingScalogram::new(FS_HZ, &freqs, &opts, x.len() as u64, columns).expect("setup");
         x.iter().for_each(|&v| s.push(v));
         let streamed = s.finish().expect("streamed");
-        assert_eq!(streamed.n_times(), 3000);
-        assert_eq!(whole.n_times(), 3000, "the same 5 ms grid");
+        assert_eq!(streamed.n_times(), columns);
+        assert_eq!(whole.n_times(), columns, "the same 5 ms grid");
         // The whole-signal transform pools from its own grid, whose samples straddle the
         // column edges by up to one of its steps: each side must reach the other's value
         // within one column.
@@ -335,21 +338,56 @@ mod tests {
                 .filter_map(|j| s.magnitude(fi, j))
                 .fold(0.0, f64::max)
         };
-        let mut worst = 0.0f64;
+        let end_s = x.len() as f64 / FS_HZ;
+        let block_s = STREAM_BLOCK_SAMPLES as f64 / FS_HZ;
+        let (mut worst, mut worst_edge) = (0.0f64, 0.0f64);
         for fi in 0..freqs.len() {
             let edge = whole.edge_effect_s(fi).expect("freq") * 3.0;
-            for ti in 1..2999 {
+            for ti in 1..columns - 1 {
                 let t = whole.t_s()[ti];
-                if t < edge || t > 15.0 - edge - 0.005 {
+                if t < edge || t > end_s - edge - 0.005 {
                     continue;
                 }
                 let a = whole.magnitude(fi, ti).expect("in");
                 let b = streamed.magnitude(fi, ti).expect("in");
-                let short = (a - near(&streamed, fi, ti)).max(b - near(&whole, fi, ti));
-                worst = worst.max(short / peak);
+                let short = (a - near(&streamed, fi, ti)).max(b - near(&whole, fi, ti)) / peak;
+                worst = worst.max(short);
+                let from_block_edge = (t / block_s - (t / block_s).round()).abs() * block_s;
+                if from_block_edge < edge {
+                    worst_edge = worst_edge.max(short);
+                }
             }
         }
-        assert!(worst < 0.02, "largest difference {worst} of the peak");
+        (worst, worst_edge)
+    }
+
+    #[test]
+    fn block_edges_leak_nothing_under_a_steep_drift_and_level_steps() {
+        // What a loaded mesh's displacement can do over a drive cycle: a drift that moves the
+        // block means far apart, level steps at shifts (one right at a block edge), over a
+        // small tone: the worst case for the per-block mean removal and the margins.
+        let edge_t = STREAM_BLOCK_SAMPLES as f64 / FS_HZ;
+        let x: Vec<f64> = (0..200_000)
+            .map(|i| {
+                let t = i as f64 / FS_HZ;
+                let steps = [3.0, edge_t, 11.0].iter().filter(|&&ts| t >= ts).count() as f64;
+                8.0 * t + 20.0 * steps + 0.5 * (2.0 * PI * 300.0 * t).sin()
+            })
+            .collect();
+        let (worst, worst_edge) = streamed_vs_whole(&x);
+        assert!(
+            worst < 0.02 && worst_edge < 0.02,
+            "largest difference {worst} of the peak, {worst_edge} near a block edge"
+        );
+    }
+
+    #[test]
+    fn streamed_scalogram_matches_the_whole_signal_transform() {
+        let (worst, worst_edge) = streamed_vs_whole(&signal(150_000));
+        assert!(
+            worst < 0.02,
+            "largest difference {worst} of the peak ({worst_edge} near a block edge)"
+        );
     }
 
     #[test]
