@@ -293,10 +293,11 @@ pub fn print_console_summary(r: &super::RealtimeRun) {
         t.exec_us.max
     );
     println!(
-        "  SCHED_FIFO {}  SCHED_DEADLINE {}  mlockall {}  affinity {}  queue overflows {}",
+        "  SCHED_FIFO {}  SCHED_DEADLINE {}  mlockall {}  idle poll {}  affinity {}  queue overflows {}",
         t.grants.sched_fifo.granted,
         t.grants.sched_deadline.granted,
         t.grants.mlockall.granted,
+        t.grants.idle_poll.granted,
         t.grants.affinity.granted,
         t.queue_overflows
     );

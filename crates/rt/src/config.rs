@@ -35,6 +35,10 @@ pub struct RtConfig {
     pub deadline_runtime_share: f64,
     /// Lock all memory (mlockall) so no tick takes a page fault. Default true.
     pub mlockall: bool,
+    /// Hold a 0 us PM QoS wake-up latency request (`/dev/cpu_dma_latency`, root) for the run,
+    /// as cyclictest does: idle CPUs poll instead of halting, so the sleep before each
+    /// release does not end in a vCPU the host has to wake (docs/timing.md). Default true.
+    pub idle_poll: bool,
     /// Pin the sim thread to one CPU. Default true.
     pub pin_cpu: bool,
     /// The CPU to pin to; `None` = the highest-numbered CPU the process may use.
@@ -65,6 +69,7 @@ impl Default for RtConfig {
             scheduler: None,
             deadline_runtime_share: 0.9,
             mlockall: true,
+            idle_poll: true,
             pin_cpu: true,
             cpu: None,
             max_ticks: None,

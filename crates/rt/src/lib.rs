@@ -21,6 +21,7 @@ pub mod doctor;
 pub mod error;
 pub mod executive;
 pub mod hang_guard;
+pub mod idle_poll;
 pub mod machine;
 pub mod report;
 pub mod sched;

@@ -39,6 +39,9 @@ pub struct RtGrants {
     #[serde(default)]
     pub sched_deadline: Grant,
     pub mlockall: Grant,
+    /// The 0 us PM QoS request that keeps idle CPUs polling ([`crate::idle_poll`]).
+    #[serde(default)]
+    pub idle_poll: Grant,
     pub affinity: Grant,
     /// The CPU the sim thread was pinned to, if it was.
     pub cpu: Option<usize>,
@@ -55,6 +58,7 @@ impl RtGrants {
             sched_fifo: Grant::not_requested(),
             sched_deadline: Grant::not_requested(),
             mlockall: Grant::not_requested(),
+            idle_poll: Grant::not_requested(),
             affinity: Grant::not_requested(),
             cpu: None,
             other_threads_cpus: None,

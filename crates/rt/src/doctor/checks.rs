@@ -255,6 +255,35 @@ pub fn cstates(f: &Facts, plan: &LoopPlan) -> Check {
     row("cstates", status, figure, needs, cmds.join("; "))
 }
 
+/// Whether the sleep before each release ends on a CPU that polls, not one that halted (on a
+/// VM the host then has to give the vCPU its core back first).
+pub fn idle_poll(f: &Facts, plan: &LoopPlan) -> Check {
+    let needs =
+        "idle CPUs that poll while the loop sleeps (the run holds /dev/cpu_dma_latency at 0 us)";
+    let halt_poll = f
+        .guest_halt_poll_ns
+        .map_or(String::new(), |ns| format!(", guest_halt_poll_ns {ns}"));
+    let figure = format!(
+        "cpuidle {}{halt_poll}; /dev/cpu_dma_latency writable: {}",
+        f.idle_driver.as_deref().unwrap_or("none"),
+        yes(f.may_request_idle_poll)
+    );
+    let status = if f.may_request_idle_poll || f.idle_states.is_empty() {
+        Status::Ok
+    } else if plan.spin_share >= 1.0 {
+        // A loop that never sleeps never idles its CPU.
+        Status::Info
+    } else {
+        Status::Warn
+    };
+    let fix = if status == Status::Warn {
+        "run as root (the run then holds the request itself, released when it ends)".into()
+    } else {
+        String::new()
+    };
+    row("idle_poll", status, figure, needs, fix)
+}
+
 pub fn smt(f: &Facts) -> Check {
     let needs = "no SMT sibling running other work on the sim CPU's core";
     if f.smt_siblings.is_empty() {
@@ -472,6 +501,7 @@ pub fn all(f: &Facts, plan: &LoopPlan) -> Vec<Check> {
         rt_throttling(f, plan),
         governor(f),
         cstates(f, plan),
+        idle_poll(f, plan),
         smt(f),
         irqs(f),
         rt_threads(f, plan),

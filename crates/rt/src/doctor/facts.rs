@@ -76,6 +76,14 @@ pub struct Facts {
     pub available_governors: Vec<String>,
     pub idle_driver: Option<String>,
     pub idle_states: Vec<IdleState>,
+    /// The haltpoll driver's `guest_halt_poll_ns` (how long an idle vCPU polls before it
+    /// halts), when the module is there.
+    #[serde(default)]
+    pub guest_halt_poll_ns: Option<u64>,
+    /// Whether this process may hold a PM QoS request on `/dev/cpu_dma_latency` (the run's
+    /// `idle_poll`).
+    #[serde(default)]
+    pub may_request_idle_poll: bool,
     /// The other hardware threads of the CPU's core.
     pub smt_siblings: Vec<usize>,
     /// Numbered device IRQs that fired on the CPU, with their affinity list.
@@ -222,6 +230,14 @@ impl Facts {
                 .unwrap_or_default(),
             idle_driver: root.read("sys/devices/system/cpu/cpuidle/current_driver"),
             idle_states: idle_states(root, cpu),
+            guest_halt_poll_ns: root
+                .read("sys/module/haltpoll/parameters/guest_halt_poll_ns")
+                .and_then(|s| s.parse().ok()),
+            // Opening it is a request only while it is open: closed again at once.
+            may_request_idle_poll: std::fs::OpenOptions::new()
+                .write(true)
+                .open(root.path("dev/cpu_dma_latency"))
+                .is_ok(),
             smt_siblings: siblings.into_iter().filter(|&c| c != cpu).collect(),
             irqs: irqs_on(root, cpu),
             permissions: permissions(root),

@@ -154,6 +154,37 @@ fn the_vm_gets_the_rows_a_tcu_engineer_would_expect() {
 }
 
 #[test]
+fn idle_polling_is_checked_where_the_loop_sleeps() {
+    let d = vm_tree();
+    put(
+        d.path(),
+        "sys/module/haltpoll/parameters/guest_halt_poll_ns",
+        "0\n",
+    );
+    let f = Facts::gather(&SysRoot::at(d.path()), 1);
+    assert_eq!(f.guest_halt_poll_ns, Some(0));
+    assert!(
+        !f.may_request_idle_poll,
+        "no dev/cpu_dma_latency in the tree"
+    );
+    let c = checks::idle_poll(&f, &plan(0.5));
+    assert_eq!(c.status, Status::Warn);
+    assert!(
+        c.figure.contains("haltpoll, guest_halt_poll_ns 0"),
+        "{}",
+        c.figure
+    );
+    assert!(c.fix.contains("root"), "{}", c.fix);
+    // A loop that never sleeps never idles its CPU.
+    assert_eq!(checks::idle_poll(&f, &plan(1.0)).status, Status::Info);
+    // Where the device may be opened, the run holds the request itself.
+    put(d.path(), "dev/cpu_dma_latency", "");
+    let f = Facts::gather(&SysRoot::at(d.path()), 1);
+    assert!(f.may_request_idle_poll);
+    assert_eq!(checks::idle_poll(&f, &plan(0.5)).status, Status::Ok);
+}
+
+#[test]
 fn a_tuned_bench_pc_passes_every_check() {
     let f = Facts {
         cpu: 3,
@@ -185,6 +216,8 @@ fn a_tuned_bench_pc_passes_every_check() {
         steal_s: Some(0.0),
         clocksource: "tsc".into(),
         rt_threads: vec![],
+        guest_halt_poll_ns: None,
+        may_request_idle_poll: true,
     };
     let v = checks::all(&f, &plan(1.0));
     assert!(
