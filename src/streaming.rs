@@ -1,4 +1,5 @@
-//! A lockstep run recorded to its run directory as it goes, in memory that does not grow with
+//! A run recorded to its run directory as it goes (lockstep, and the writer thread of wall-clock
+//! and virtual-time runs), in memory that does not grow with
 //! the simulated duration: `series.csv` and `driver.csv` are written row by row (the same
 //! format as from a recording in memory), the time plots keep a bounded min/max envelope, the
 //! scalograms are transformed block by block. An 1800 s drive cycle with its series costs the
@@ -34,16 +35,28 @@ impl StreamingRecorder {
         scenario: &Scenario,
         series_every: Option<usize>,
     ) -> anyhow::Result<StreamingRecorder> {
+        let mut rec = Self::without_scalograms(dir, scenario, series_every)?;
+        let first = plots::scalogram_stream(scenario, scenario.ticks())?;
+        rec.scalograms = SCALOGRAM_GEARS[1..]
+            .iter()
+            .map(|_| first.sibling())
+            .collect();
+        rec.scalograms.insert(0, first);
+        Ok(rec)
+    }
+
+    /// [`Self::create`] without the scalograms: a wall-clock run's writer thread, which must
+    /// keep its CPU share small (the scalograms are left to a lockstep `sim` of the scenario).
+    pub fn without_scalograms(
+        dir: &Path,
+        scenario: &Scenario,
+        series_every: Option<usize>,
+    ) -> anyhow::Result<StreamingRecorder> {
         let ticks = scenario.ticks();
         let series = series_every
             .map(|every| SeriesCsv::create(&dir.join("series.csv"), every))
             .transpose()?;
-        let first = plots::scalogram_stream(scenario, ticks)?;
-        let mut scalograms: Vec<StreamingScalogram> = SCALOGRAM_GEARS[1..]
-            .iter()
-            .map(|_| first.sibling())
-            .collect();
-        scalograms.insert(0, first);
+        let scalograms = Vec::new();
         Ok(StreamingRecorder {
             dir: dir.to_path_buf(),
             series,
@@ -55,12 +68,36 @@ impl StreamingRecorder {
 
     /// Closes the files and writes the plots of the run that `summary` sums up.
     pub fn finish(self, scenario: &Scenario, summary: &RunSummary) -> anyhow::Result<()> {
+        self.close()?.write(scenario, summary)
+    }
+
+    /// Closes `series.csv` and `driver.csv` (they get their final names) and hands back
+    /// what the plots are drawn from.
+    pub fn close(self) -> std::io::Result<StreamedPlots> {
         if let Some(s) = self.series {
             s.finish()?;
         }
         if let Some(d) = self.driver {
             crate::series_csv::finish_partial(d, &self.dir.join("driver.csv"))?;
         }
+        Ok(StreamedPlots {
+            dir: self.dir,
+            envelope: self.envelope,
+            scalograms: self.scalograms,
+        })
+    }
+}
+
+/// A streamed run's plots, still to be drawn.
+pub struct StreamedPlots {
+    dir: PathBuf,
+    envelope: PlotEnvelope,
+    scalograms: Vec<StreamingScalogram>,
+}
+
+impl StreamedPlots {
+    /// The time plots and (when streamed) the scalograms of the run `summary` sums up.
+    pub fn write(self, scenario: &Scenario, summary: &RunSummary) -> anyhow::Result<()> {
         let data = PlotData::from_envelope(self.envelope);
         plots::time_plots_of(&self.dir, scenario, summary, &data)?;
         for (i, sc) in self.scalograms.into_iter().enumerate() {

@@ -40,15 +40,27 @@ fn a_run_writes_every_report_and_logs_both_directions() {
     let opts = options(tmp.path(), 0.5, 4.0);
     let rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
     let tcu = TcuPlacement::Virtual(realtime::builtin_tcu(&scenario, 1.0).unwrap());
-    let run = realtime::run(
-        &scenario,
-        &rt,
-        &opts,
-        tcu,
-        replay::bench_frames_for,
-        RtShared::new(),
-    )
-    .unwrap();
+    let shared = RtShared::new();
+    // series.csv is streamed: 0.4 s into the 0.5 s run, rows are on disk already (the
+    // writer flushes every 64 KB, about 90 rows).
+    let midway = {
+        let (shared, partial) = (shared.clone(), tmp.path().join("series.csv.partial"));
+        std::thread::spawn(move || {
+            while shared.heartbeat() < 4000 && shared.loop_state() != dct_rt::LoopState::Finished {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            std::fs::read_to_string(&partial).map(|t| t.lines().count())
+        })
+    };
+    let run = realtime::run(&scenario, &rt, &opts, tcu, replay::bench_frames_for, shared).unwrap();
+    let rows_midway = midway
+        .join()
+        .unwrap()
+        .expect("series.csv.partial during the run");
+    assert!(
+        rows_midway > 1,
+        "{rows_midway} lines on disk 0.4 s into the run"
+    );
     let dir = tmp.path();
     for f in [
         "config.json",
@@ -160,6 +172,10 @@ fn a_run_writes_every_report_and_logs_both_directions() {
         .lines()
         .count();
     assert_eq!(rows, 1 + 500);
+    assert!(
+        !dir.join("series.csv.partial").exists(),
+        "renamed at the end"
+    );
 }
 
 /// A TCU that never says a word.

@@ -27,7 +27,6 @@ pub use tcu_node::{
 };
 
 use crate::bench_side::BenchSide;
-use crate::recording::Recording;
 use anyhow::Context;
 use dct_rt::{Clock, LiveStatus, Policy, RtConfig, RtShared, TimingReport};
 use dct_scenario::{Scenario, TcuClock};
@@ -212,8 +211,8 @@ where
     let mut timing = outcome.report;
     restore_machine(&mut timing, tuning.as_mut(), off_sim_cpu);
     timing.machine_check = machine_check;
-    let (summary, recording) = gather(scenario, &timing, outcome.task, writer, bus, &initial)?;
-    write_reports(&dir, scenario, &summary, &timing, &recording, opts.plots)?;
+    let (summary, series) = gather(scenario, &timing, outcome.task, writer, bus, &initial)?;
+    write_reports(&dir, scenario, &summary, &timing, series, opts.plots)?;
     Ok(RealtimeRun {
         dir,
         timing,
@@ -288,7 +287,7 @@ fn machine_check(rt: &RtConfig, opts: &RealtimeOptions) -> Option<dct_rt::doctor
 }
 
 /// After the loop: the writer's, the bus's and the bench side's reports gathered into the
-/// run's summary; and the recording.
+/// run's summary; and the streamed series, still to be closed.
 fn gather<B: BenchSide>(
     scenario: &Scenario,
     timing: &TimingReport,
@@ -296,7 +295,7 @@ fn gather<B: BenchSide>(
     writer: std::thread::JoinHandle<writer::WriterOutput>,
     bus: setup::RunBus,
     initial: &dct_model::DriveLineOutputs,
-) -> anyhow::Result<(RealtimeSummary, Recording)> {
+) -> anyhow::Result<(RealtimeSummary, writer::StreamedSeries)> {
     let TaskEnd {
         core,
         records_dropped,
@@ -332,7 +331,7 @@ fn gather<B: BenchSide>(
         journal,
         stalls,
     );
-    Ok((summary, out.recording))
+    Ok((summary, out.into_series()))
 }
 
 /// Starts the hang guard: a tick that does not return [`HUNG_GRACE`] (× time scale) after
@@ -393,18 +392,26 @@ fn run_loop<B: BenchSide>(
     )
 }
 
-/// series.csv and (when asked) the cheap plots: speeds, relative motion, rattle map (from
-/// the decimated series; the scalograms need the full-rate series and are left to `sim`).
+/// series.csv gets its final name, and (when asked) the time plots: speeds, relative motion
+/// (from the full-rate envelope the writer kept; the scalograms are left to `sim`). A
+/// series the writer could not write is an error of the run, naming the cause.
 pub(crate) fn write_series_and_plots(
     dir: &Path,
     scenario: &Scenario,
     summary: &RealtimeSummary,
-    recording: &Recording,
+    series: writer::StreamedSeries,
     with_plots: bool,
 ) -> anyhow::Result<()> {
-    crate::rundir::write_series_csv(&dir.join("series.csv"), recording, 1).context("series.csv")?;
+    let writer::StreamedSeries { recorder, error } = series;
+    if let Some(e) = error {
+        anyhow::bail!(
+            "series.csv: writing stopped midway ({e}); the rows so far are in {}",
+            crate::series_csv::partial_path(&dir.join("series.csv")).display()
+        );
+    }
+    let plots = recorder.close().context("series.csv")?;
     if with_plots {
-        if let Err(e) = crate::plots::time_plots(dir, scenario, &summary.run, recording) {
+        if let Err(e) = plots.write(scenario, &summary.run) {
             tracing::warn!("plots not written: {e:#}");
         }
     }
@@ -417,7 +424,7 @@ fn write_reports(
     scenario: &Scenario,
     summary: &RealtimeSummary,
     timing: &TimingReport,
-    recording: &Recording,
+    series: writer::StreamedSeries,
     with_plots: bool,
 ) -> anyhow::Result<()> {
     crate::rundir::write_json(&dir.join("summary.json"), summary).context("summary.json")?;
@@ -428,7 +435,7 @@ fn write_reports(
     if let Err(e) = dct_report::timing_plot::timing_png(&dir.join(dct_rt::TIMING_PNG), timing) {
         tracing::warn!("timing.png not written: {e}");
     }
-    write_series_and_plots(dir, scenario, summary, recording, with_plots)
+    write_series_and_plots(dir, scenario, summary, series, with_plots)
 }
 
 /// What a run hands back (everything is also in the run directory).

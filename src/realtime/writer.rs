@@ -1,11 +1,13 @@
 //! The writer thread: drains the sim thread's record queue into the journal, the phase
-//! tracker, the whole-run mesh statistics and the (decimated) recording.
+//! tracker, the whole-run mesh statistics, and `series.csv` with the time plots' envelope,
+//! streamed (memory that does not grow with the run's length).
 
 use super::fifo_for_this_thread;
 use super::sim_task::Record;
 use crate::journal::{JournalWriter, JOURNAL_FILE};
 use crate::phase_tracker::PhaseTracker;
-use crate::recording::Recording;
+use crate::recording::TickSink;
+use crate::streaming::StreamingRecorder;
 use crate::summary::WholeRunMeshes;
 use crate::tick_record::TickRecord;
 use anyhow::Context;
@@ -39,7 +41,10 @@ pub fn writer_poll(time_scale: f64) -> Duration {
 
 /// What the writer thread gathered.
 pub struct WriterOutput {
-    pub recording: Recording,
+    /// series.csv (still `.partial`) and the plots' envelope: [`StreamingRecorder::close`].
+    pub series: StreamingRecorder,
+    /// The first error writing series.csv (the rows stopped there; the run went on).
+    pub series_error: Option<String>,
     pub ticks: u64,
     pub frames: u64,
     pub safe_state_tick: Option<u64>,
@@ -56,7 +61,21 @@ pub struct WriterOutput {
     journal: Option<JournalWriter<BufWriter<File>>>,
 }
 
+/// The writer's series.csv, still `.partial`, and the first error writing it.
+pub struct StreamedSeries {
+    pub recorder: StreamingRecorder,
+    pub error: Option<String>,
+}
+
 impl WriterOutput {
+    /// The series, once the summary has taken what it needs.
+    pub fn into_series(self) -> StreamedSeries {
+        StreamedSeries {
+            recorder: self.series,
+            error: self.series_error,
+        }
+    }
+
     /// Writes the journal's end line.
     pub fn finish_journal(&mut self, dropped: u64) -> Option<String> {
         if let Some(j) = self.journal.take() {
@@ -72,8 +91,8 @@ impl WriterOutput {
 struct Writer {
     journal: Option<JournalWriter<BufWriter<File>>>,
     journal_error: Option<String>,
-    rec: Recording,
-    every: u64,
+    series: StreamingRecorder,
+    series_error: Option<String>,
     tracker: PhaseTracker,
     whole: WholeRunMeshes,
     dt_s: f64,
@@ -126,8 +145,10 @@ impl Writer {
                 let time = t.tick as f64 * self.dt_s;
                 self.tracker.tick(time, self.dt_s, &t.tcu, &t.outputs);
                 self.whole.add(&t.outputs);
-                if t.tick % self.every == 0 {
-                    self.rec.push(&t.outputs, &t.tcu);
+                if self.series_error.is_none() {
+                    if let Err(e) = self.series.tick(&t.outputs, &t.tcu) {
+                        self.series_error = Some(e.to_string());
+                    }
                 }
                 self.ticks = t.tick + 1;
                 if t.tcu.faults != 0 && self.last_tcu.faults == 0 {
@@ -158,7 +179,8 @@ impl Writer {
         } = self.tracker.finish(end);
         let meshes = self.whole.summary(end);
         WriterOutput {
-            recording: self.rec,
+            series: self.series,
+            series_error: self.series_error,
             ticks: self.ticks,
             frames: self.frames,
             safe_state_tick: self.safe_state_tick,
@@ -214,11 +236,13 @@ pub(crate) fn start_writer_napping(
     )
     .with_context(|| format!("cannot write {}", path.display()))?;
     let thresholds: RattleThresholds = scenario.rattle;
+    let series = StreamingRecorder::without_scalograms(dir, scenario, Some(series_every.max(1)))
+        .context("cannot create series.csv")?;
     let writer = Writer {
         journal: Some(journal),
         journal_error: None,
-        rec: Recording::default(),
-        every: series_every.max(1) as u64,
+        series,
+        series_error: None,
         tracker: PhaseTracker::new(
             thresholds,
             scenario.quality,
