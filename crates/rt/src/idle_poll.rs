@@ -54,21 +54,16 @@ pub fn hold(path: &Path, max_us: u32) -> (Grant, Option<IdlePollHold>) {
             },
             Some(IdlePollHold { _file: file }),
         ),
-        Err(e) => {
-            let detail = format!(
-                "{}: {e} (needs root; without it an idle vCPU may halt and wake late)",
-                path.display()
-            );
-            tracing::warn!("real-time: idle polling not granted, running without it: {detail}");
-            (
-                Grant {
-                    requested: true,
-                    granted: false,
-                    detail,
-                },
-                None,
-            )
-        }
+        Err(e) => (
+            crate::sched::refused(
+                "idle polling",
+                format!(
+                    "{}: {e} (needs root; without it an idle vCPU may halt and wake late)",
+                    path.display()
+                ),
+            ),
+            None,
+        ),
     }
 }
 

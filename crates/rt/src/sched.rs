@@ -284,7 +284,8 @@ pub fn apply_to_current_thread(cfg: &RtConfig) -> RtGrants {
     g
 }
 
-fn refused(what: &str, detail: String) -> Grant {
+/// A privilege asked for and not granted: a warning, and the grant that records why.
+pub(crate) fn refused(what: &str, detail: String) -> Grant {
     tracing::warn!("real-time: {what} not granted, running without it: {detail}");
     Grant {
         requested: true,
