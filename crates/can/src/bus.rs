@@ -94,25 +94,21 @@ impl PollThenBlock {
     }
 }
 
+/// After a non-blocking read found the queue empty: polls until `poll` has passed since
+/// `started` (yielding the CPU before each read), then blocks for the rest of `timeout`.
 fn poll_then_block(
     bus: &dyn Bus,
     poll: Duration,
     timeout: Duration,
     started: std::time::Instant,
 ) -> Result<Option<RxFrame>, BusError> {
-    if !poll.is_zero() {
-        loop {
-            if let Some(rx) = bus.recv(Duration::ZERO)? {
-                return Ok(Some(rx));
-            }
-            let polled = started.elapsed();
-            if polled >= poll {
-                return bus.recv(timeout.saturating_sub(polled));
-            }
-            std::thread::yield_now();
+    while started.elapsed() < poll {
+        std::thread::yield_now();
+        if let Some(rx) = bus.recv(Duration::ZERO)? {
+            return Ok(Some(rx));
         }
     }
-    bus.recv(timeout)
+    bus.recv(timeout.saturating_sub(started.elapsed()))
 }
 
 #[cfg(test)]
