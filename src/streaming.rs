@@ -1,6 +1,6 @@
-//! A run recorded to its run directory as it goes (lockstep, and the writer thread of wall-clock
-//! and virtual-time runs), in memory that does not grow with
-//! the simulated duration: `series.csv` and `driver.csv` are written row by row (the same
+//! A run recorded to its run directory as it goes (lockstep, and the writer thread of
+//! wall-clock and virtual-time runs), in memory that does not grow with the simulated
+//! duration: `series.csv` and `driver.csv` are written row by row (the same
 //! format as from a recording in memory), the time plots keep a bounded min/max envelope, the
 //! scalograms are transformed block by block. An 1800 s drive cycle with its series costs the
 //! memory of a 10 s run-up (docs/design.md, "Streaming runs").

@@ -331,7 +331,7 @@ fn gather<B: BenchSide>(
         journal,
         stalls,
     );
-    Ok((summary, out.into_series()))
+    Ok((summary, out.series))
 }
 
 /// Starts the hang guard: a tick that does not return [`HUNG_GRACE`] (× time scale) after

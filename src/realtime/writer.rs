@@ -41,10 +41,7 @@ pub fn writer_poll(time_scale: f64) -> Duration {
 
 /// What the writer thread gathered.
 pub struct WriterOutput {
-    /// series.csv (still `.partial`) and the plots' envelope: [`StreamingRecorder::close`].
-    pub series: StreamingRecorder,
-    /// The first error writing series.csv (the rows stopped there; the run went on).
-    pub series_error: Option<String>,
+    pub series: StreamedSeries,
     pub ticks: u64,
     pub frames: u64,
     pub safe_state_tick: Option<u64>,
@@ -61,21 +58,25 @@ pub struct WriterOutput {
     journal: Option<JournalWriter<BufWriter<File>>>,
 }
 
-/// The writer's series.csv, still `.partial`, and the first error writing it.
+/// The writer's series.csv, still `.partial`, with the plots' envelope
+/// ([`StreamingRecorder::close`]), and the first error writing it (the rows stopped there;
+/// the run went on).
 pub struct StreamedSeries {
     pub recorder: StreamingRecorder,
     pub error: Option<String>,
 }
 
-impl WriterOutput {
-    /// The series, once the summary has taken what it needs.
-    pub fn into_series(self) -> StreamedSeries {
-        StreamedSeries {
-            recorder: self.series,
-            error: self.series_error,
+impl StreamedSeries {
+    fn tick(&mut self, o: &DriveLineOutputs, tcu: &TcuOutputs) {
+        if self.error.is_none() {
+            if let Err(e) = self.recorder.tick(o, tcu) {
+                self.error = Some(e.to_string());
+            }
         }
     }
+}
 
+impl WriterOutput {
     /// Writes the journal's end line.
     pub fn finish_journal(&mut self, dropped: u64) -> Option<String> {
         if let Some(j) = self.journal.take() {
@@ -91,8 +92,7 @@ impl WriterOutput {
 struct Writer {
     journal: Option<JournalWriter<BufWriter<File>>>,
     journal_error: Option<String>,
-    series: StreamingRecorder,
-    series_error: Option<String>,
+    series: StreamedSeries,
     tracker: PhaseTracker,
     whole: WholeRunMeshes,
     dt_s: f64,
@@ -145,11 +145,7 @@ impl Writer {
                 let time = t.tick as f64 * self.dt_s;
                 self.tracker.tick(time, self.dt_s, &t.tcu, &t.outputs);
                 self.whole.add(&t.outputs);
-                if self.series_error.is_none() {
-                    if let Err(e) = self.series.tick(&t.outputs, &t.tcu) {
-                        self.series_error = Some(e.to_string());
-                    }
-                }
+                self.series.tick(&t.outputs, &t.tcu);
                 self.ticks = t.tick + 1;
                 if t.tcu.faults != 0 && self.last_tcu.faults == 0 {
                     self.tcu_fault_reports += 1;
@@ -180,7 +176,6 @@ impl Writer {
         let meshes = self.whole.summary(end);
         WriterOutput {
             series: self.series,
-            series_error: self.series_error,
             ticks: self.ticks,
             frames: self.frames,
             safe_state_tick: self.safe_state_tick,
@@ -236,13 +231,15 @@ pub(crate) fn start_writer_napping(
     )
     .with_context(|| format!("cannot write {}", path.display()))?;
     let thresholds: RattleThresholds = scenario.rattle;
-    let series = StreamingRecorder::without_scalograms(dir, scenario, Some(series_every.max(1)))
+    let recorder = StreamingRecorder::without_scalograms(dir, scenario, Some(series_every))
         .context("cannot create series.csv")?;
     let writer = Writer {
         journal: Some(journal),
         journal_error: None,
-        series,
-        series_error: None,
+        series: StreamedSeries {
+            recorder,
+            error: None,
+        },
         tracker: PhaseTracker::new(
             thresholds,
             scenario.quality,

@@ -89,13 +89,7 @@ pub fn finish<B: BenchSide>(
     };
     crate::rundir::write_json(&dir.join("summary.json"), &summary).context("summary.json")?;
     crate::rundir::write_json(&dir.join(STEP_FILE), &summary.step).context(STEP_FILE)?;
-    crate::realtime::write_series_and_plots(
-        dir,
-        scenario,
-        &summary,
-        out.into_series(),
-        opts.plots,
-    )?;
+    crate::realtime::write_series_and_plots(dir, scenario, &summary, out.series, opts.plots)?;
     Ok(VirtualRun {
         dir: dir.to_path_buf(),
         summary,
