@@ -282,22 +282,34 @@ fn relative_motion_rows(runs: &PaperRuns) -> Result<Vec<Row>, String> {
 /// The running phases in which (b)'s idle shaft has the next gear engaged.
 const RUNNING_WITH_NEXT_GEAR: [&str; 2] = ["running 2", "running 3"];
 
-/// (b) has more rattling pairs than (a) in each running phase with the next gear engaged.
+/// (b) rattles with more impact energy than (a) in each running phase with the next gear
+/// engaged. The energy, not the count of rattling pairs: a 1e-12 change of the initial engine
+/// speed moves (b)'s `running 3` between 2 and 5 rattling pairs (docs/paper.md), while its
+/// rattle energy stays above (a)'s in every such run.
 fn idle_shaft_rattles_more(runs: &PaperRuns) -> Result<bool, String> {
     RUNNING_WITH_NEXT_GEAR.iter().try_fold(true, |ok, name| {
-        Ok(ok && rattling(runs.b.summary(), name)?.len() > rattling(runs.a.summary(), name)?.len())
+        Ok(ok
+            && need(runs.b.summary(), name)?.rattle_energy_j()
+                > need(runs.a.summary(), name)?.rattle_energy_j())
     })
 }
 
-/// "running 2 (a) g4 g6, (b) g1 g3 ...; running 3 ..."
+/// "`running 2` (a) 0.41 J, rattling g4 g6; (b) 0.89 J, rattling g1 g3 ...; `running 3` ..."
 fn idle_shaft_text(runs: &PaperRuns) -> Result<String, String> {
+    let side = |s: &RunSummary, name: &str| -> Result<String, String> {
+        Ok(format!(
+            "{:.2} J, rattling {}",
+            need(s, name)?.rattle_energy_j(),
+            set_text(&rattling(s, name)?)
+        ))
+    };
     let parts = RUNNING_WITH_NEXT_GEAR
         .iter()
         .map(|name| {
             Ok(format!(
-                "`{name}` rattling (a) {}, (b) {}",
-                set_text(&rattling(runs.a.summary(), name)?),
-                set_text(&rattling(runs.b.summary(), name)?)
+                "`{name}` (a) {}; (b) {}",
+                side(runs.a.summary(), name)?,
+                side(runs.b.summary(), name)?
             ))
         })
         .collect::<Result<Vec<_>, String>>()?;
