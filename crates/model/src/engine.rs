@@ -226,7 +226,7 @@ impl Engine {
     #[inline]
     pub fn torque_nm(&self, crank_rad: f64, speed_rad_s: f64, load: f64) -> f64 {
         let n = self.motored_nm.len() - 1;
-        let pos = crank_rad.rem_euclid(PI) / PI * n as f64;
+        let pos = crate::wrap::rem_euclid(crank_rad, PI) * (n as f64 / PI);
         let i = (pos as usize).min(n - 1);
         let f = pos - i as f64;
         let lerp = |t: &[f64]| t[i] + f * (t[i + 1] - t[i]);

@@ -8,11 +8,13 @@
 // The integrator walks parallel per-body arrays (inertia, angle, speed, torque) by index: that
 // reads closer to the equations than zipped iterators.
 #![allow(clippy::needless_range_loop)]
+#![forbid(unsafe_code)]
 
 pub mod clutch;
 pub mod drag;
 pub mod driveline;
 pub mod engine;
+pub mod film;
 pub mod lumped;
 pub mod mesh;
 pub mod modal;
@@ -22,6 +24,7 @@ pub mod rattle;
 pub mod rig;
 pub mod synchro;
 pub mod vehicle;
+pub mod wrap;
 
 pub use driveline::{DriveLine, DriveLineInputs, DriveLineOutputs, SynchroCommand};
 pub use params::{DriveLineParams, InitialState, ParamError, RigParams};

@@ -42,13 +42,12 @@ impl TorsionSpring {
         }
     }
 
-    /// Total (spring plus damper) and damper torque (N m) at twist
-    /// `theta[a] − theta[b] − reference_rad`; the spring's is their difference.
+    /// Spring and damper torque (N m) at twist `theta[a] − theta[b] − reference_rad`.
     #[inline]
     pub fn torques_nm(&self, theta: &[f64], omega: &[f64], reference_rad: f64) -> (f64, f64) {
         let damper = self.c_n_m_s_rad * (omega[self.a] - omega[self.b]);
-        let t = self.k_n_m_rad * (theta[self.a] - theta[self.b] - reference_rad) + damper;
-        (t, damper)
+        let spring = self.k_n_m_rad * (theta[self.a] - theta[self.b] - reference_rad);
+        (spring, damper)
     }
 
     /// Elastic energy (J) at twist `theta[a] − theta[b] − reference_rad`.
@@ -72,8 +71,8 @@ mod tests {
         assert!((damping_for_ratio(1.0, 4.0, 1.0) - 4.0).abs() < 1e-15);
         let s = TorsionSpring::with_ratio(0, 1, 100.0, 0.5, &[2.0, 2.0]);
         assert!((s.c_n_m_s_rad - 10.0).abs() < 1e-12);
-        let (total, damper) = s.torques_nm(&[0.02, 0.0], &[1.0, 0.0], 0.01);
-        assert!((total - 11.0).abs() < 1e-12 && (damper - 10.0).abs() < 1e-12);
+        let (spring, damper) = s.torques_nm(&[0.02, 0.0], &[1.0, 0.0], 0.01);
+        assert!((spring - 1.0).abs() < 1e-12 && (damper - 10.0).abs() < 1e-12);
         assert!((s.energy_j(&[0.02, 0.0], 0.01) - 0.005).abs() < 1e-15);
     }
 }

@@ -6,6 +6,7 @@
 //! `x ≤ −b`: back-flank contact (the wheel drives the pinion, or a rebound).
 //! The contact force `F` acts on the pinion as `−F r_p` and on the wheel as `+F r_w`.
 
+use crate::film::SqueezeFilm;
 use crate::lumped::{damping_for_ratio, reduced};
 use crate::params::MeshCommon;
 use std::f64::consts::PI;
@@ -43,6 +44,23 @@ pub fn penetration_m(x: f64, b: f64) -> f64 {
     }
 }
 
+/// Mesh stiffness (N/m, eq. 22) at position `x_in_pitch` (m) in the base pitch `base_pitch_m`:
+/// the sum over every tooth pair whose position lies inside the contact length `[0, ε X_z]`.
+fn stiffness_n_m(common: &MeshCommon, base_pitch_m: f64, x_in_pitch: f64) -> f64 {
+    let eps = common.total_contact_ratio;
+    let mut k = 0.0;
+    let pairs = eps.ceil() as i32 + 1;
+    for j in 0..pairs {
+        let xj = x_in_pitch + f64::from(j) * base_pitch_m;
+        if (0.0..=eps * base_pitch_m).contains(&xj) {
+            let u = (xj - eps * base_pitch_m / 2.0)
+                / (1.125 * common.transverse_contact_ratio * base_pitch_m);
+            k += common.pair_stiffness_n_m * (common.stiffness_shape_ca * u.abs().powi(3)).exp();
+        }
+    }
+    k
+}
+
 /// Geometry and tribology of one pair, derived once at build.
 #[derive(Debug, Clone)]
 pub struct Mesh {
@@ -64,11 +82,8 @@ pub struct Mesh {
     pub equivalent_mass_kg: f64,
     /// `r_p² / J_p + r_w² / J_w`: the pair's inverse mass along the pitch line (1/kg).
     inverse_mass_per_kg: f64,
-    /// `3 μ Z R^1.5` of eq. 29.
-    squeeze_factor: f64,
-    reduced_radius_m: f64,
-    film_semi_length_m: f64,
-    min_film_m: f64,
+    /// The oil squeeze film between the teeth while they are apart.
+    film: SqueezeFilm,
     pub impact_speed_min_m_s: f64,
 }
 
@@ -103,25 +118,10 @@ impl Mesh {
         let module_m = 2.0 * pinion_radius_m / f64::from(pinion_teeth);
         let base_pitch_m = PI * module_m * alpha.cos();
         let n = common.stiffness_table_points;
-        let eps = common.total_contact_ratio;
-        let stiffness = |x_in_pitch: f64| -> f64 {
-            let mut k = 0.0;
-            // Every tooth pair whose position lies inside the contact length [0, ε X_z].
-            let pairs = eps.ceil() as i32 + 1;
-            for j in 0..pairs {
-                let xj = x_in_pitch + f64::from(j) * base_pitch_m;
-                if (0.0..=eps * base_pitch_m).contains(&xj) {
-                    let u = (xj - eps * base_pitch_m / 2.0)
-                        / (1.125 * common.transverse_contact_ratio * base_pitch_m);
-                    k += common.pair_stiffness_n_m
-                        * (common.stiffness_shape_ca * u.abs().powi(3)).exp();
-                }
-            }
-            k
-        };
         let step = base_pitch_m / n as f64;
-        let mut stiffness_table_n_m: Vec<f64> =
-            (0..=n).map(|i| stiffness(i as f64 * step)).collect();
+        let mut stiffness_table_n_m: Vec<f64> = (0..=n)
+            .map(|i| stiffness_n_m(common, base_pitch_m, i as f64 * step))
+            .collect();
         // The tooth pairs' positions are arcs of the base circle, `X = r_b θ_p`: one base pitch
         // per tooth, so K(θ_p) repeats exactly z times per revolution.
         let teeth_per_rad = f64::from(pinion_teeth) / (2.0 * PI);
@@ -146,9 +146,16 @@ impl Mesh {
         // Flank radii of curvature at the pitch point: r_pitch sin α (the paper's cylinders).
         let r1 = pinion_radius_m * alpha.sin();
         let r2 = wheel_radius_m * alpha.sin();
-        let reduced_radius_m = 2.0 * r1 * r2 / (r1 + r2);
-        let squeeze_factor =
-            3.0 * oil_viscosity_pa_s * common.face_width_m * reduced_radius_m.powf(1.5);
+        // The gap to the flank approached runs from the minimum film to the whole backlash.
+        let film = SqueezeFilm::new(
+            2.0 * r1 * r2 / (r1 + r2),
+            common.film_semi_length_m,
+            oil_viscosity_pa_s,
+            common.face_width_m,
+            common.min_film_m,
+            2.0 * common.half_backlash_m,
+            common.squeeze_table_points,
+        );
         Mesh {
             pinion_radius_m,
             wheel_radius_m,
@@ -162,10 +169,7 @@ impl Mesh {
             contact_damping_n_s_m,
             equivalent_mass_kg: m_eq,
             inverse_mass_per_kg,
-            squeeze_factor,
-            reduced_radius_m,
-            film_semi_length_m: common.film_semi_length_m,
-            min_film_m: common.min_film_m,
+            film,
             impact_speed_min_m_s: common.impact_speed_min_m_s,
         }
     }
@@ -179,7 +183,7 @@ impl Mesh {
         // `u - floor(u)` is `u.rem_euclid(1.0)` bit for bit (both round the same exact
         // difference) without the soft `fmod` call, 9 % of a lockstep run's CPU.
         let u = theta_p_rad * self.teeth_per_rad;
-        let phase = (u - u.floor()) * n as f64;
+        let phase = (u - crate::wrap::floor(u)) * n as f64;
         let i = (phase as usize).min(n - 1);
         let frac = phase - i as f64;
         let slope = self.stiffness_slope_n_m_rad[i];
@@ -255,20 +259,21 @@ impl Mesh {
         Some((potential(x1) - potential(x)) / dx)
     }
 
+    /// The oil gap (m) to the flank that teeth apart at `|x| < b`, moving at `ẋ`, approach.
+    #[inline]
+    fn gap_ahead_m(&self, x: f64, xdot: f64) -> f64 {
+        let b = self.half_backlash_m;
+        if xdot > 0.0 {
+            b - x
+        } else {
+            b + x
+        }
+    }
+
     /// Squeeze-film damping coefficient `S(h)` (N s/m) for teeth apart at `|x| < b`, moving at
     /// `ẋ`: `h` is the oil gap to the flank being approached, clamped to the minimum film.
-    #[inline]
     pub fn squeeze_coefficient(&self, x: f64, xdot: f64) -> f64 {
-        let b = self.half_backlash_m;
-        let gap = if xdot > 0.0 { b - x } else { b + x };
-        let h = gap.max(self.min_film_m);
-        let a = self.film_semi_length_m;
-        let r = self.reduced_radius_m;
-        let rh = r * h;
-        let sqrt_rh = rh.sqrt();
-        let a2_rh = a * a + rh;
-        let bracket = a * (a * a - rh) * sqrt_rh + a2_rh * a2_rh * (a / sqrt_rh).atan();
-        self.squeeze_factor * bracket / (h * h.sqrt() * a2_rh * a2_rh)
+        self.film.coefficient(self.gap_ahead_m(x, xdot))
     }
 
     /// Squeeze-film force (N) over a substep of `h` for teeth apart at `x`, approaching at
@@ -277,9 +282,9 @@ impl Mesh {
     /// inverse mass. Apply it as `−F r_p` on the pinion and `+F r_w` on the wheel.
     #[inline]
     pub fn squeeze_film_force_n(&self, x: f64, xdot: f64, h: f64) -> f64 {
-        let s = self.squeeze_coefficient(x, xdot);
-        let xd_new = xdot / (1.0 + self.inverse_mass_per_kg * s * h);
-        s * xd_new
+        // With S = n / d: S ẋ / (1 + w S h) = n ẋ / (d + w h n), one division.
+        let (n, d) = self.film.coefficient_ratio(self.gap_ahead_m(x, xdot));
+        n * xdot / (d + self.inverse_mass_per_kg * h * n)
     }
 }
 
@@ -301,6 +306,7 @@ mod tests {
             min_film_m: 0.4e-6,
             impact_speed_min_m_s: 1e-4,
             stiffness_table_points: 256,
+            squeeze_table_points: 256,
         }
     }
 
@@ -446,6 +452,29 @@ mod tests {
         let f = m.switching_force(0.0, x0, v, h).expect("exit");
         assert!(f < 0.0 && f > -k * 1e-6);
         assert!((f * h * v + 0.5 * k * 1e-12).abs() < 1e-12 * k * 1e-12);
+    }
+
+    #[test]
+    fn the_squeeze_force_is_the_implicit_damper_step() {
+        let m = first_gear();
+        let b = m.half_backlash_m;
+        let h = 5e-6;
+        for (x, xdot) in [
+            (0.0, 1.0),
+            (0.9 * b, 0.3),
+            (0.9 * b, -0.3),
+            (-0.99 * b, -2.0),
+        ] {
+            let s = m.squeeze_coefficient(x, xdot);
+            let implicit = s * xdot / (1.0 + m.inverse_mass_per_kg * s * h);
+            let force = m.squeeze_film_force_n(x, xdot, h);
+            assert!(
+                (force - implicit).abs() <= 1e-12 * implicit.abs(),
+                "at x {x}, xdot {xdot}: {force} against {implicit}"
+            );
+            // Implicit: never more than stops the teeth within the substep.
+            assert!(force.abs() * m.inverse_mass_per_kg * h <= xdot.abs());
+        }
     }
 
     #[test]

@@ -55,6 +55,7 @@ impl DriveLine {
             oil_temperature_c,
             substep_s: p.solver.substep_s,
             friction_iterations: p.solver.friction_iterations,
+            friction_slip_tolerance_rad_s: p.solver.friction_slip_tolerance_rad_s,
             excitation: Excitation::default(),
             ticks: 0,
             tick_s: 0.0,

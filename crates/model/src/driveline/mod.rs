@@ -67,6 +67,8 @@ pub struct DriveLine {
     oil_viscosity_pa_s: f64,
     substep_s: f64,
     friction_iterations: u32,
+    /// Slip (rad/s) within which a stuck constraint counts as solved: the sweeps stop there.
+    friction_slip_tolerance_rad_s: f64,
     pub excitation: Excitation,
     ticks: u64,
     tick_s: f64,

@@ -5,31 +5,38 @@
 use super::*;
 use crate::synchro::cone_torque_bound_nm;
 
-/// The explicit forces of one substep, kept for the energy books.
+/// The torques of one substep on every body, split the way the energy books need them: their
+/// work over the substep on the mid-step velocities is the heat and the springs' work (one dot
+/// product each, not a term per element).
 #[derive(Debug, Clone, Copy, Default)]
 pub(super) struct SubstepForces {
-    /// Net torque on each body (N m).
-    pub tau: [f64; BODY_COUNT],
+    /// Torque of the dampers, drag, contact damping (and the no-pull clamp), squeeze films and
+    /// friction on each body (N m). The squeeze films and friction act on the speeds after the
+    /// explicit step and are added after it, for the books only.
+    pub dissipative_nm: [f64; BODY_COUNT],
+    /// Torque of the springs on each body: shafts, teeth (with the varying stiffness), dogs,
+    /// axle (N m).
+    pub conservative_nm: [f64; BODY_COUNT],
     pub engine_nm: f64,
     pub road_nm: f64,
-    /// Viscous drag of the oil between each clutch's plates, flywheel to hub (N m).
-    pub clutch_oil_nm: [f64; 2],
-    pub shaft_damper_nm: [f64; 6],
-    pub shaft_spring_nm: [f64; 6],
-    /// Contact force that is not the conservative spring (damping, no-pull clamp) (N).
-    pub mesh_dissipative_n: [f64; MESH_COUNT],
-    /// Conservative spring force of each contact (N).
-    pub mesh_elastic_n: [f64; MESH_COUNT],
-    /// Torque of the varying stiffness on each pinion (N m).
-    pub mesh_stiffness_nm: [f64; MESH_COUNT],
-    /// Implicit squeeze-film force of each mesh whose teeth are apart (N).
-    pub squeeze_n: [f64; MESH_COUNT],
-    /// Drag on each free wheel, gears 1..=6 (N m).
-    pub drag_nm: [f64; 6],
-    pub dog_damper_nm: [f64; 2],
-    pub dog_spring_nm: [f64; 2],
-    pub axle_damper_nm: f64,
-    pub axle_spring_nm: f64,
+}
+
+impl SubstepForces {
+    /// A spring-damper's torques: `−t` on `a`, `+t` on `b`.
+    #[inline]
+    fn add_spring(&mut self, s: &TorsionSpring, spring_nm: f64, damper_nm: f64) {
+        self.conservative_nm[s.a] -= spring_nm;
+        self.conservative_nm[s.b] += spring_nm;
+        self.dissipative_nm[s.a] -= damper_nm;
+        self.dissipative_nm[s.b] += damper_nm;
+    }
+
+    /// A tooth force along the pitch line: `−F r_p` on the pinion, `+F r_w` on the wheel.
+    #[inline]
+    fn add_mesh(book: &mut [f64; BODY_COUNT], m: &Mesh, (p, w): (usize, usize), force_n: f64) {
+        book[p] -= force_n * m.pinion_radius_m;
+        book[w] += force_n * m.wheel_radius_m;
+    }
 }
 
 /// The clutch and cone friction constraints of one substep and their torques.
@@ -37,10 +44,73 @@ pub(super) struct SubstepForces {
 pub(super) struct Friction {
     pub bodies: [(usize, usize); 4],
     pub bound_nm: [f64; 4],
+    /// The torque that stops each constraint's slip within the substep, per rad/s of slip.
+    pub torque_per_slip: [f64; 4],
     pub torque_nm: [f64; 4],
     pub count: usize,
     /// Constraint of each shaft's cone, `usize::MAX` when it is not pressed.
     pub cone_slot: [usize; 2],
+}
+
+impl Friction {
+    /// No constraint yet (filled in place: returned by value it was a memmove every substep).
+    const NONE: Friction = Friction {
+        bodies: [(0, 0); 4],
+        bound_nm: [0.0; 4],
+        torque_per_slip: [0.0; 4],
+        torque_nm: [0.0; 4],
+        count: 0,
+        cone_slot: [usize::MAX; 2],
+    };
+
+    /// Adds a constraint between bodies `a` and `b` with its torque bound; returns its slot.
+    #[inline]
+    fn push(&mut self, (a, b): (usize, usize), bound_nm: f64, h: f64, inv: &[f64]) -> usize {
+        let k = self.count;
+        self.bodies[k] = (a, b);
+        self.bound_nm[k] = bound_nm;
+        self.torque_per_slip[k] = 1.0 / (h * (inv[a] + inv[b]));
+        self.count += 1;
+        k
+    }
+
+    /// Adds each constraint's torque to `book`: `−t` on its first body, `+t` on its second.
+    #[inline]
+    fn add_torques(&self, book: &mut [f64; BODY_COUNT]) {
+        for k in 0..self.count {
+            let (a, b) = self.bodies[k];
+            book[a] -= self.torque_nm[k];
+            book[b] += self.torque_nm[k];
+        }
+    }
+
+    /// Whether constraint `k` can carry torque (a NaN bound never does).
+    #[inline]
+    fn active(&self, k: usize) -> bool {
+        self.bound_nm[k] > 0.0
+    }
+
+    /// Whether another sweep would leave every constraint as it is, up to `tolerance_rad_s`: each
+    /// one inside its bound has (nearly) no slip left, each one at its bound still slips the
+    /// way that holds it there. No division: the check costs far less than the sweep.
+    #[inline]
+    fn settled(&self, omega: &[f64; BODY_COUNT], tolerance_rad_s: f64) -> bool {
+        (0..self.count).all(|k| {
+            if !self.active(k) {
+                return true;
+            }
+            let (a, b) = self.bodies[k];
+            let slip = omega[a] - omega[b];
+            let (torque, bound) = (self.torque_nm[k], self.bound_nm[k]);
+            if torque >= bound {
+                slip >= -tolerance_rad_s
+            } else if torque <= -bound {
+                slip <= tolerance_rad_s
+            } else {
+                slip.abs() <= tolerance_rad_s
+            }
+        })
+    }
 }
 
 impl DriveLine {
@@ -63,9 +133,11 @@ impl DriveLine {
         self.add_dog_torques(&mut f);
         self.add_axle_torque(&mut f);
         self.add_road_load(inputs.brake, &mut f);
-        self.integrate_velocities(h, &f.tau);
+        self.integrate_velocities(h, &f);
         self.apply_squeeze_films(h, &mut f, &mut totals.meshes);
-        let friction = self.solve_friction(inputs, &omega0, h);
+        let mut friction = Friction::NONE;
+        self.solve_friction(inputs, &omega0, h, &mut friction);
+        friction.add_torques(&mut f.dissipative_nm);
         self.integrate_positions(h);
         self.account_energy(&omega0, h, &f, &friction, totals);
         self.update_contacts(&mut totals.meshes);
@@ -113,7 +185,6 @@ impl DriveLine {
         } else {
             0.0
         };
-        f.tau[F] += f.engine_nm;
     }
 
     /// The oil between each clutch's plates drags its hub towards the flywheel's speed.
@@ -122,20 +193,16 @@ impl DriveLine {
         for c in 0..2 {
             let hub = CLUTCH_HUB[c];
             let t = self.clutches[c].oil_drag_nm(self.omega[F] - self.omega[hub]);
-            f.tau[F] -= t;
-            f.tau[hub] += t;
-            f.clutch_oil_nm[c] = t;
+            f.dissipative_nm[F] -= t;
+            f.dissipative_nm[hub] += t;
         }
     }
 
     #[inline]
     fn add_shaft_torques(&self, f: &mut SubstepForces) {
-        for (i, s) in self.shafts.iter().enumerate() {
-            let (t, damper) = s.torques_nm(&self.theta, &self.omega, 0.0);
-            f.tau[s.a] -= t;
-            f.tau[s.b] += t;
-            f.shaft_damper_nm[i] = damper;
-            f.shaft_spring_nm[i] = t - damper;
+        for s in &self.shafts {
+            let (spring, damper) = s.torques_nm(&self.theta, &self.omega, 0.0);
+            f.add_spring(s, spring, damper);
         }
     }
 
@@ -154,9 +221,7 @@ impl DriveLine {
                 let (x, xd) =
                     m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
                 if let Some(force) = m.switching_force(self.theta[p], x, xd, h) {
-                    f.tau[p] -= force * m.pinion_radius_m;
-                    f.tau[w] += force * m.wheel_radius_m;
-                    f.mesh_elastic_n[i] = force;
+                    SubstepForces::add_mesh(&mut f.conservative_nm, m, (p, w), force);
                     ticks[i].record_force(force);
                     continue;
                 }
@@ -166,13 +231,12 @@ impl DriveLine {
             }
             let (x, xd) = m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
             let c = m.contact(self.theta[p], x, xd, true);
-            f.tau[p] += c.stiffness_torque_nm - c.force_n * m.pinion_radius_m;
-            f.tau[w] += c.force_n * m.wheel_radius_m;
             if c.flank != Flank::Free {
+                f.conservative_nm[p] += c.stiffness_torque_nm;
+                SubstepForces::add_mesh(&mut f.conservative_nm, m, (p, w), c.spring_force_n);
                 // The part of the force that is not the conservative spring.
-                f.mesh_dissipative_n[i] = c.force_n - c.spring_force_n;
-                f.mesh_elastic_n[i] = c.spring_force_n;
-                f.mesh_stiffness_nm[i] = c.stiffness_torque_nm;
+                let damping_n = c.force_n - c.spring_force_n;
+                SubstepForces::add_mesh(&mut f.dissipative_nm, m, (p, w), damping_n);
             }
             ticks[i].record_force(c.force_n);
         }
@@ -187,8 +251,7 @@ impl DriveLine {
                 continue;
             }
             let t = self.drag.torque_nm(self.omega[wheel(g)]);
-            f.tau[wheel(g)] -= t;
-            f.drag_nm[g - 1] = t;
+            f.dissipative_nm[wheel(g)] -= t;
         }
     }
 
@@ -200,15 +263,12 @@ impl DriveLine {
                 continue;
             }
             let dog = &self.dog[g - 1];
-            let (t, damper) = dog.torques_nm(
+            let (spring, damper) = dog.torques_nm(
                 &self.theta,
                 &self.omega,
                 self.synchro[shaft].dog_reference_rad,
             );
-            f.tau[dog.a] -= t;
-            f.tau[dog.b] += t;
-            f.dog_damper_nm[shaft] = damper;
-            f.dog_spring_nm[shaft] = t - damper;
+            f.add_spring(dog, spring, damper);
         }
     }
 
@@ -216,11 +276,8 @@ impl DriveLine {
     #[inline]
     fn add_axle_torque(&self, f: &mut SubstepForces) {
         if let Some(axle) = &self.axle {
-            let (t, damper) = axle.torques_nm(&self.theta, &self.omega, 0.0);
-            f.tau[axle.a] -= t;
-            f.tau[axle.b] += t;
-            f.axle_damper_nm = damper;
-            f.axle_spring_nm = t - damper;
+            let (spring, damper) = axle.torques_nm(&self.theta, &self.omega, 0.0);
+            f.add_spring(axle, spring, damper);
         }
     }
 
@@ -232,11 +289,15 @@ impl DriveLine {
         } else {
             0.0
         };
-        f.tau[body] -= f.road_nm;
     }
 
+    /// The explicit step of every speed under the explicit torques.
     #[inline]
-    fn integrate_velocities(&mut self, h: f64, tau: &[f64; BODY_COUNT]) {
+    fn integrate_velocities(&mut self, h: f64, f: &SubstepForces) {
+        let mut tau: [f64; BODY_COUNT] =
+            std::array::from_fn(|i| f.conservative_nm[i] + f.dissipative_nm[i]);
+        tau[F] += f.engine_nm;
+        tau[self.vehicle_body] -= f.road_nm;
         for i in 0..BODY_COUNT {
             self.omega[i] += h * tau[i] * self.inv_inertia[i];
         }
@@ -257,9 +318,10 @@ impl DriveLine {
             let (p, w) = self.mesh_bodies[i];
             let (x, xd) = m.relative(self.theta[p], self.omega[p], self.theta[w], self.omega[w]);
             let force = m.squeeze_film_force_n(x, xd, h);
-            self.omega[p] -= m.pinion_radius_m * force * h * self.inv_inertia[p];
-            self.omega[w] += m.wheel_radius_m * force * h * self.inv_inertia[w];
-            f.squeeze_n[i] = force;
+            // The constant factors first: only one multiply waits for the force.
+            self.omega[p] -= force * (m.pinion_radius_m * h * self.inv_inertia[p]);
+            self.omega[w] += force * (m.wheel_radius_m * h * self.inv_inertia[w]);
+            SubstepForces::add_mesh(&mut f.dissipative_nm, m, (p, w), force);
             ticks[i].force_n = force;
         }
     }
@@ -272,19 +334,11 @@ impl DriveLine {
         inputs: &DriveLineInputs,
         omega0: &[f64; BODY_COUNT],
         h: f64,
-    ) -> Friction {
-        let mut fr = Friction {
-            bodies: [(0, 0); 4],
-            bound_nm: [0.0; 4],
-            torque_nm: [0.0; 4],
-            count: 0,
-            cone_slot: [usize::MAX; 2],
-        };
+        fr: &mut Friction,
+    ) {
         for c in 0..2 {
-            fr.bodies[fr.count] = (F, CLUTCH_HUB[c]);
-            fr.bound_nm[fr.count] =
-                self.clutches[c].torque_bound_nm(omega0[F] - omega0[CLUTCH_HUB[c]]);
-            fr.count += 1;
+            let bound = self.clutches[c].torque_bound_nm(omega0[F] - omega0[CLUTCH_HUB[c]]);
+            fr.push((F, CLUTCH_HUB[c]), bound, h, &self.inv_inertia);
         }
         for shaft in 0..2 {
             let s = &self.synchro[shaft];
@@ -295,31 +349,35 @@ impl DriveLine {
                 .iter()
                 .position(|&g| g == s.gear)
                 .unwrap_or(0);
-            fr.bodies[fr.count] = (wheel(usize::from(s.gear)), SHAFT_OUTPUT[shaft]);
-            fr.bound_nm[fr.count] = cone_torque_bound_nm(
+            let bound = cone_torque_bound_nm(
                 &self.synchro_params[shaft][slot],
                 inputs.synchro[shaft].fork_force_n,
             );
-            fr.cone_slot[shaft] = fr.count;
-            fr.count += 1;
+            let bodies = (wheel(usize::from(s.gear)), SHAFT_OUTPUT[shaft]);
+            fr.cone_slot[shaft] = fr.push(bodies, bound, h, &self.inv_inertia);
         }
-        for _ in 0..self.friction_iterations {
+        // Sweep until every constraint holds: a stuck one within the tolerance of zero slip, a
+        // slipping one still slipping the way its torque opposes. Usually one sweep does (one
+        // clutch carries, or the other's bound is far from its slip torque); a further sweep
+        // would move only rounding. At most `friction_iterations`.
+        for sweep in 0..self.friction_iterations {
+            if sweep > 0 && fr.settled(&self.omega, self.friction_slip_tolerance_rad_s) {
+                break;
+            }
             for k in 0..fr.count {
-                let (a, b) = fr.bodies[k];
-                let bound = fr.bound_nm[k];
-                if bound.is_nan() || bound <= 0.0 {
+                if !fr.active(k) {
                     continue;
                 }
+                let (a, b) = fr.bodies[k];
+                let bound = fr.bound_nm[k];
                 let slip = self.omega[a] - self.omega[b];
-                let w = h * (self.inv_inertia[a] + self.inv_inertia[b]);
-                let new = (fr.torque_nm[k] + slip / w).clamp(-bound, bound);
+                let new = (fr.torque_nm[k] + slip * fr.torque_per_slip[k]).clamp(-bound, bound);
                 let d = new - fr.torque_nm[k];
                 fr.torque_nm[k] = new;
-                self.omega[a] -= d * h * self.inv_inertia[a];
-                self.omega[b] += d * h * self.inv_inertia[b];
+                self.omega[a] -= d * (h * self.inv_inertia[a]);
+                self.omega[b] += d * (h * self.inv_inertia[b]);
             }
         }
-        fr
     }
 
     #[inline]

@@ -44,6 +44,9 @@ pub struct MeshCommon {
     pub impact_speed_min_m_s: f64,
     /// Entries of the stiffness table over one base pitch (linear interpolation).
     pub stiffness_table_points: usize,
+    /// Cells of the squeeze film's table from the minimum film to the whole backlash (cubic
+    /// Hermite on √h).
+    pub squeeze_table_points: usize,
 }
 
 /// One of the six speeds.
@@ -231,8 +234,11 @@ pub struct AxleParams {
 pub struct SolverParams {
     /// Substep of the explicit integration; the tick is divided into whole substeps.
     pub substep_s: f64,
-    /// Projected Gauss-Seidel sweeps over the clutch and cone friction constraints.
+    /// Projected Gauss-Seidel sweeps over the clutch and cone friction constraints, at most.
     pub friction_iterations: u32,
+    /// The sweeps stop once every stuck constraint's slip is within this (rad/s) and every
+    /// slipping one still slips against its torque: a further sweep would move only rounding.
+    pub friction_slip_tolerance_rad_s: f64,
     /// Meshes whose contact is resolved more coarsely than this (`omega h`, with `omega` the
     /// pair's `sqrt(K_mean / m_eq)`) enter and leave contact by the discrete gradient of the
     /// contact potential (driveline only; absent: never).

@@ -81,6 +81,11 @@ impl MeshCommon {
             &k("stiffness_table_points"),
             self.stiffness_table_points as u64,
             16,
+        )?;
+        at_least(
+            &k("squeeze_table_points"),
+            self.squeeze_table_points as u64,
+            16,
         )
     }
 }
@@ -103,6 +108,10 @@ impl SolverParams {
             &format!("{at}.friction_iterations"),
             self.friction_iterations as u64,
             1,
+        )?;
+        positive(
+            &format!("{at}.friction_slip_tolerance_rad_s"),
+            self.friction_slip_tolerance_rad_s,
         )?;
         if let Some(v) = self.discrete_gradient_above_omega_h {
             positive(&format!("{at}.discrete_gradient_above_omega_h"), v)?;
