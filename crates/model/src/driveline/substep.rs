@@ -403,3 +403,62 @@ impl DriveLine {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Clutch 1 (F to its hub) with a bound of 100 N m carrying `torque_nm`, and speeds giving
+    /// it `slip_rad_s`.
+    fn clutch_one(torque_nm: f64, slip_rad_s: f64) -> (Friction, [f64; BODY_COUNT]) {
+        let mut fr = Friction::NONE;
+        let inv = [1.0; BODY_COUNT];
+        fr.push((F, CL1), 100.0, 5e-6, &inv);
+        fr.torque_nm[0] = torque_nm;
+        let mut omega = [0.0; BODY_COUNT];
+        omega[F] = 300.0 + slip_rad_s;
+        omega[CL1] = 300.0;
+        (fr, omega)
+    }
+
+    #[test]
+    fn a_stuck_clutch_is_settled_only_within_the_tolerance() {
+        let tol = 1e-9;
+        assert!(clutch_one(40.0, 0.5e-9)
+            .0
+            .settled(&clutch_one(40.0, 0.5e-9).1, tol));
+        assert!(clutch_one(40.0, -0.5e-9)
+            .0
+            .settled(&clutch_one(40.0, -0.5e-9).1, tol));
+        let (fr, omega) = clutch_one(40.0, 2e-9);
+        assert!(
+            !fr.settled(&omega, tol),
+            "slip above the tolerance: sweep again"
+        );
+    }
+
+    #[test]
+    fn a_slipping_clutch_is_settled_while_it_slips_against_its_torque() {
+        let tol = 1e-9;
+        // At its upper bound, slipping forwards: the bound holds it.
+        let (fr, omega) = clutch_one(100.0, 5.0);
+        assert!(fr.settled(&omega, tol));
+        // At its upper bound but the slip has turned: it would leave the bound.
+        let (fr, omega) = clutch_one(100.0, -1e-3);
+        assert!(!fr.settled(&omega, tol));
+        // At its lower bound, slipping backwards, and the same turned.
+        let (fr, omega) = clutch_one(-100.0, -5.0);
+        assert!(fr.settled(&omega, tol));
+        let (fr, omega) = clutch_one(-100.0, 1e-3);
+        assert!(!fr.settled(&omega, tol));
+    }
+
+    #[test]
+    fn a_constraint_that_cannot_carry_torque_never_asks_for_a_sweep() {
+        let (mut fr, omega) = clutch_one(0.0, 50.0);
+        for bound in [0.0, f64::NAN] {
+            fr.bound_nm[0] = bound;
+            assert!(fr.settled(&omega, 1e-9), "bound {bound}");
+        }
+    }
+}
