@@ -34,7 +34,7 @@ pub struct SqueezeFilm {
     /// Semi-length `a` of the film along the flank (m); 0: dry teeth.
     semi_length_m: f64,
     /// The film never gets thinner than this (composite roughness, m).
-    pub min_film_m: f64,
+    min_film_m: f64,
     /// `√h` of the table's first entry (√m).
     sqrt_h_first: f64,
     /// Entries per √m.

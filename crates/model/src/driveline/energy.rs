@@ -14,6 +14,7 @@ impl DriveLine {
         totals: &mut TickTotals,
     ) {
         let mid: [f64; BODY_COUNT] = std::array::from_fn(|i| 0.5 * (omega0[i] + self.omega[i]));
+        // The clutches are the first two constraints, always there (the cones follow).
         for k in 0..friction.count.min(2) {
             let (a, b) = friction.bodies[k];
             let t = friction.torque_nm[k];

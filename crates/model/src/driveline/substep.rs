@@ -424,12 +424,10 @@ mod tests {
     #[test]
     fn a_stuck_clutch_is_settled_only_within_the_tolerance() {
         let tol = 1e-9;
-        assert!(clutch_one(40.0, 0.5e-9)
-            .0
-            .settled(&clutch_one(40.0, 0.5e-9).1, tol));
-        assert!(clutch_one(40.0, -0.5e-9)
-            .0
-            .settled(&clutch_one(40.0, -0.5e-9).1, tol));
+        for slip in [0.5e-9, -0.5e-9] {
+            let (fr, omega) = clutch_one(40.0, slip);
+            assert!(fr.settled(&omega, tol), "slip {slip} within the tolerance");
+        }
         let (fr, omega) = clutch_one(40.0, 2e-9);
         assert!(
             !fr.settled(&omega, tol),
