@@ -70,6 +70,9 @@ struct Args {
     spin_margin_us: Option<f64>,
 }
 
+const USAGE: &str = "usage: bench_sim_tick [--duration-s S] [--pace sleep|spin|none|executive] \
+     [--writer block|poll] [--tx direct|poll] [--cpu N] [--priority P] [--spin-margin-us M]";
+
 fn parse_args() -> anyhow::Result<Args> {
     let mut a = Args {
         duration_s: 5.0,
@@ -113,10 +116,11 @@ fn parse_args() -> anyhow::Result<Args> {
                     other => anyhow::bail!("--pace sleep|spin|none|executive, not {other}"),
                 }
             }
-            other => anyhow::bail!(
-                "unknown option {other}; usage: bench_sim_tick [--duration-s S] \
-                 [--pace sleep|spin|none|executive] [--writer block|poll] [--tx direct|poll] [--cpu N] [--priority P] [--spin-margin-us M]"
-            ),
+            "-h" | "--help" => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
+            other => anyhow::bail!("unknown option {other}; {USAGE}"),
         }
     }
     if !(a.duration_s.is_finite() && a.duration_s > 0.0) {
@@ -383,8 +387,13 @@ fn run_paced(
         let out = dct_rt::run(work, MonotonicClock::new(), &cfg, shared)?;
         return Ok((out.task, Some(out.report)));
     }
-    // This thread is the "sim thread": the privileges the executive would ask for.
+    // This thread is the "sim thread": the privileges the executive would ask for. It paces
+    // itself, so SCHED_FIFO even where the executive would pick SCHED_DEADLINE (throttling off).
     if args.cpu.is_some() || args.priority > 0 {
+        let cfg = RtConfig {
+            scheduler: Some(dct_rt::Scheduler::Fifo),
+            ..cfg.clone()
+        };
         let g = dct_rt::sched::apply_to_current_thread(&cfg);
         eprintln!(
             "sim thread: fifo {} mlockall {} cpu {:?}",
