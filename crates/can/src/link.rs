@@ -292,7 +292,7 @@ pub fn start(
         }
         None => (None, None),
     };
-    let poll = ms(config.recv_poll_ms);
+    let poll = config.recv_poll();
     let retry = ms(config.retry_ms);
     let ends = Ends {
         bus: bus.clone(),

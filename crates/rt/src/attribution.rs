@@ -164,6 +164,7 @@ pub struct Sampler {
     thr: ThrottleContext,
     period_ns: u64,
     settle_ns: u64,
+    sample_period: Duration,
 }
 
 /// How long after a stall's end the counters are read: steal is accounted at the vCPU's
@@ -195,7 +196,13 @@ impl Sampler {
             thr,
             period_ns: wall_period_ns.max(1),
             settle_ns: SETTLE.as_nanos() as u64,
+            sample_period,
         }
+    }
+
+    /// The wall time between two looks.
+    pub fn sample_period(&self) -> Duration {
+        self.sample_period
     }
 
     /// Take one sample. `max_lag_ns` / `max_lag_wake_ns`: the loop's longest lag so far and
@@ -272,8 +279,8 @@ pub fn run_sampler<C: Clock>(
     who: &SimIdentity,
     clock: &C,
     root: &SysRoot,
-    period: Duration,
 ) -> StallReport {
+    let period = sampler.sample_period();
     let mut cpu = None;
     loop {
         let state = shared.loop_state();

@@ -19,7 +19,10 @@ pub struct RtConfig {
     /// really dedicated (isolcpus), but where other tasks may run on that core the
     /// kernel's RT throttling / fair server then takes it away for ~50 ms a second.
     /// 0 = sleep only (cyclictest's way). `None` (default) = half the period, which
-    /// measured best on the shared 2-core VM (see scripts/bench-timing).
+    /// measured best on the shared 2-core VM (see scripts/bench-timing), in wall time and
+    /// not stretched by `time_scale` (at most half the wall period): the spin absorbs the
+    /// machine's wake-up latency, which is wall time whatever the scale, so at scale 50 it
+    /// spins 50 us of each 5 ms instead of half of every period.
     pub spin_margin_us: Option<f64>,
     /// SCHED_FIFO priority 1..=99 for the sim thread; 0 = do not ask. Default 80.
     pub sched_fifo_priority: u8,
@@ -100,7 +103,7 @@ impl RtConfig {
     /// Wall-clock spin margin, ns.
     pub fn wall_spin_margin_ns(&self) -> f64 {
         match self.spin_margin_us {
-            None => self.wall_period_ns() / 2.0,
+            None => (self.period_ns() as f64 / 2.0).min(self.wall_period_ns() / 2.0),
             Some(us) => us * 1e3 * self.time_scale,
         }
     }
@@ -332,6 +335,23 @@ mod tests {
         c.validate().unwrap();
         assert_eq!(c.period_ns(), 100_000);
         assert_eq!(c.wall_spin_margin_ns(), c.wall_period_ns() / 2.0);
+    }
+
+    #[test]
+    fn the_default_spin_margin_is_wall_time_and_an_explicit_one_is_scaled() {
+        let at = |time_scale: f64, spin_margin_us: Option<f64>| RtConfig {
+            time_scale,
+            spin_margin_us,
+            ..RtConfig::default()
+        };
+        // Half the 100 us period in wall time at any scale above 1 ...
+        assert_eq!(at(50.0, None).wall_spin_margin_ns(), 50e3);
+        assert_eq!(at(1.0, None).wall_spin_margin_ns(), 50e3);
+        // ... never more than half the wall period below it ...
+        assert_eq!(at(0.5, None).wall_spin_margin_ns(), 25e3);
+        // ... while a configured margin is simulated time.
+        assert_eq!(at(50.0, Some(30.0)).wall_spin_margin_ns(), 30e3 * 50.0);
+        at(50.0, None).validate().unwrap();
     }
 
     #[test]

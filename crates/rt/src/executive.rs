@@ -39,10 +39,21 @@ fn current_tid() -> i64 {
     crate::sys::thread_id()
 }
 
-/// How often the stall sampler reads /proc/stat and the sim thread's schedstat, and how far
-/// back its ring of samples reaches.
-const STALL_SAMPLE_PERIOD: Duration = Duration::from_millis(5);
-const STALL_HISTORY: Duration = Duration::from_secs(2);
+/// How often the stall sampler reads /proc/stat and the sim thread's schedstat, in simulated
+/// time, and how many samples its ring keeps (2 s of simulated time).
+const STALL_SAMPLE_PERIOD_SIM: Duration = Duration::from_millis(5);
+const STALL_HISTORY_SAMPLES: u32 = 400;
+/// The longest wall time between two looks, whatever the time scale.
+const STALL_SAMPLE_PERIOD_MAX: Duration = Duration::from_millis(500);
+
+/// The stall sampler's wall period: 5 ms of simulated time, stretched by the time scale like
+/// every other poll of the run (at scale 50 the TCU's tolerance is 50 times longer in wall
+/// time too, and reading /proc/stat 200 times a second took 16 % of a CPU in the TCG VM).
+fn stall_sample_period(cfg: &RtConfig) -> Duration {
+    STALL_SAMPLE_PERIOD_SIM
+        .mul_f64(cfg.time_scale.max(1.0))
+        .min(STALL_SAMPLE_PERIOD_MAX)
+}
 
 type SimResult<T> = Result<(T, LoopSummary, RtGrants, i64, ThreadCpuReport), RtError>;
 
@@ -159,9 +170,10 @@ impl RunPlan {
             .map(|c| sched::cpus_besides(c, &allowed))
             .unwrap_or_default();
         let sampler = (!cfg.unpaced).then(|| {
+            let period = stall_sample_period(cfg);
             Sampler::new(
-                STALL_SAMPLE_PERIOD,
-                STALL_HISTORY,
+                period,
+                period * STALL_HISTORY_SAMPLES,
                 ThrottleContext {
                     runtime_us: machine.sched_rt_runtime_us,
                     period_us: machine.sched_rt_period_us,
@@ -223,7 +235,7 @@ fn spawn_stall_sampler<'s, C: Clock>(
                 let _ = sched::pin_current_thread(&others);
             }
             let root = crate::machine::SysRoot::system();
-            attribution::run_sampler(sampler, &shared, &who, clock, &root, STALL_SAMPLE_PERIOD)
+            attribution::run_sampler(sampler, &shared, &who, clock, &root)
         })
         .map_err(spawn_error("stall sampler"))
 }
@@ -333,6 +345,24 @@ mod tests {
             pin_cpu: false,
             ..RtConfig::default()
         }
+    }
+
+    #[test]
+    fn the_stall_sampler_looks_every_5_simulated_ms_up_to_half_a_second() {
+        let at = |time_scale: f64| {
+            stall_sample_period(&RtConfig {
+                time_scale,
+                ..RtConfig::default()
+            })
+        };
+        assert_eq!(at(1.0), Duration::from_millis(5));
+        assert_eq!(
+            at(0.5),
+            Duration::from_millis(5),
+            "never faster than at scale 1"
+        );
+        assert_eq!(at(50.0), Duration::from_millis(250));
+        assert_eq!(at(1000.0), Duration::from_millis(500));
     }
 
     #[test]

@@ -14,7 +14,10 @@ pub struct LinkConfig {
     pub tx_queue: usize,
     /// Frames waiting for the log writer.
     pub log_queue: usize,
-    /// Longest wait of the rx thread in one receive call, ms (also how quickly it stops).
+    /// Longest wait of the rx thread in one receive call, and of a parked tx thread
+    /// ([`TxWait::Block`]), ms of wall time at time scale 1: how quickly they see a stop.
+    /// Frames wake them at once, so it is no latency; a slowed run (`time_scale` > 1)
+    /// stretches it, up to [`RECV_POLL_MAX_MS`] (see [`LinkConfig::recv_poll`]).
     pub recv_poll_ms: f64,
     /// Interval between reconnection attempts while the interface is lost, ms.
     pub retry_ms: f64,
@@ -66,15 +69,39 @@ impl Default for LinkConfig {
     }
 }
 
+/// The longest stop-check wait a time scale stretches `recv_poll_ms` to, ms: a stop is
+/// still seen within a tenth of a second.
+pub const RECV_POLL_MAX_MS: f64 = 100.0;
+
+/// `time_scale` when it is a positive number, else 1.
+fn positive_scale(time_scale: f64) -> f64 {
+    if time_scale.is_finite() && time_scale > 0.0 {
+        time_scale
+    } else {
+        1.0
+    }
+}
+
 impl LinkConfig {
+    /// The rx thread's receive timeout and a parked tx thread's stop check, wall time:
+    /// `recv_poll_ms` × `time_scale` (never shorter than at scale 1), at most
+    /// [`RECV_POLL_MAX_MS`] unless `recv_poll_ms` itself is longer. Each wake-up for the stop
+    /// check is a system call; at scale 50 in the TCG VM the 200 a second of each thread
+    /// made the TCU's parked tx thread its costliest.
+    pub fn recv_poll(&self) -> Duration {
+        let base = if self.recv_poll_ms.is_finite() {
+            self.recv_poll_ms.max(0.1)
+        } else {
+            5.0
+        };
+        let ms = (base * positive_scale(self.time_scale).max(1.0)).min(RECV_POLL_MAX_MS.max(base));
+        Duration::from_secs_f64((ms / 1000.0).min(60.0))
+    }
+
     /// The tx thread's wall nap with [`TxWait::Poll`]: `tx_poll_us` × `time_scale`, within
     /// 10 µs .. 1 s (a scale that is not a positive number counts as 1).
     pub fn tx_poll(&self) -> Duration {
-        let scale = if self.time_scale.is_finite() && self.time_scale > 0.0 {
-            self.time_scale
-        } else {
-            1.0
-        };
+        let scale = positive_scale(self.time_scale);
         let us = if self.tx_poll_us.is_finite() {
             self.tx_poll_us * scale
         } else {
@@ -87,5 +114,34 @@ impl LinkConfig {
         let mut name = format!("{}-{role}", self.thread_prefix);
         name.truncate(15);
         name
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(recv_poll_ms: f64, time_scale: f64) -> Duration {
+        LinkConfig {
+            recv_poll_ms,
+            time_scale,
+            ..LinkConfig::default()
+        }
+        .recv_poll()
+    }
+
+    #[test]
+    fn the_stop_check_stretches_with_the_time_scale_up_to_a_tenth_of_a_second() {
+        assert_eq!(at(5.0, 1.0), Duration::from_millis(5));
+        assert_eq!(at(5.0, 10.0), Duration::from_millis(50));
+        assert_eq!(at(5.0, 50.0), Duration::from_millis(100));
+        // A faster-than-real-time run checks as often as at scale 1, never more.
+        assert_eq!(at(5.0, 0.5), Duration::from_millis(5));
+        // A configured wait above the cap is kept as configured.
+        assert_eq!(at(250.0, 50.0), Duration::from_millis(250));
+        // Nonsense falls back to the defaults instead of spinning or sleeping for ever.
+        assert_eq!(at(f64::NAN, 1.0), Duration::from_millis(5));
+        assert_eq!(at(5.0, f64::NAN), Duration::from_millis(5));
+        assert_eq!(at(0.0, 1.0), Duration::from_micros(100));
     }
 }
