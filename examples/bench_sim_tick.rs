@@ -392,7 +392,7 @@ fn run_paced(
     if args.cpu.is_some() || args.priority > 0 {
         let cfg = RtConfig {
             scheduler: Some(dct_rt::Scheduler::Fifo),
-            ..cfg.clone()
+            ..cfg
         };
         let g = dct_rt::sched::apply_to_current_thread(&cfg);
         eprintln!(

@@ -25,10 +25,6 @@ use crate::period::{PeriodReport, PeriodStats};
 mod config;
 pub use config::{LinkConfig, TxWait};
 
-fn ms(v: f64) -> Duration {
-    Duration::from_secs_f64((v.max(0.1) / 1000.0).min(60.0))
-}
-
 /// Counters of the link (all threads), readable at any time.
 #[derive(Debug, Default)]
 struct Counters {
@@ -293,7 +289,7 @@ pub fn start(
         None => (None, None),
     };
     let poll = config.recv_poll();
-    let retry = ms(config.retry_ms);
+    let retry = config.retry();
     let ends = Ends {
         bus: bus.clone(),
         clock: clock.clone(),

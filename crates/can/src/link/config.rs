@@ -73,6 +73,11 @@ impl Default for LinkConfig {
 /// still seen within a tenth of a second.
 pub const RECV_POLL_MAX_MS: f64 = 100.0;
 
+/// A wait of `v` ms, within 0.1 ms .. 60 s.
+fn ms(v: f64) -> Duration {
+    Duration::from_secs_f64((v.max(0.1) / 1000.0).min(60.0))
+}
+
 /// `time_scale` when it is a positive number, else 1.
 fn positive_scale(time_scale: f64) -> f64 {
     if time_scale.is_finite() && time_scale > 0.0 {
@@ -94,8 +99,12 @@ impl LinkConfig {
         } else {
             5.0
         };
-        let ms = (base * positive_scale(self.time_scale).max(1.0)).min(RECV_POLL_MAX_MS.max(base));
-        Duration::from_secs_f64((ms / 1000.0).min(60.0))
+        ms((base * positive_scale(self.time_scale).max(1.0)).min(RECV_POLL_MAX_MS.max(base)))
+    }
+
+    /// The wait between reconnection attempts while the interface is lost: `retry_ms`.
+    pub fn retry(&self) -> Duration {
+        ms(self.retry_ms)
     }
 
     /// The tx thread's wall nap with [`TxWait::Poll`]: `tx_poll_us` × `time_scale`, within
