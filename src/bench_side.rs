@@ -26,6 +26,11 @@ pub trait BenchSide: Send {
         status: &BenchStatus,
         emit: &mut dyn FnMut(Frame),
     );
+    /// The simulated time the next bench frame is due at the earliest, µs; None when
+    /// unknown (the link then polls for frames instead of sleeping until then).
+    fn next_frames_due_us(&self) -> Option<u64> {
+        None
+    }
     /// The watchdog's safe state, from now on: clutches open, forks to neutral, torque
     /// request released, whatever the TCU sends.
     fn enter_safe_state(&mut self);
@@ -54,6 +59,9 @@ impl BenchSide for BenchFrames {
         emit: &mut dyn FnMut(Frame),
     ) {
         BenchFrames::transmit(self, now_us, outputs, driver, status, emit);
+    }
+    fn next_frames_due_us(&self) -> Option<u64> {
+        BenchFrames::next_frames_due_us(self)
     }
     fn enter_safe_state(&mut self) {
         self.set_forced_safe(true);

@@ -466,6 +466,12 @@ impl BenchFrames {
         );
     }
 
+    /// The simulated time the next bench frame is due at the earliest, µs (periodic or
+    /// delayed by a fault); None when there is none.
+    pub fn next_frames_due_us(&self) -> Option<u64> {
+        self.tx.next_due_us()
+    }
+
     /// The run summary (allocates: call at the end or off the simulation thread).
     pub fn summary(&self) -> BenchFramesSummary {
         BenchFramesSummary {

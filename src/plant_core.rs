@@ -122,6 +122,11 @@ impl<B: BenchSide> PlantCore<B> {
         }
     }
 
+    /// The simulated time the next bench frame is due at the earliest, µs.
+    pub fn next_frames_due_us(&self) -> Option<u64> {
+        self.bench.next_frames_due_us()
+    }
+
     /// The bench frames due after `tick`'s step.
     pub fn transmit(
         &mut self,

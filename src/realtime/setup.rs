@@ -117,11 +117,14 @@ impl RunBus {
     }
 }
 
-/// The bench's link: its tx thread polls (the sim thread's `try_send` must never wake a
-/// parked thread: a futex call of 10-15 µs on nearly every tick), every 100 µs of simulated
-/// time stretched by the run's time scale; threads named `bench-can-*`.
+/// The bench's link: its tx thread never parks (the sim thread's `try_send` must never wake
+/// a parked thread: a futex call of 10-15 µs on nearly every tick); it sleeps until the
+/// next bench frames the sim thread announces, then looks every 10 µs until they are
+/// there, and every 100 µs when they are late (simulated time stretched by the run's time
+/// scale); threads named `bench-can-*`.
 pub fn bench_link(rt: &RtConfig) -> LinkConfig {
     LinkConfig {
+        tx_wait: dct_can::TxWait::Announced,
         time_scale: rt.time_scale,
         thread_prefix: "bench-can".into(),
         ..LinkConfig::default()
@@ -212,6 +215,6 @@ mod tests {
         };
         assert_eq!(bench_link(&rt(1.0)).tx_poll(), Duration::from_micros(100));
         assert_eq!(bench_link(&rt(50.0)).tx_poll(), Duration::from_millis(5));
-        assert_eq!(bench_link(&rt(50.0)).tx_wait, dct_can::TxWait::Poll);
+        assert_eq!(bench_link(&rt(50.0)).tx_wait, dct_can::TxWait::Announced);
     }
 }

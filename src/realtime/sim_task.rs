@@ -101,6 +101,8 @@ pub struct SimTask<B: BenchSide> {
     stall: StallWatch,
     /// Simulated s per tick (the loop's).
     tick_s: f64,
+    /// The wall time last announced to the link for the next bench frames, ns.
+    announced_ns: u64,
 }
 
 impl<B: BenchSide> SimTask<B> {
@@ -129,6 +131,7 @@ impl<B: BenchSide> SimTask<B> {
             peer_stop: None,
             stall,
             tick_s: 0.0,
+            announced_ns: 0,
         }
     }
 
@@ -152,6 +155,21 @@ impl<B: BenchSide> SimTask<B> {
                     self.records_dropped += 1
                 }
             }
+        }
+    }
+
+    /// Tells the link's tx thread when, in wall time, the next bench frames come: the
+    /// release of the tick they are due in, so it sleeps until then instead of polling.
+    fn announce_next_frames(&mut self, ctx: &TickContext) {
+        let Some(due_us) = self.core.next_frames_due_us() else {
+            return;
+        };
+        let now_us = ctx.sim_time_ns / 1000;
+        let ahead_ns = due_us.saturating_sub(now_us) as f64 * 1e3 * self.time_scale;
+        let at_ns = ctx.release_ns.saturating_add(ahead_ns as u64);
+        if at_ns != self.announced_ns {
+            self.announced_ns = at_ns;
+            self.port.announce_next_frames_at(at_ns);
         }
     }
 
@@ -200,6 +218,7 @@ impl<B: BenchSide> TickTask for SimTask<B> {
             }
         });
         self.tx_refused += refused;
+        self.announce_next_frames(ctx);
         let record = self.core.record(k, &step);
         let tcu = record.tcu;
         self.push(Record::Tick(record));

@@ -40,6 +40,7 @@ struct Counters {
     rx_errors: AtomicU64,
     rx_unknown_id: AtomicU64,
     outages: AtomicU64,
+    tx_empty_looks: AtomicU64,
 }
 
 /// A snapshot of the link's counters.
@@ -64,6 +65,9 @@ pub struct LinkCounts {
     pub rx_unknown_id: u64,
     /// Times the interface was lost.
     pub outages: u64,
+    /// Times the tx thread woke and found its queue empty: its idle wake-ups, the CPU it
+    /// costs besides sending ([`TxWait`] decides how many).
+    pub tx_empty_looks: u64,
 }
 
 impl Counters {
@@ -82,6 +86,7 @@ impl Counters {
             rx_errors: l(&self.rx_errors),
             rx_unknown_id: l(&self.rx_unknown_id),
             outages: l(&self.outages),
+            tx_empty_looks: l(&self.tx_empty_looks),
         }
     }
 }
@@ -106,6 +111,9 @@ struct Shared {
     counters: Counters,
     outages: Mutex<Vec<Outage>>,
     stop: AtomicBool,
+    /// The sender's word that no frame comes before this time, ns on the link's clock;
+    /// 0: no word ([`SimPort::announce_next_frames_at`]).
+    next_frames_ns: AtomicU64,
 }
 
 impl Shared {
@@ -163,6 +171,16 @@ impl SimPort {
     pub fn link_up(&self) -> bool {
         self.shared.up.load(Ordering::Acquire)
     }
+
+    /// Promises that no frame is queued before `wall_ns` (the link's clock), so that a tx
+    /// thread that waits with [`TxWait::Announced`] sleeps until then instead of polling.
+    /// Call it after queuing the frames of this tick: a frame queued before the announced
+    /// time anyway is sent late, within the link's stop-check wait
+    /// ([`LinkConfig::recv_poll`]). Costs one atomic store.
+    pub fn announce_next_frames_at(&self, wall_ns: u64) {
+        // Release: whoever reads this announcement also sees the frames queued before it.
+        self.shared.next_frames_ns.store(wall_ns, Ordering::Release);
+    }
 }
 
 /// What the link did, for the run report.
@@ -198,6 +216,15 @@ impl LinkHandle {
 
     pub fn link_up(&self) -> bool {
         self.shared.up.load(Ordering::Acquire)
+    }
+
+    /// The sender's last word on when its next frames come, ns on the link's clock
+    /// ([`SimPort::announce_next_frames_at`]); None before the first.
+    pub fn announced_next_frames_ns(&self) -> Option<u64> {
+        match self.shared.next_frames_ns.load(Ordering::Acquire) {
+            0 => None,
+            ns => Some(ns),
+        }
     }
 
     /// Stops the threads, flushes the log and reports.
@@ -317,6 +344,10 @@ pub fn start(
             wait: match config.tx_wait {
                 TxWait::Poll => Wait::Nap(config.tx_poll()),
                 TxWait::Block => Wait::Park(poll),
+                TxWait::Announced => Wait::Announced {
+                    poll: config.tx_poll(),
+                    longest: poll,
+                },
             },
         };
         std::thread::Builder::new()
@@ -424,6 +455,26 @@ enum Wait {
     Nap(Duration),
     /// Park in `recv_timeout` with this timeout (the stop check; [`TxWait::Block`]).
     Park(Duration),
+    /// Sleep until the sender's announced next frame, at most `longest` (the stop check);
+    /// without an announcement nap `poll` ([`TxWait::Announced`], [`announced_nap`]).
+    Announced { poll: Duration, longest: Duration },
+}
+
+/// How long a tx thread that waits with [`TxWait::Announced`] sleeps on an empty queue at
+/// `now_ns`, when the sender announced its next frame for `next_ns` (0: no announcement).
+fn announced_nap(now_ns: u64, next_ns: u64, poll: Duration, longest: Duration) -> Duration {
+    if next_ns > now_ns {
+        // Nothing comes before then: sleep until it, but see a stop in time.
+        return Duration::from_nanos(next_ns - now_ns).min(longest);
+    }
+    let since = Duration::from_nanos(now_ns - next_ns);
+    if next_ns != 0 && since < poll {
+        // Due: the sender is building the frames right now; look again shortly.
+        poll / 10
+    } else {
+        // No word, or the sender is late (a stall): poll as `TxWait::Poll` does.
+        poll
+    }
 }
 
 struct Tx {
@@ -436,18 +487,32 @@ struct Tx {
 impl Tx {
     /// The next frame to send; None when the link stops or the queue's sender is gone.
     fn next_frame(&self) -> Option<Frame> {
-        while !self.ends.shared.stop.load(Ordering::Acquire) {
-            match self.wait {
-                Wait::Nap(nap) => match self.queue.try_recv() {
-                    Ok(f) => return Some(f),
-                    Err(TryRecvError::Empty) => std::thread::sleep(nap),
-                    Err(TryRecvError::Disconnected) => return None,
-                },
+        let shared = &*self.ends.shared;
+        while !shared.stop.load(Ordering::Acquire) {
+            // Read before looking at the queue: an announcement seen here comes after the
+            // frames queued before it, so an empty queue means none is due before it.
+            let next_ns = shared.next_frames_ns.load(Ordering::Acquire);
+            let nap = match self.wait {
+                Wait::Nap(nap) => nap,
+                Wait::Announced { poll, longest } => {
+                    announced_nap(self.ends.clock.now_ns(), next_ns, poll, longest)
+                }
                 Wait::Park(timeout) => match self.queue.recv_timeout(timeout) {
                     Ok(f) => return Some(f),
-                    Err(RecvTimeoutError::Timeout) => {}
+                    Err(RecvTimeoutError::Timeout) => {
+                        inc(&shared.counters.tx_empty_looks);
+                        continue;
+                    }
                     Err(RecvTimeoutError::Disconnected) => return None,
                 },
+            };
+            match self.queue.try_recv() {
+                Ok(f) => return Some(f),
+                Err(TryRecvError::Empty) => {
+                    inc(&shared.counters.tx_empty_looks);
+                    std::thread::sleep(nap);
+                }
+                Err(TryRecvError::Disconnected) => return None,
             }
         }
         None
@@ -520,5 +585,31 @@ fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>,
     }
     if writer.flush().is_err() {
         inc(&shared.counters.log_errors);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::announced_nap;
+    use std::time::Duration;
+
+    #[test]
+    fn an_announcing_sender_lets_the_tx_thread_sleep_until_its_next_frame() {
+        let poll = Duration::from_micros(100);
+        let longest = Duration::from_millis(5);
+        let nap =
+            |now_us: u64, next_us: u64| announced_nap(now_us * 1000, next_us * 1000, poll, longest);
+        // Next frames 1.9 ms ahead: one sleep until then, not 19 polls.
+        assert_eq!(nap(10_100, 12_000), Duration::from_micros(1_900));
+        // Far ahead (or a clock that stands still): the stop check caps the sleep.
+        assert_eq!(nap(10_000, 1_000_000), longest);
+        // Due: the sender is building them; a tenth of the poll until they come...
+        assert_eq!(nap(12_000, 12_000), Duration::from_micros(10));
+        assert_eq!(nap(12_099, 12_000), Duration::from_micros(10));
+        // ...then the sender is late (a stall): back to the plain poll.
+        assert_eq!(nap(12_100, 12_000), poll);
+        // No announcement: the plain poll, even while the clock is near 0.
+        assert_eq!(nap(50, 0), poll);
+        assert_eq!(nap(10_000, 0), poll);
     }
 }

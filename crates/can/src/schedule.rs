@@ -37,6 +37,11 @@ impl TxSchedule {
         self.slots.iter().map(|s| (s.msg, s.period_us))
     }
 
+    /// The simulated time the first message is next due, µs; None without periodic messages.
+    pub fn next_due_us(&self) -> Option<u64> {
+        self.slots.iter().map(|s| s.next_due_us).min()
+    }
+
     /// Calls `due` for every message due at `now_us`, in DBC order. A late call sends
     /// each message once and realigns to its period grid, it never bursts the backlog.
     pub fn poll(&mut self, now_us: u64, mut due: impl FnMut(MessageHandle)) {
@@ -87,5 +92,18 @@ mod tests {
         s.poll(9_900, |m| n += u32::from(m == fb)); // not due: next is 10 000
         s.poll(10_000, |m| n += u32::from(m == fb));
         assert_eq!(n, 3);
+    }
+
+    #[test]
+    fn the_next_due_time_is_the_earliest_slot() {
+        let codec = Codec::embedded().unwrap();
+        let mut s = TxSchedule::for_node(&codec, "BENCH");
+        assert_eq!(s.next_due_us(), Some(0), "everything is first due at 0");
+        s.poll(0, |_| {});
+        // BENCH_ClutchFb, every 2 ms, is the fastest of the bench's messages.
+        assert_eq!(s.next_due_us(), Some(2_000));
+        s.poll(2_000, |_| {});
+        assert_eq!(s.next_due_us(), Some(4_000));
+        assert_eq!(TxSchedule::for_node(&codec, "NOBODY").next_due_us(), None);
     }
 }

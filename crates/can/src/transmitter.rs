@@ -74,6 +74,17 @@ impl Transmitter {
         self.builder.counts
     }
 
+    /// The simulated time this transmitter next emits a frame at the earliest, µs: the next
+    /// periodic message or delayed frame due (a fault may still drop it). None when it has
+    /// nothing periodic and nothing delayed. A sender's link may sleep until then.
+    pub fn next_due_us(&self) -> Option<u64> {
+        let delayed = self.builder.delayed.iter().map(|(due, _)| *due).min();
+        match (self.schedule.next_due_us(), delayed) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
     /// One tick at simulated time `now_us`: releases delayed frames now due, then builds
     /// every message due (`fill` writes its signals) and hands the frames to `emit`.
     pub fn tick(

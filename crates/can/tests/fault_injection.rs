@@ -351,3 +351,63 @@ fn a_short_drop_is_a_counter_skip_not_a_timeout() {
         (0, 1, 1)
     );
 }
+
+/// What a transmitter says is its next frame (its link may sleep until then) is when that
+/// frame comes: no frame before it, and, unless a fault drops it, one at the first tick at
+/// or after it. Delayed frames count: 0.35 ms lies between two ticks.
+#[test]
+fn the_next_due_time_is_when_the_next_frame_comes() {
+    let codec = codec();
+    let cases = [
+        ("no fault", FaultConfig::default()),
+        (
+            "delay",
+            one(
+                "BENCH_Engine",
+                START,
+                END,
+                FaultKind::Delay { delay_ms: 0.35 },
+            ),
+        ),
+        (
+            "repeat",
+            one("BENCH_Engine", START, END, FaultKind::Repeat { copies: 2 }),
+        ),
+        ("drop", one("BENCH_ClutchFb", START, END, FaultKind::Drop)),
+    ];
+    for (name, faults) in &cases {
+        let mut tx = Transmitter::new(codec.clone(), "BENCH", faults).unwrap();
+        let mut due = tx.next_due_us().expect("the bench sends periodic frames");
+        let mut delayed_seen = false;
+        for tick in 0..5_000u64 {
+            let now = tick * TICK_US;
+            let mut frames = 0;
+            tx.tick(now, |m, p| fill(&codec, now, m, p), |_| frames += 1);
+            if now < due {
+                assert_eq!(
+                    frames, 0,
+                    "{name}: a frame at {now} us, announced for {due} us"
+                );
+            } else if now < due + TICK_US && *name != "drop" {
+                assert!(
+                    frames > 0,
+                    "{name}: nothing at {now} us, announced for {due} us"
+                );
+            }
+            delayed_seen |= !due.is_multiple_of(TICK_US);
+            due = tx.next_due_us().unwrap();
+            assert!(
+                due > now,
+                "{name}: after the tick at {now} us, {due} us is not ahead"
+            );
+        }
+        assert_eq!(
+            delayed_seen,
+            *name == "delay",
+            "{name}: only the delay fault puts a frame off the tick grid"
+        );
+        if *name == "drop" {
+            assert!(tx.counts().dropped_by_fault > 0);
+        }
+    }
+}

@@ -1,12 +1,12 @@
-//! The tx thread's two ways of waiting: a poll stretched by the time scale, or parked in
-//! the queue. Both deliver every frame, in order; a parked thread wakes for a frame sent
-//! after a long idle stretch. No timing is asserted (the machine is shared): only that
+//! The tx thread's ways of waiting: a poll stretched by the time scale, a sleep until the
+//! sender's announced next frame, or parked in the queue. All deliver every frame, in order;
+//! a parked thread wakes for a frame sent after a long idle stretch. No timing is asserted (the machine is shared): only that
 //! frames arrive, and within generous bounds that say "woke", not "was fast".
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use dct_can::link::{self, LinkConfig, TxWait};
+use dct_can::link::{self, LinkConfig, LinkHandle, SimPort, TxWait};
 use dct_can::{Bus, VirtualBus};
 use dct_signals::{Codec, Frame};
 
@@ -56,19 +56,34 @@ fn the_poll_is_simulated_time_stretched_by_the_time_scale() {
     assert_eq!(fine.tx_poll(), Duration::from_micros(10), "floored");
 }
 
-fn every_frame_arrives_in_order(wait: TxWait, time_scale: f64) {
+/// A link with `wait` on a new virtual bus, and its peer there (both with room for
+/// `buffer` frames).
+fn start(
+    wait: TxWait,
+    time_scale: f64,
+    clock: Arc<dyn dct_can::Clock>,
+    buffer: usize,
+) -> (SimPort, LinkHandle, impl Bus) {
     let bus = VirtualBus::new("vbus0");
-    let peer = bus.node(8192);
+    let peer = bus.node(buffer);
     let codec = Arc::new(Codec::embedded().unwrap());
-    let clock: Arc<dyn dct_can::Clock> = Arc::new(dct_can::WallClock::new());
     let (port, handle) = link::start(
-        Arc::new(bus.node(8192)),
+        Arc::new(bus.node(buffer)),
         codec,
         clock,
         &config(wait, time_scale),
         None,
     )
     .unwrap();
+    (port, handle, peer)
+}
+
+fn wall_clock() -> Arc<dyn dct_can::Clock> {
+    Arc::new(dct_can::WallClock::new())
+}
+
+fn every_frame_arrives_in_order(wait: TxWait, time_scale: f64) {
+    let (port, handle, peer) = start(wait, time_scale, wall_clock(), 8192);
     let n: u16 = 2000;
     for k in 0..n {
         // The queue holds 1024: wait for room rather than count a refusal.
@@ -104,24 +119,44 @@ fn a_polling_tx_thread_at_time_scale_50_sends_every_frame_in_order() {
 }
 
 #[test]
+fn an_announcing_tx_thread_without_announcements_sends_every_frame_in_order() {
+    every_frame_arrives_in_order(TxWait::Announced, 1.0);
+}
+
+#[test]
+fn an_announcing_tx_thread_sleeps_until_the_announced_frame_and_still_sends_an_early_one() {
+    // A clock that stands still: the announced time stays 10 s ahead all through the test.
+    let clock = Arc::new(dct_can::ManualClock::new(1_000_000_000));
+    let (port, handle, peer) = start(TxWait::Announced, 1.0, clock.clone(), 64);
+    port.announce_next_frames_at(11_000_000_000);
+    std::thread::sleep(Duration::from_millis(100));
+    let looks = handle.counts().tx_empty_looks;
+    // Polling every 100 us would look about 1000 times in 100 ms; sleeping in stop-check
+    // waits (recv_poll_ms, 5 ms) about 20. A busy machine only makes sleeps longer.
+    assert!(
+        (1..=60).contains(&looks),
+        "{looks} looks at the empty queue in 100 ms"
+    );
+    // A frame queued before its announced time is still sent, within the stop-check wait.
+    assert!(port.try_send(frame(9)));
+    assert_eq!(receive(&peer, 1), vec![9]);
+    // Once the announced time has come, the thread looks often (a tenth of the poll) until
+    // the frames are there: they go out although the clock no longer moves.
+    clock.set_ns(11_000_000_000);
+    assert!(port.try_send(frame(10)));
+    assert_eq!(receive(&peer, 1), vec![10]);
+    let report = handle.stop();
+    assert_eq!(report.counts.tx_frames, 2);
+}
+
+#[test]
 fn a_parked_tx_thread_sends_every_frame_in_order() {
     every_frame_arrives_in_order(TxWait::Block, 1.0);
 }
 
 #[test]
 fn a_parked_tx_thread_wakes_for_a_frame_after_a_long_idle_stretch() {
-    let bus = VirtualBus::new("vbus0");
-    let peer = bus.node(64);
-    let codec = Arc::new(Codec::embedded().unwrap());
-    let clock: Arc<dyn dct_can::Clock> = Arc::new(dct_can::WallClock::new());
-    let (port, handle) = link::start(
-        Arc::new(bus.node(64)),
-        codec,
-        clock,
-        &config(TxWait::Block, 1.0),
-        None,
-    )
-    .unwrap();
+    let (port, handle, peer) = start(TxWait::Block, 1.0, wall_clock(), 64);
     // Idle across several of its stop-check timeouts (recv_poll_ms, 5 ms).
     std::thread::sleep(Duration::from_millis(60));
     assert!(port.try_send(frame(7)));
@@ -139,7 +174,7 @@ fn a_parked_tx_thread_wakes_for_a_frame_after_a_long_idle_stretch() {
 fn the_threads_carry_the_prefix_in_their_names() {
     let bus = VirtualBus::new("vbus0");
     let codec = Arc::new(Codec::embedded().unwrap());
-    let clock: Arc<dyn dct_can::Clock> = Arc::new(dct_can::WallClock::new());
+    let clock = wall_clock();
     let cfg = LinkConfig {
         thread_prefix: "names-can".into(),
         ..LinkConfig::default()

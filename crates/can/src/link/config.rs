@@ -46,6 +46,15 @@ pub enum TxWait {
     /// a parked receiver makes the sender's `try_send` a futex wake-up (10-15 µs in a VM),
     /// which a 10 kHz sim thread cannot afford on nearly every tick.
     Poll,
+    /// Sleeps until the time the sender announced for its next frames
+    /// ([`SimPort::announce_next_frames_at`](crate::SimPort::announce_next_frames_at)), at
+    /// most the stop-check wait ([`LinkConfig::recv_poll`]); then looks every tenth of
+    /// `tx_poll_us` until they come, for one `tx_poll_us`, and after that (the sender is
+    /// late) every `tx_poll_us`. Never parks, as [`TxWait::Poll`]; without announcements it
+    /// is [`TxWait::Poll`]. For a sender whose frames follow a known schedule (the bench's
+    /// periodic frames, every 2 ms at the fastest): about one wake-up per due time
+    /// instead of one per poll.
+    Announced,
     /// Parks in the queue's `recv` until a frame arrives (or the stop check every
     /// `recv_poll_ms`): no CPU while idle, no added delay; the sender pays the wake-up. For a
     /// sender with time to spare (a TCU stepping every millisecond).
