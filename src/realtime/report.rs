@@ -149,12 +149,25 @@ pub(super) fn status_line(s: &LiveStatus, dt_s: f64, live: &LiveBench) -> String
 /// Plain lines on what the bench did to the run: its faults (stalls past the TCU's
 /// timeouts) and the safe state it latched, each with the simulated time it began.
 pub fn bench_state_lines(s: &RealtimeSummary) -> Vec<String> {
-    let b = &s.bench_faults;
+    state_lines(
+        &s.bench_faults,
+        s.safe_state_from_s,
+        s.peer_max_frame_gap.as_ref(),
+    )
+}
+
+fn state_lines(
+    b: &super::StallLog,
+    safe_state_from_s: Option<f64>,
+    peer_max_frame_gap: Option<&FrameGap>,
+) -> Vec<String> {
     let mut lines = Vec::new();
     if let Some(first) = b.episodes.first() {
         let longest = b.episodes.iter().map(|f| f.max_lag_ms).fold(0.0, f64::max);
         lines.push(format!(
-            "  BENCH FAULT: from {:.3} s the bench ran {:.1} ms late, past the TCU's timeouts              ({}); {} such stretch(es), the longest {longest:.1} ms{}: what the TCU did from              then on is the bench's doing, its verdicts are INVALID",
+            "  BENCH FAULT: from {:.3} s the bench ran {:.1} ms late, past the TCU's timeouts \
+             ({}); {} such stretch(es), the longest {longest:.1} ms{}: what the TCU did from \
+             then on is the bench's doing, its verdicts are INVALID",
             first.start_s,
             first.max_lag_ms,
             first.timeouts_crossed.join(", "),
@@ -165,12 +178,13 @@ pub fn bench_state_lines(s: &RealtimeSummary) -> Vec<String> {
             }
         ));
     }
-    if let Some(t) = s.safe_state_from_s {
+    if let Some(t) = safe_state_from_s {
         lines.push(format!(
-            "  SAFE STATE from {t:.3} s to the end of the run (clutches open, forks neutral):              nothing after it counts towards a PASS"
+            "  SAFE STATE from {t:.3} s to the end of the run (clutches open, forks neutral): \
+             nothing after it counts towards a PASS"
         ));
     }
-    if let Some(g) = &s.peer_max_frame_gap {
+    if let Some(g) = peer_max_frame_gap {
         lines.push(format!(
             "  the TCU's longest frame gap: {:.1} ms ({})",
             g.gap_ms, g.message
@@ -308,5 +322,41 @@ pub fn print_console_summary(r: &super::RealtimeRun) {
     }
     if let Some(e) = &s.journal.error {
         eprintln!("warning: journal: {e}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{state_lines, FrameGap};
+    use crate::realtime::StallLog;
+    use dct_scenario::BenchFault;
+
+    #[test]
+    fn the_bench_state_lines_read_as_plain_sentences() {
+        let mut log = StallLog::none();
+        log.tolerated_lag_ms = Some(4.0);
+        log.episodes.push(BenchFault {
+            start_s: 0.13,
+            length_s: 0.01,
+            max_lag_ms: 4.3,
+            timeouts_crossed: vec!["BENCH_ClutchFb 6 ms".into()],
+        });
+        let gap = FrameGap {
+            message: "TCU_ClutchCmd".into(),
+            gap_ms: 14.7,
+        };
+        let lines = state_lines(&log, Some(2.5), Some(&gap));
+        assert_eq!(
+            lines,
+            [
+                "  BENCH FAULT: from 0.130 s the bench ran 4.3 ms late, past the TCU's timeouts \
+                 (BENCH_ClutchFb 6 ms); 1 such stretch(es), the longest 4.3 ms (tolerated: 4 ms): \
+                 what the TCU did from then on is the bench's doing, its verdicts are INVALID",
+                "  SAFE STATE from 2.500 s to the end of the run (clutches open, forks neutral): \
+                 nothing after it counts towards a PASS",
+                "  the TCU's longest frame gap: 14.7 ms (TCU_ClutchCmd)",
+            ]
+        );
+        assert!(state_lines(&StallLog::none(), None, None).is_empty());
     }
 }
