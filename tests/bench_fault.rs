@@ -44,8 +44,13 @@ impl<T: TickTask> TickTask for Stalling<T> {
 }
 
 /// The real sim task (runup_a's plant, the bench frames, a link on a virtual bus) on the
-/// hand-driven `clock`, at `time_scale` wall s per simulated s.
-fn sim_task(clock: &ManualClock, time_scale: f64) -> (SimTask<BenchFrames>, LinkHandle) {
+/// hand-driven `clock`, at `time_scale` wall s per simulated s, sharing `shared` with the
+/// tick loop that will run it.
+fn sim_task(
+    clock: &ManualClock,
+    time_scale: f64,
+    shared: Arc<RtShared>,
+) -> (SimTask<BenchFrames>, LinkHandle) {
     let scenario = Scenario::load(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/runup_a.toml"),
     )
@@ -73,7 +78,7 @@ fn sim_task(clock: &ManualClock, time_scale: f64) -> (SimTask<BenchFrames>, Link
         port,
         rec_tx,
         TICKS,
-        RtShared::new(),
+        shared,
         Arc::new(LiveBench::default()),
         StallWatch::for_reference_tcu().expect("TCU timeouts"),
     )
@@ -81,15 +86,15 @@ fn sim_task(clock: &ManualClock, time_scale: f64) -> (SimTask<BenchFrames>, Link
     (task, link)
 }
 
-/// Runs `task` for [`TICKS`] ticks at 10 kHz on `clock`.
-fn run(task: &mut impl TickTask, clock: ManualClock, time_scale: f64) {
+/// Runs `task` for [`TICKS`] ticks at 10 kHz on `clock`; `shared` is the one its sim task has.
+fn run(task: &mut impl TickTask, clock: ManualClock, time_scale: f64, shared: Arc<RtShared>) {
     let cfg = RtConfig {
         rate_hz: 10_000,
         max_ticks: Some(TICKS),
         time_scale,
         ..RtConfig::default()
     };
-    let mut lp = TickLoop::new(&cfg, clock, RtShared::new()).expect("tick loop");
+    let mut lp = TickLoop::new(&cfg, clock, shared).expect("tick loop");
     lp.run(task);
 }
 
@@ -97,14 +102,15 @@ fn run(task: &mut impl TickTask, clock: ManualClock, time_scale: f64) {
 /// (so tick 1001 starts `lag_us` late); returns the bench's stall log.
 fn run_with_lag(lag_us: u64) -> StallLog {
     let clock = ManualClock::new(0);
-    let (task, link) = sim_task(&clock, 1.0);
+    let shared = RtShared::new();
+    let (task, link) = sim_task(&clock, 1.0, shared.clone());
     let mut stalling = Stalling {
         inner: task,
         clock: clock.clone(),
         at: 1_000,
         cost_ns: lag_us * 1000 + PERIOD_NS,
     };
-    run(&mut stalling, clock, 1.0);
+    run(&mut stalling, clock, 1.0, shared);
     let TaskEnd { stalls, .. } = stalling.inner.finish();
     link.stop();
     stalls
@@ -197,13 +203,14 @@ fn the_sim_task_announces_the_release_of_the_next_tick_with_bench_frames() {
         .collect();
     for scale in [1.0, 3.0] {
         let clock = ManualClock::new(0);
-        let (task, link) = sim_task(&clock, scale);
+        let shared = RtShared::new();
+        let (task, link) = sim_task(&clock, scale, shared.clone());
         let mut watch = Announcements {
             inner: task,
             link,
             seen: Vec::new(),
         };
-        run(&mut watch, clock, scale);
+        run(&mut watch, clock, scale, shared);
         assert_eq!(watch.seen.len(), TICKS as usize);
         let wall_period_ns = (PERIOD_NS as f64 * scale) as u64;
         let t0 = watch.seen[0].1;

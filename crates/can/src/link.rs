@@ -489,12 +489,13 @@ impl Tx {
     fn next_frame(&self) -> Option<Frame> {
         let shared = &*self.ends.shared;
         while !shared.stop.load(Ordering::Acquire) {
-            // Read before looking at the queue: an announcement seen here comes after the
-            // frames queued before it, so an empty queue means none is due before it.
-            let next_ns = shared.next_frames_ns.load(Ordering::Acquire);
             let nap = match self.wait {
                 Wait::Nap(nap) => nap,
                 Wait::Announced { poll, longest } => {
+                    // Read before looking at the queue: an announcement seen here comes
+                    // after the frames queued before it, so an empty queue means none is
+                    // due before it.
+                    let next_ns = shared.next_frames_ns.load(Ordering::Acquire);
                     announced_nap(self.ends.clock.now_ns(), next_ns, poll, longest)
                 }
                 Wait::Park(timeout) => match self.queue.recv_timeout(timeout) {

@@ -78,11 +78,8 @@ impl Transmitter {
     /// periodic message or delayed frame due (a fault may still drop it). None when it has
     /// nothing periodic and nothing delayed. A sender's link may sleep until then.
     pub fn next_due_us(&self) -> Option<u64> {
-        let delayed = self.builder.delayed.iter().map(|(due, _)| *due).min();
-        match (self.schedule.next_due_us(), delayed) {
-            (Some(a), Some(b)) => Some(a.min(b)),
-            (a, b) => a.or(b),
-        }
+        let delayed = self.builder.delayed.iter().map(|(due, _)| *due);
+        delayed.chain(self.schedule.next_due_us()).min()
     }
 
     /// One tick at simulated time `now_us`: releases delayed frames now due, then builds

@@ -1,7 +1,8 @@
 //! The tx thread's ways of waiting: a poll stretched by the time scale, a sleep until the
-//! sender's announced next frame, or parked in the queue. All deliver every frame, in order;
-//! a parked thread wakes for a frame sent after a long idle stretch. No timing is asserted (the machine is shared): only that
-//! frames arrive, and within generous bounds that say "woke", not "was fast".
+//! sender's announced next frame, or parked in the queue. All deliver every frame, in
+//! order; a parked thread wakes for a frame sent after a long idle stretch. No timing is
+//! asserted (the machine is shared): only that frames arrive, and within generous bounds
+//! that say "woke", not "was fast".
 
 use std::sync::Arc;
 use std::time::{Duration, Instant};
