@@ -110,10 +110,7 @@ fn master_link(iface: &str, report: &StepReport, log_failed: bool) -> LinkReport
             log_errors: u64::from(log_failed),
             ..LinkCounts::default()
         },
-        outages: vec![],
-        down_total_s: 0.0,
-        down_at_end: false,
-        periods: vec![],
+        ..LinkReport::default()
     }
 }
 

@@ -102,10 +102,7 @@ fn node_report(r: sil_node::SilNodeReport, fd: bool) -> NodeReport {
             iface: r.iface,
             fd,
             counts,
-            outages: vec![],
-            down_total_s: 0.0,
-            down_at_end: false,
-            periods: vec![],
+            ..Default::default()
         },
         // 0: virtual time, the TCU's time is the bench's SilTime.
         time_scale: 0.0,

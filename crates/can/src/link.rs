@@ -23,7 +23,10 @@ use crate::error::BusError;
 use crate::period::{PeriodReport, PeriodStats};
 
 mod config;
+mod latency;
 pub use config::{LinkConfig, TxWait};
+pub use latency::TxLatency;
+use latency::TxLatencyRecorder;
 
 /// Counters of the link (all threads), readable at any time.
 #[derive(Debug, Default)]
@@ -141,11 +144,18 @@ impl Shared {
     }
 }
 
+/// A frame in the tx queue, stamped when it was queued (for [`TxLatency`]).
+struct Queued {
+    frame: Frame,
+    queued_ns: u64,
+}
+
 /// The simulation thread's end of the link. Never blocks.
 pub struct SimPort {
     rx: Receiver<RxFrame>,
-    tx: Sender<Frame>,
+    tx: Sender<Queued>,
     shared: Arc<Shared>,
+    clock: Arc<dyn Clock>,
 }
 
 impl SimPort {
@@ -155,9 +165,10 @@ impl SimPort {
     }
 
     /// Queues a frame for sending; `false` when the queue is full (counted) or the link
-    /// has been stopped.
+    /// has been stopped. Reads the link's clock once, for [`LinkReport::tx_latency`].
     pub fn try_send(&self, frame: Frame) -> bool {
-        match self.tx.try_send(frame) {
+        let queued_ns = self.clock.now_ns();
+        match self.tx.try_send(Queued { frame, queued_ns }) {
             Ok(()) => true,
             Err(TrySendError::Full(_)) => {
                 inc(&self.shared.counters.tx_queue_overflow);
@@ -184,7 +195,7 @@ impl SimPort {
 }
 
 /// What the link did, for the run report.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct LinkReport {
     pub iface: String,
     pub fd: bool,
@@ -196,6 +207,10 @@ pub struct LinkReport {
     pub down_at_end: bool,
     /// Actual transmit periods of the periodic messages sent, measured at the socket.
     pub periods: Vec<PeriodReport>,
+    /// How long the frames sent waited in the link, from the sender's `try_send` to the
+    /// bus; None when none was sent, or without link threads (virtual time: the master
+    /// sends itself).
+    pub tx_latency: Option<TxLatency>,
 }
 
 /// The running threads; stop them to get the report.
@@ -205,7 +220,7 @@ pub struct LinkHandle {
     clock: Arc<dyn Clock>,
     codec: Arc<Codec>,
     rx: Option<JoinHandle<()>>,
-    tx: Option<JoinHandle<Vec<Option<PeriodStats>>>>,
+    tx: Option<JoinHandle<TxOutcome>>,
     log: Option<JoinHandle<()>>,
 }
 
@@ -230,7 +245,7 @@ impl LinkHandle {
     /// Stops the threads, flushes the log and reports.
     pub fn stop(mut self) -> LinkReport {
         self.shared.stop.store(true, Ordering::Release);
-        let periods = self
+        let TxOutcome { periods, latency } = self
             .tx
             .take()
             .and_then(|t| t.join().ok())
@@ -272,6 +287,7 @@ impl LinkHandle {
             down_total_s,
             down_at_end,
             periods,
+            tx_latency: latency,
         }
     }
 }
@@ -302,7 +318,7 @@ pub fn start(
         ..Shared::default()
     });
     let (rx_in, rx_out) = crossbeam_channel::bounded::<RxFrame>(config.rx_queue.max(1));
-    let (tx_in, tx_out) = crossbeam_channel::bounded::<Frame>(config.tx_queue.max(1));
+    let (tx_in, tx_out) = crossbeam_channel::bounded::<Queued>(config.tx_queue.max(1));
     let (log_tx, log_thread) = match log {
         Some(out) => {
             let (log_in, log_out) = crossbeam_channel::bounded::<LogEntry>(config.log_queue.max(1));
@@ -341,14 +357,7 @@ pub fn start(
             ends,
             queue: tx_out,
             log: log_tx,
-            wait: match config.tx_wait {
-                TxWait::Poll => Wait::Nap(config.tx_poll()),
-                TxWait::Block => Wait::Park(poll),
-                TxWait::Announced => Wait::Announced {
-                    poll: config.tx_poll(),
-                    longest: poll,
-                },
-            },
+            wait: Wait::of(config),
         };
         std::thread::Builder::new()
             .name(config.thread_name("tx"))
@@ -358,6 +367,7 @@ pub fn start(
         rx: rx_out,
         tx: tx_in,
         shared: shared.clone(),
+        clock: clock.clone(),
     };
     let handle = LinkHandle {
         shared,
@@ -460,6 +470,19 @@ enum Wait {
     Announced { poll: Duration, longest: Duration },
 }
 
+impl Wait {
+    fn of(config: &LinkConfig) -> Wait {
+        match config.tx_wait {
+            TxWait::Poll => Wait::Nap(config.tx_poll()),
+            TxWait::Block => Wait::Park(config.recv_poll()),
+            TxWait::Announced => Wait::Announced {
+                poll: config.tx_poll(),
+                longest: config.recv_poll(),
+            },
+        }
+    }
+}
+
 /// How long a tx thread that waits with [`TxWait::Announced`] sleeps on an empty queue at
 /// `now_ns`, when the sender announced its next frame for `next_ns` (0: no announcement).
 fn announced_nap(now_ns: u64, next_ns: u64, poll: Duration, longest: Duration) -> Duration {
@@ -479,14 +502,14 @@ fn announced_nap(now_ns: u64, next_ns: u64, poll: Duration, longest: Duration) -
 
 struct Tx {
     ends: Ends,
-    queue: Receiver<Frame>,
+    queue: Receiver<Queued>,
     log: Option<Sender<LogEntry>>,
     wait: Wait,
 }
 
 impl Tx {
     /// The next frame to send; None when the link stops or the queue's sender is gone.
-    fn next_frame(&self) -> Option<Frame> {
+    fn next_frame(&self) -> Option<Queued> {
         let shared = &*self.ends.shared;
         while !shared.stop.load(Ordering::Acquire) {
             let nap = match self.wait {
@@ -519,7 +542,7 @@ impl Tx {
         None
     }
 
-    fn run(self) -> Vec<Option<PeriodStats>> {
+    fn run(self) -> TxOutcome {
         let Ends {
             bus,
             clock,
@@ -535,7 +558,8 @@ impl Tx {
                     .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
             })
             .collect();
-        while let Some(frame) = self.next_frame() {
+        let mut latency = TxLatencyRecorder::new();
+        while let Some(Queued { frame, queued_ns }) = self.next_frame() {
             if !shared.up.load(Ordering::Acquire) {
                 inc(&shared.counters.tx_dropped_link_down);
                 continue;
@@ -543,6 +567,7 @@ impl Tx {
             match bus.send(&frame) {
                 Ok(()) => {
                     let now = clock.now_ns();
+                    latency.record(queued_ns, now);
                     inc(&shared.counters.tx_frames);
                     to_log(self.log.as_ref(), shared, now, frame);
                     if let Some(Some(p)) = codec
@@ -563,8 +588,18 @@ impl Tx {
                 }
             }
         }
-        periods
+        TxOutcome {
+            periods,
+            latency: latency.report(),
+        }
     }
+}
+
+/// What the tx thread hands back when it ends.
+#[derive(Default)]
+struct TxOutcome {
+    periods: Vec<Option<PeriodStats>>,
+    latency: Option<TxLatency>,
 }
 
 fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>, shared: &Shared) {

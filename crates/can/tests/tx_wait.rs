@@ -7,6 +7,8 @@
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crossbeam_channel::Receiver;
+
 use dct_can::link::{self, LinkConfig, LinkHandle, SimPort, TxWait};
 use dct_can::{Bus, VirtualBus};
 use dct_signals::{Codec, Frame};
@@ -106,6 +108,18 @@ fn every_frame_arrives_in_order(wait: TxWait, time_scale: f64) {
     assert_eq!(
         report.counts.tx_errors + report.counts.tx_dropped_link_down,
         0
+    );
+    let latency = report
+        .tx_latency
+        .expect("frames were sent: their latency too");
+    assert_eq!(
+        latency.frames,
+        u64::from(n),
+        "{wait:?}: every frame measured"
+    );
+    assert!(
+        latency.p50_us <= latency.p99_us && latency.p99_us <= latency.max_us,
+        "{latency:?}"
     );
 }
 
@@ -209,4 +223,73 @@ fn the_threads_carry_the_prefix_in_their_names() {
     for want in wanted {
         assert!(seen.iter().any(|n| n == want), "{want} not in {seen:?}");
     }
+}
+
+/// A bus that takes `step_ns` of the manual clock for every frame it sends, and sends only
+/// when the test lets it (one token per frame): so every frame queued before the first
+/// token was stamped at the same instant, and the clock moves only in `send`.
+struct SlowBus<B> {
+    inner: B,
+    clock: Arc<dct_can::ManualClock>,
+    step_ns: u64,
+    gate: Receiver<()>,
+}
+
+impl<B: Bus> Bus for SlowBus<B> {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+    fn fd_capable(&self) -> bool {
+        self.inner.fd_capable()
+    }
+    fn send(&self, frame: &Frame) -> Result<(), dct_can::BusError> {
+        // No token within 10 s: the test is over (or hung); send anyway and let it fail.
+        let _ = self.gate.recv_timeout(Duration::from_secs(10));
+        self.clock.advance_ns(self.step_ns);
+        self.inner.send(frame)
+    }
+    fn recv(&self, timeout: Duration) -> Result<Option<dct_can::RxFrame>, dct_can::BusError> {
+        self.inner.recv(timeout)
+    }
+    fn reconnect(&self) -> Result<(), dct_can::BusError> {
+        self.inner.reconnect()
+    }
+}
+
+#[test]
+fn the_report_gives_how_long_frames_waited_between_queue_and_bus() {
+    let clock = Arc::new(dct_can::ManualClock::new(1_000_000_000));
+    let bus = VirtualBus::new("vbus0");
+    let peer = bus.node(64);
+    let (open, gate) = crossbeam_channel::unbounded();
+    let slow = SlowBus {
+        inner: bus.node(64),
+        clock: clock.clone(),
+        step_ns: 250_000,
+        gate,
+    };
+    let codec = Arc::new(Codec::embedded().unwrap());
+    let (port, handle) = link::start(
+        Arc::new(slow),
+        codec,
+        clock,
+        &config(TxWait::Poll, 1.0),
+        None,
+    )
+    .unwrap();
+    // Four frames queued at one instant; the bus takes 250 us for each, so they leave
+    // 250, 500, 750 and 1000 us after they were queued.
+    for k in 0..4 {
+        assert!(port.try_send(frame(k)));
+    }
+    for _ in 0..4 {
+        open.send(()).unwrap();
+    }
+    assert_eq!(receive(&peer, 4), vec![0, 1, 2, 3]);
+    let latency = handle.stop().tx_latency.expect("four frames sent");
+    assert_eq!(latency.frames, 4);
+    let near = |got: f64, want: f64| (got - want).abs() <= want * 1e-3;
+    assert!(near(latency.p50_us, 500.0), "{latency:?}");
+    assert!(near(latency.max_us, 1000.0), "{latency:?}");
+    assert!(near(latency.p99_us, 1000.0), "{latency:?}");
 }
