@@ -5,8 +5,8 @@ use crate::realtime::RealtimeRun;
 use crate::summary::RunSummary;
 use dct_report::junit::{write_junit, JunitCase, JunitOutcome};
 use dct_scenario::{
-    judge_all, LaunchFacts, Outcome, PhaseFacts, RunFacts, Scenario, ScenarioOutcome, ShiftFacts,
-    Verdict,
+    judge_all, BenchFaultSource, LaunchFacts, Outcome, PhaseFacts, RunFacts, Scenario,
+    ScenarioOutcome, ShiftFacts, Verdict,
 };
 use std::path::Path;
 
@@ -321,42 +321,54 @@ pub fn closing_line(
         format!("{rate_hz} Hz")
     };
     let advice = "see `dct-bench doctor`; for CI use `--clock virtual`";
-    let stall = facts
-        .bench_faults
-        .iter()
-        .map(|f| f.max_lag_ms)
-        .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))));
-    let outcome = if verdicts.is_empty() && stall.is_some() {
+    let worst = |source: BenchFaultSource| {
+        facts
+            .bench_faults
+            .iter()
+            .filter(|f| f.source == source)
+            .map(|f| f.max_lag_ms)
+            .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))))
+    };
+    let (stall, late_frames) = (worst(BenchFaultSource::Tick), worst(BenchFaultSource::Link));
+    let outcome = if verdicts.is_empty() && stall.or(late_frames).is_some() {
         ScenarioOutcome::BenchFault
     } else {
         ScenarioOutcome::of(verdicts)
     };
-    match (outcome, stall) {
-        (ScenarioOutcome::Fail, _) => format!(
+    let tolerance = timeout.map_or("unknown".into(), |t| {
+        format!(
+            "{} ms: a frame may be {} ms late",
+            t.timeout_ms, t.tolerated_lag_ms
+        )
+    });
+    match (outcome, stall, late_frames) {
+        (ScenarioOutcome::Fail, _, _) => format!(
             "FAIL: the TCU failed {} of {} criteria (see above)",
             verdicts.iter().filter(|v| v.fails_scenario()).count(),
             verdicts.len()
         ),
-        (_, Some(stall_ms)) => format!(
+        (_, Some(stall_ms), _) => format!(
             "this machine could not hold {rate} (longest stall {stall_ms:.1} ms, the TCU's \
-             timeout {}); {invalid} verdicts INVALID; {advice}",
-            timeout.map_or("unknown".into(), |t| format!(
-                "{} ms: a frame may be {} ms late",
-                t.timeout_ms, t.tolerated_lag_ms
-            ))
+             timeout {tolerance}); {invalid} verdicts INVALID; {advice}"
         ),
-        (ScenarioOutcome::BenchFault, None) => format!(
+        (_, None, Some(late_ms)) => format!(
+            "the bench's ticks were on time but its frames reached the bus up to {late_ms:.1} \
+             ms late (the TCU's timeout {tolerance}); {invalid} verdicts INVALID; {advice}"
+        ),
+        (ScenarioOutcome::BenchFault, None, None) => format!(
             "this machine could not hold {rate} ({} deadline misses, over the scenario's \
              limit); {advice}",
             facts.deadline_misses
         ),
-        (ScenarioOutcome::Pass, None) if verdicts.is_empty() => {
+        (ScenarioOutcome::Pass, None, None) if verdicts.is_empty() => {
             "done: the scenario has no criteria to judge".into()
         }
-        (ScenarioOutcome::Pass, None) if verdicts.iter().all(|v| v.outcome == Outcome::Skipped) => {
+        (ScenarioOutcome::Pass, None, None)
+            if verdicts.iter().all(|v| v.outcome == Outcome::Skipped) =>
+        {
             "NOTHING JUDGED: no criterion applies to this run".into()
         }
-        (ScenarioOutcome::Pass, None) => "PASS".into(),
+        (ScenarioOutcome::Pass, None, None) => "PASS".into(),
     }
 }
 
@@ -411,12 +423,14 @@ mod tests {
                 length_s: 0.01,
                 max_lag_ms: 12.34,
                 timeouts_crossed: vec!["BENCH_ClutchFb 6 ms".into()],
+                ..BenchFault::default()
             },
             BenchFault {
                 start_s: 3.0,
                 length_s: 0.001,
                 max_lag_ms: 5.0,
                 timeouts_crossed: vec!["BENCH_ClutchFb 6 ms".into()],
+                ..BenchFault::default()
             },
         ];
         let v = judge_all(&criteria(), &stalled);
@@ -428,6 +442,21 @@ mod tests {
              use `--clock virtual`"
         );
         assert!(!line.contains("PASS"));
+        // Ticks on time, frames late on the bus: the link's fault, said as such.
+        let mut late = sound();
+        late.bench_faults = vec![BenchFault {
+            start_s: 1.0,
+            max_lag_ms: 4.5,
+            source: BenchFaultSource::Link,
+            ..BenchFault::default()
+        }];
+        let v = judge_all(&criteria(), &late);
+        assert_eq!(
+            closing_line(&late, &v, 10_000.0, TIMEOUT),
+            "the bench's ticks were on time but its frames reached the bus up to 4.5 ms late \
+             (the TCU's timeout 6 ms: a frame may be 4 ms late); 1 verdicts INVALID; see \
+             `dct-bench doctor`; for CI use `--clock virtual`"
+        );
         // Without criteria a stalled run is no PASS either.
         assert!(closing_line(&stalled, &[], 10_000.0, TIMEOUT).starts_with("this machine"));
         assert_eq!(

@@ -11,13 +11,15 @@ use dct_bench::plant_core::PlantCore;
 use dct_bench::realtime::{LiveBench, Record, SimTask, StallLog, StallWatch, TaskEnd};
 use dct_bench::replay::bench_frames_for;
 use dct_bench::verdicts;
-use dct_can::{LinkConfig, LinkHandle, TxSchedule, VirtualBus};
+use dct_can::{Bus, BusError, LinkConfig, LinkHandle, RxFrame, TxSchedule, VirtualBus};
 use dct_rt::{ManualClock, RtConfig, RtShared, TickContext, TickLoop, TickOutcome, TickTask};
 use dct_scenario::{
-    judge_all, CriterionKind, CriterionSpec, Judges, Outcome, RunFacts, Scenario, ScenarioOutcome,
+    judge_all, BenchFaultSource, CriterionKind, CriterionSpec, Judges, Outcome, RunFacts, Scenario,
+    ScenarioOutcome,
 };
 use std::path::Path;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
 
 const TICKS: u64 = 2_000;
 const PERIOD_NS: u64 = 100_000;
@@ -51,6 +53,19 @@ fn sim_task(
     time_scale: f64,
     shared: Arc<RtShared>,
 ) -> (SimTask<BenchFrames>, LinkHandle) {
+    let bus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
+    let node = Arc::new(bus.node(4096));
+    sim_task_on(clock, time_scale, shared, node, LinkConfig::default())
+}
+
+/// [`sim_task`] with its link on `bus`, set up by `link_config`.
+fn sim_task_on(
+    clock: &ManualClock,
+    time_scale: f64,
+    shared: Arc<RtShared>,
+    bus: Arc<dyn Bus>,
+    link_config: LinkConfig,
+) -> (SimTask<BenchFrames>, LinkHandle) {
     let scenario = Scenario::load(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-configs/scenarios/runup_a.toml"),
     )
@@ -60,17 +75,10 @@ fn sim_task(
         bench_frames_for(&scenario).expect("bench frames"),
     )
     .expect("plant");
-    let bus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
-    let node = bus.node(4096);
     let codec = Arc::new(dct_signals::Codec::embedded().expect("embedded DBC"));
-    let (port, link) = dct_can::link::start(
-        Arc::new(node),
-        codec,
-        Arc::new(clock.clone()),
-        &LinkConfig::default(),
-        None,
-    )
-    .expect("link");
+    let (port, link) =
+        dct_can::link::start(bus, codec, Arc::new(clock.clone()), &link_config, None)
+            .expect("link");
     // The records are dropped unread: the queue holds the whole run.
     let (rec_tx, _rec_rx) = crossbeam_channel::bounded::<Record>(TICKS as usize * 4);
     let task = SimTask::new(
@@ -225,4 +233,136 @@ fn the_sim_task_announces_the_release_of_the_next_tick_with_bench_frames() {
         }
         watch.link.stop();
     }
+}
+
+/// A bus that takes no frame while the hand-driven clock is in `[from_ns, until_ns)`: a
+/// send started then waits (in real time) until the clock has reached `until_ns`, as a
+/// tx thread that lost its CPU would. 10 s at most: a hang, not a result.
+struct HeldBus {
+    inner: dct_can::VirtualNode,
+    clock: ManualClock,
+    from_ns: u64,
+    until_ns: u64,
+}
+
+impl Bus for HeldBus {
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+    fn fd_capable(&self) -> bool {
+        self.inner.fd_capable()
+    }
+    fn send(&self, frame: &dct_signals::Frame) -> Result<(), BusError> {
+        let start = Instant::now();
+        while (self.from_ns..self.until_ns).contains(&dct_rt::Clock::now_ns(&self.clock))
+            && start.elapsed() < Duration::from_secs(10)
+        {
+            std::thread::sleep(Duration::from_micros(20));
+        }
+        self.inner.send(frame)
+    }
+    fn recv(&self, timeout: Duration) -> Result<Option<RxFrame>, BusError> {
+        self.inner.recv(timeout)
+    }
+    fn reconnect(&self) -> Result<(), BusError> {
+        self.inner.reconnect()
+    }
+}
+
+/// The sim task, waiting after each tick (in real time) until its link has handed every
+/// queued frame to the bus, except while the clock is in the bus's hold: so a frame leaves
+/// at the hand-driven time of its own tick, or, when held, at the first tick past the hold.
+struct InStepWithLink<T> {
+    inner: T,
+    link: LinkHandle,
+    clock: ManualClock,
+    hold_ns: std::ops::Range<u64>,
+}
+
+impl<T: TickTask> TickTask for InStepWithLink<T> {
+    fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
+        let o = self.inner.tick(ctx);
+        if !self.hold_ns.contains(&dct_rt::Clock::now_ns(&self.clock)) {
+            let start = Instant::now();
+            while self.link.counts().tx_in_queue() > 0 && start.elapsed() < Duration::from_secs(10)
+            {
+                std::thread::sleep(Duration::from_micros(20));
+            }
+        }
+        o
+    }
+    fn enter_safe_state(&mut self) {
+        self.inner.enter_safe_state()
+    }
+}
+
+/// Runs the first 0.2 s of runup_a with every tick on time, but the bench's link holding
+/// its frames from 50 ms for `hold_us`; returns the bench faults, ticks' and link's.
+fn run_with_link_held(hold_us: u64) -> StallLog {
+    let clock = ManualClock::new(0);
+    let shared = RtShared::new();
+    let (from_ns, until_ns) = (50_000_000, 50_000_000 + hold_us * 1000);
+    let vbus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
+    let held = HeldBus {
+        inner: vbus.node(4096),
+        clock: clock.clone(),
+        from_ns,
+        until_ns,
+    };
+    let link_config = LinkConfig {
+        peer_timeouts: dct_bench::realtime::reference_tcu_timeouts().expect("TCU timeouts"),
+        ..LinkConfig::default()
+    };
+    let (task, link) = sim_task_on(&clock, 1.0, shared.clone(), Arc::new(held), link_config);
+    let mut in_step = InStepWithLink {
+        inner: task,
+        link,
+        clock: clock.clone(),
+        hold_ns: from_ns..until_ns,
+    };
+    run(&mut in_step, clock, 1.0, shared);
+    let TaskEnd { stalls, .. } = in_step.inner.finish();
+    let report = in_step.link.stop();
+    assert!((stalls.max_lag_ms) < 1e-9, "every tick on time: {stalls:?}");
+    stalls.with_late_sends(&report.late_sends, report.late_sends_not_recorded)
+}
+
+#[test]
+fn frames_held_in_the_link_just_under_the_tcu_timeout_keep_the_verdicts() {
+    // The frame due at 50 ms is released up to a tick after the hold begins, so it
+    // leaves 3.9-4.0 ms late: under the 4 ms BENCH_ClutchFb tolerates.
+    let faults = run_with_link_held(3_990);
+    assert!(faults.episodes.is_empty(), "{faults:?}");
+    let f = facts(&faults);
+    let v = judge_all(&criteria(), &f);
+    assert_eq!(verdicts::closing_line(&f, &v, 10_000.0, None), "PASS");
+}
+
+#[test]
+fn frames_held_in_the_link_past_the_tcu_timeout_are_a_bench_fault_with_ticks_on_time() {
+    let faults = run_with_link_held(4_200);
+    assert_eq!(faults.episodes.len(), 1, "{faults:?}");
+    let e = &faults.episodes[0];
+    assert_eq!(e.source, BenchFaultSource::Link, "{e:?}");
+    // BENCH_ClutchFb (2 ms) is due at 50 ms, released up to a tick after the hold began,
+    // and leaves 4.1-4.2 ms late, past its 4 ms; the slower messages held with it stay
+    // within theirs.
+    assert!((e.start_s - 0.05).abs() < 1e-9, "{e:?}");
+    assert!((4.1 - 1e-9..=4.2 + 1e-9).contains(&e.max_lag_ms), "{e:?}");
+    assert_eq!(e.timeouts_crossed, vec!["BENCH_ClutchFb 6 ms".to_string()]);
+    let f = facts(&faults);
+    let v = judge_all(&criteria(), &f);
+    for v in &v {
+        let want = match v.judges {
+            Judges::Tcu => Outcome::Invalid,
+            Judges::Bench => Outcome::Pass,
+        };
+        assert_eq!(v.outcome, want, "{v:?}");
+    }
+    assert_eq!(ScenarioOutcome::of(&v), ScenarioOutcome::BenchFault);
+    let line = verdicts::closing_line(&f, &v, 10_000.0, None);
+    assert!(
+        line.starts_with("the bench's ticks were on time but its frames reached the bus up to 4."),
+        "{line}"
+    );
 }

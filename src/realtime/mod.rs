@@ -21,7 +21,7 @@ pub use sim_task::{
     LiveBench, Record, SilentAfterCatchUp, SimTask, TaskEnd, CATCH_UP_LAG_US,
     SILENT_GRACE_AFTER_CATCH_UP_US,
 };
-pub use stall_watch::{StallLog, StallWatch};
+pub use stall_watch::{reference_tcu_timeouts, StallLog, StallWatch};
 pub use tcu_node::{
     builtin_can_tcu, builtin_tcu, builtin_tcu_silent_from, TcuNode, TcuNodeEnv, TcuPlacement,
 };
@@ -307,6 +307,8 @@ fn gather<B: BenchSide>(
         .map_err(|_| anyhow::anyhow!("the writer thread panicked"))?;
     let journal_error = out.finish_journal(records_dropped);
     let (tcu_report, tcu_error, link_report) = bus.finish();
+    let stalls =
+        stalls.with_late_sends(&link_report.late_sends, link_report.late_sends_not_recorded);
     let bus_section = BusSection {
         link: link_report,
         bench: core.bench().bus_report(),

@@ -8,7 +8,7 @@ use crate::summary::{EnergySummary, RunSummary};
 use dct_can::LinkReport;
 use dct_model::DriveLineOutputs;
 use dct_rt::{LiveStatus, PolicyActions, StopReason, TimingReport};
-use dct_scenario::Scenario;
+use dct_scenario::{BenchFaultSource, Scenario};
 use dct_tcu::can_tcu::node::NodeReport;
 use serde::Serialize;
 use std::path::Path;
@@ -164,12 +164,18 @@ fn state_lines(
     let mut lines = Vec::new();
     if let Some(first) = b.episodes.first() {
         let longest = b.episodes.iter().map(|f| f.max_lag_ms).fold(0.0, f64::max);
+        let late = match first.source {
+            BenchFaultSource::Tick => format!("the bench ran {:.1} ms late", first.max_lag_ms),
+            BenchFaultSource::Link => format!(
+                "the bench's frames reached the bus {:.1} ms late (its ticks on time)",
+                first.max_lag_ms
+            ),
+        };
         lines.push(format!(
-            "  BENCH FAULT: from {:.3} s the bench ran {:.1} ms late, past the TCU's timeouts \
-             ({}); {} such stretch(es), the longest {longest:.1} ms{}: what the TCU did from \
-             then on is the bench's doing, its verdicts are INVALID",
+            "  BENCH FAULT: from {:.3} s {late}, past the TCU's timeouts ({}); {} such \
+             stretch(es), the longest {longest:.1} ms{}: what the TCU did from then on is the \
+             bench's doing, its verdicts are INVALID",
             first.start_s,
-            first.max_lag_ms,
             first.timeouts_crossed.join(", "),
             b.episodes.len() as u64 + b.episodes_not_recorded,
             match b.tolerated_lag_ms {
@@ -329,7 +335,7 @@ pub fn print_console_summary(r: &super::RealtimeRun) {
 mod tests {
     use super::{state_lines, FrameGap};
     use crate::realtime::StallLog;
-    use dct_scenario::BenchFault;
+    use dct_scenario::{BenchFault, BenchFaultSource};
 
     #[test]
     fn the_bench_state_lines_read_as_plain_sentences() {
@@ -340,6 +346,7 @@ mod tests {
             length_s: 0.01,
             max_lag_ms: 4.3,
             timeouts_crossed: vec!["BENCH_ClutchFb 6 ms".into()],
+            ..BenchFault::default()
         });
         let gap = FrameGap {
             message: "TCU_ClutchCmd".into(),
@@ -358,5 +365,15 @@ mod tests {
             ]
         );
         assert!(state_lines(&StallLog::none(), None, None).is_empty());
+        log.episodes[0].source = BenchFaultSource::Link;
+        assert_eq!(
+            state_lines(&log, None, None),
+            [
+                "  BENCH FAULT: from 0.130 s the bench's frames reached the bus 4.3 ms late (its \
+                 ticks on time), past the TCU's timeouts (BENCH_ClutchFb 6 ms); 1 such \
+                 stretch(es), the longest 4.3 ms (tolerated: 4 ms): what the TCU did from then \
+                 on is the bench's doing, its verdicts are INVALID"
+            ]
+        );
     }
 }

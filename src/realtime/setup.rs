@@ -174,6 +174,9 @@ pub fn start_bus(
             (Arc::new(bus), None)
         }
     };
+    // The link judges its frames against what the TCU tolerates, as the stall watch
+    // judges the ticks.
+    let timeouts = super::stall_watch::reference_tcu_timeouts()?;
     let log_path = dir.join(CANDUMP_FILE);
     let log =
         File::create(&log_path).with_context(|| format!("cannot create {}", log_path.display()))?;
@@ -186,7 +189,10 @@ pub fn start_bus(
                 bench_bus,
                 codec,
                 clock,
-                &bench_link(rt),
+                &LinkConfig {
+                    peer_timeouts: timeouts,
+                    ..bench_link(rt)
+                },
                 Some(Box::new(BufWriter::new(log))),
             )
         })

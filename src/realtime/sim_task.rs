@@ -212,8 +212,13 @@ impl<B: BenchSide> TickTask for SimTask<B> {
         };
         let port = &self.port;
         let mut refused = 0;
+        // Due at this tick's release: the link reports a frame the TCU got too late.
+        let due = dct_can::Due {
+            sim_us: ctx.sim_time_ns / 1000,
+            wall_ns: ctx.release_ns,
+        };
         self.core.transmit(k, &step.driver, &state, &mut |f| {
-            if !port.try_send(f) {
+            if !port.try_send_due(f, due) {
                 refused += 1;
             }
         });

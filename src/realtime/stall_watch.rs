@@ -9,8 +9,8 @@
 //! episodes past it are counted) and keeps ticks and lags only; [`StallLog::bench_faults`]
 //! names the timeouts crossed after the run.
 
-use dct_can::PeerTimeout;
-use dct_scenario::BenchFault;
+use dct_can::{LateSend, PeerTimeout};
+use dct_scenario::{BenchFault, BenchFaultSource};
 use serde::Serialize;
 
 /// Episodes kept per run; later ones are counted in [`StallLog::episodes_not_recorded`]
@@ -103,6 +103,7 @@ impl StallWatch {
                 .map(|e| fault_of(e, &self.timeouts, tick_s))
                 .collect(),
             episodes_not_recorded: self.not_recorded,
+            late_sends_not_recorded: 0,
         }
     }
 }
@@ -150,6 +151,7 @@ fn fault_of(e: &StallEpisode, timeouts: &[PeerTimeout], tick_s: f64) -> BenchFau
             .filter(|t| e.max_lag_us >= t.tolerated_lag_us() as f64)
             .map(|t| format!("{} {} ms", t.message, t.timeout_us as f64 / 1e3))
             .collect(),
+        source: BenchFaultSource::Tick,
     }
 }
 
@@ -166,6 +168,9 @@ pub struct StallLog {
     pub episodes: Vec<BenchFault>,
     /// Episodes after the first [`MAX_STALL_EPISODES`].
     pub episodes_not_recorded: u64,
+    /// Late frames the link could not list ([`dct_can::MAX_LATE_SENDS`]), so not in
+    /// `episodes`.
+    pub late_sends_not_recorded: u64,
 }
 
 impl StallLog {
@@ -178,6 +183,58 @@ impl StallLog {
             peer_timeouts: Vec::new(),
             episodes: Vec::new(),
             episodes_not_recorded: 0,
+            late_sends_not_recorded: 0,
+        }
+    }
+
+    /// Adds the bench's frames that reached the bus late (the link's
+    /// [`dct_can::LinkReport::late_sends`]) as [`BenchFaultSource::Link`] faults, except
+    /// those a tick episode explains (queued by a tick that was itself that late). Late
+    /// frames whose due times fall within the previous one's lateness are one fault. The
+    /// episodes stay in time order.
+    pub fn with_late_sends(mut self, late: &[LateSend], not_recorded: u64) -> StallLog {
+        let by_tick = |l: &LateSend| {
+            self.episodes.iter().any(|e| {
+                e.source == BenchFaultSource::Tick
+                    && l.due_s >= e.start_s - 1e-9
+                    && l.due_s <= e.start_s + e.length_s + 1e-9
+            })
+        };
+        let mut rest: Vec<&LateSend> = late.iter().filter(|l| !by_tick(l)).collect();
+        rest.sort_by(|a, b| a.due_s.total_cmp(&b.due_s));
+        let mut faults: Vec<BenchFault> = Vec::new();
+        for l in rest {
+            let end_s = l.due_s + l.late_ms / 1e3;
+            let crossed = self.timeout_name(&l.message);
+            match faults.last_mut() {
+                Some(f) if l.due_s <= f.start_s + f.length_s => {
+                    f.length_s = f.length_s.max(end_s - f.start_s);
+                    f.max_lag_ms = f.max_lag_ms.max(l.late_ms);
+                    if !f.timeouts_crossed.contains(&crossed) {
+                        f.timeouts_crossed.push(crossed);
+                    }
+                }
+                _ => faults.push(BenchFault {
+                    start_s: l.due_s,
+                    length_s: end_s - l.due_s,
+                    max_lag_ms: l.late_ms,
+                    timeouts_crossed: vec![crossed],
+                    source: BenchFaultSource::Link,
+                }),
+            }
+        }
+        self.episodes.extend(faults);
+        self.episodes
+            .sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
+        self.late_sends_not_recorded += not_recorded;
+        self
+    }
+
+    /// `"BENCH_ClutchFb 6 ms"`: the message with the TCU's timeout of it.
+    fn timeout_name(&self, message: &str) -> String {
+        match self.peer_timeouts.iter().find(|t| t.message == message) {
+            Some(t) => format!("{} {} ms", t.message, t.timeout_ms),
+            None => message.to_string(),
         }
     }
 
@@ -245,6 +302,62 @@ mod tests {
         let log = w.finish(1e-4);
         assert_eq!(log.episodes.len(), MAX_STALL_EPISODES);
         assert_eq!(log.episodes_not_recorded, 5);
+    }
+
+    fn late(message: &str, due_s: f64, late_ms: f64) -> LateSend {
+        LateSend {
+            message: message.into(),
+            due_s,
+            late_ms,
+            tolerated_ms: 4.0,
+            sent: true,
+        }
+    }
+
+    #[test]
+    fn frames_late_on_the_bus_from_on_time_ticks_are_bench_faults_of_the_link() {
+        let mut w = watch();
+        // Ticks 1000-1049 (0.1 s) start 6 ms late: a tick fault.
+        for k in 0..2_000 {
+            w.observe(
+                k,
+                if (1_000..1_050).contains(&k) {
+                    6_000.0
+                } else {
+                    10.0
+                },
+            );
+        }
+        let log = w.finish(1e-4).with_late_sends(
+            &[
+                late("BENCH_ClutchFb", 0.1002, 6.1), // queued by a late tick: explained
+                late("BENCH_ClutchFb", 0.0500, 4.5), // the ticks were on time: the link
+                late("BENCH_ClutchFb", 0.0520, 5.0), // within the one before: the same
+                late("BENCH_TransSpeeds", 0.0540, 11.0),
+                late("BENCH_ClutchFb", 0.1800, 4.0), // a second one
+            ],
+            2,
+        );
+        let sources: Vec<_> = log.episodes.iter().map(|e| e.source).collect();
+        use BenchFaultSource::{Link, Tick};
+        assert_eq!(sources, vec![Link, Tick, Link], "{log:#?}");
+        let first = &log.episodes[0];
+        assert_eq!(first.start_s, 0.05);
+        assert!(
+            (first.length_s - 0.015).abs() < 1e-12,
+            "until 54 ms + 11 ms"
+        );
+        assert_eq!(first.max_lag_ms, 11.0);
+        assert_eq!(
+            first.timeouts_crossed,
+            vec!["BENCH_ClutchFb 6 ms", "BENCH_TransSpeeds 15 ms"]
+        );
+        assert_eq!(log.episodes[2].start_s, 0.18);
+        assert_eq!(log.late_sends_not_recorded, 2);
+        // No late frame: the log is the ticks' alone.
+        let mut w = watch();
+        w.observe(0, 10.0);
+        assert!(w.finish(1e-4).with_late_sends(&[], 0).episodes.is_empty());
     }
 
     #[test]

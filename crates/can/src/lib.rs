@@ -31,7 +31,9 @@ pub use dct_signals::Frame;
 pub use error::BusError;
 pub use fault::{FaultConfig, FaultConfigError, FaultKind, FaultSpec};
 pub use flood::{spawn_flood_on, FloodConfig, FloodHandle};
-pub use link::{LinkConfig, LinkHandle, LinkReport, SimPort, TxLatency, TxWait};
+pub use link::{
+    Due, LateSend, LinkConfig, LinkHandle, LinkReport, SimPort, TxLatency, TxWait, MAX_LATE_SENDS,
+};
 pub use period::{PeriodReport, PeriodStats};
 pub use schedule::TxSchedule;
 pub use socketcan_bus::SocketCanBus;

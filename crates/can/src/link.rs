@@ -23,8 +23,11 @@ use crate::error::BusError;
 use crate::period::{PeriodReport, PeriodStats};
 
 mod config;
+mod late;
 mod latency;
 pub use config::{LinkConfig, TxWait};
+use late::LateWatch;
+pub use late::{Due, LateSend, MAX_LATE_SENDS};
 pub use latency::TxLatency;
 use latency::TxLatencyRecorder;
 
@@ -32,6 +35,7 @@ use latency::TxLatencyRecorder;
 #[derive(Debug, Default)]
 struct Counters {
     rx_frames: AtomicU64,
+    tx_queued: AtomicU64,
     tx_frames: AtomicU64,
     rx_queue_overflow: AtomicU64,
     tx_queue_overflow: AtomicU64,
@@ -50,6 +54,9 @@ struct Counters {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct LinkCounts {
     pub rx_frames: u64,
+    /// Frames the sender queued ([`SimPort::try_send`]); those not yet sent, dropped or
+    /// refused by the bus are still in the queue.
+    pub tx_queued: u64,
     pub tx_frames: u64,
     /// Received frames lost because the simulation thread's queue was full.
     pub rx_queue_overflow: u64,
@@ -73,11 +80,21 @@ pub struct LinkCounts {
     pub tx_empty_looks: u64,
 }
 
+impl LinkCounts {
+    /// Frames queued and not yet handed to the bus (sent, dropped or refused).
+    pub fn tx_in_queue(&self) -> u64 {
+        let done =
+            self.tx_frames + self.tx_dropped_link_down + self.tx_kernel_queue_full + self.tx_errors;
+        self.tx_queued.saturating_sub(done)
+    }
+}
+
 impl Counters {
     fn snapshot(&self) -> LinkCounts {
         let l = |a: &AtomicU64| a.load(Ordering::Relaxed);
         LinkCounts {
             rx_frames: l(&self.rx_frames),
+            tx_queued: l(&self.tx_queued),
             tx_frames: l(&self.tx_frames),
             rx_queue_overflow: l(&self.rx_queue_overflow),
             tx_queue_overflow: l(&self.tx_queue_overflow),
@@ -144,10 +161,12 @@ impl Shared {
     }
 }
 
-/// A frame in the tx queue, stamped when it was queued (for [`TxLatency`]).
+/// A frame in the tx queue, stamped when it was queued (for [`TxLatency`]), with when it
+/// was meant to leave (for [`LateSend`]).
 struct Queued {
     frame: Frame,
     queued_ns: u64,
+    due: Option<Due>,
 }
 
 /// The simulation thread's end of the link. Never blocks.
@@ -167,9 +186,27 @@ impl SimPort {
     /// Queues a frame for sending; `false` when the queue is full (counted) or the link
     /// has been stopped. Reads the link's clock once, for [`LinkReport::tx_latency`].
     pub fn try_send(&self, frame: Frame) -> bool {
+        self.queue(frame, None)
+    }
+
+    /// [`SimPort::try_send`] for a frame due at `due`: if it reaches the bus later than
+    /// the peer tolerates ([`LinkConfig::peer_timeouts`]), the report says so
+    /// ([`LinkReport::late_sends`]).
+    pub fn try_send_due(&self, frame: Frame, due: Due) -> bool {
+        self.queue(frame, Some(due))
+    }
+
+    fn queue(&self, frame: Frame, due: Option<Due>) -> bool {
         let queued_ns = self.clock.now_ns();
-        match self.tx.try_send(Queued { frame, queued_ns }) {
-            Ok(()) => true,
+        match self.tx.try_send(Queued {
+            frame,
+            queued_ns,
+            due,
+        }) {
+            Ok(()) => {
+                inc(&self.shared.counters.tx_queued);
+                true
+            }
             Err(TrySendError::Full(_)) => {
                 inc(&self.shared.counters.tx_queue_overflow);
                 false
@@ -211,6 +248,12 @@ pub struct LinkReport {
     /// bus; None when none was sent, or without link threads (virtual time: the master
     /// sends itself).
     pub tx_latency: Option<TxLatency>,
+    /// Frames that reached the bus later than the peer tolerates, or never did (sent with
+    /// [`SimPort::try_send_due`], judged against [`LinkConfig::peer_timeouts`]), in the
+    /// order the link saw them; at most [`MAX_LATE_SENDS`].
+    pub late_sends: Vec<LateSend>,
+    /// Late frames after the first [`MAX_LATE_SENDS`].
+    pub late_sends_not_recorded: u64,
 }
 
 /// The running threads; stop them to get the report.
@@ -245,7 +288,12 @@ impl LinkHandle {
     /// Stops the threads, flushes the log and reports.
     pub fn stop(mut self) -> LinkReport {
         self.shared.stop.store(true, Ordering::Release);
-        let TxOutcome { periods, latency } = self
+        let TxOutcome {
+            periods,
+            latency,
+            late_sends,
+            late_sends_not_recorded,
+        } = self
             .tx
             .take()
             .and_then(|t| t.join().ok())
@@ -288,6 +336,8 @@ impl LinkHandle {
             down_at_end,
             periods,
             tx_latency: latency,
+            late_sends,
+            late_sends_not_recorded,
         }
     }
 }
@@ -354,6 +404,7 @@ pub fn start(
     };
     let tx_thread = {
         let tx = Tx {
+            late: LateWatch::new(&codec, &config.peer_timeouts, config.time_scale),
             ends,
             queue: tx_out,
             log: log_tx,
@@ -505,6 +556,7 @@ struct Tx {
     queue: Receiver<Queued>,
     log: Option<Sender<LogEntry>>,
     wait: Wait,
+    late: LateWatch,
 }
 
 impl Tx {
@@ -542,14 +594,9 @@ impl Tx {
         None
     }
 
-    fn run(self) -> TxOutcome {
-        let Ends {
-            bus,
-            clock,
-            shared,
-            codec,
-        } = &self.ends;
-        let (bus, clock, shared) = (&**bus, &**clock, &**shared);
+    fn run(mut self) -> TxOutcome {
+        let ends = self.ends.clone();
+        let (bus, clock, shared, codec) = (&*ends.bus, &*ends.clock, &*ends.shared, &*ends.codec);
         let mut periods: Vec<Option<PeriodStats>> = codec
             .messages()
             .map(|m| {
@@ -559,9 +606,22 @@ impl Tx {
             })
             .collect();
         let mut latency = TxLatencyRecorder::new();
-        while let Some(Queued { frame, queued_ns }) = self.next_frame() {
+        while let Some(Queued {
+            frame,
+            queued_ns,
+            due,
+        }) = self.next_frame()
+        {
+            let index = codec.lookup(frame.id, frame.extended).map(|m| m.index());
+            // A frame not sent is a frame the peer misses: the late watch counts its gap.
+            let mut lost = || {
+                if let Some(i) = index {
+                    self.late.dropped(i, due);
+                }
+            };
             if !shared.up.load(Ordering::Acquire) {
                 inc(&shared.counters.tx_dropped_link_down);
+                lost();
                 continue;
             }
             match bus.send(&frame) {
@@ -570,27 +630,35 @@ impl Tx {
                     latency.record(queued_ns, now);
                     inc(&shared.counters.tx_frames);
                     to_log(self.log.as_ref(), shared, now, frame);
-                    if let Some(Some(p)) = codec
-                        .lookup(frame.id, frame.extended)
-                        .and_then(|m| periods.get_mut(m.index()))
-                    {
-                        p.record(now);
+                    if let Some(i) = index {
+                        self.late.sent(i, due, now);
+                        if let Some(Some(p)) = periods.get_mut(i) {
+                            p.record(now);
+                        }
                     }
                 }
                 Err(e) if e.is_link_lost() => {
                     inc(&shared.counters.tx_dropped_link_down);
                     shared.mark_down(bus.name(), clock.now_ns(), &e);
+                    lost();
                 }
-                Err(BusError::TxQueueFull { .. }) => inc(&shared.counters.tx_kernel_queue_full),
+                Err(BusError::TxQueueFull { .. }) => {
+                    inc(&shared.counters.tx_kernel_queue_full);
+                    lost();
+                }
                 Err(e) => {
                     inc(&shared.counters.tx_errors);
                     tracing::debug!("send: {e}");
+                    lost();
                 }
             }
         }
+        let (late_sends, late_sends_not_recorded) = self.late.finish(codec, clock.now_ns());
         TxOutcome {
             periods,
             latency: latency.report(),
+            late_sends,
+            late_sends_not_recorded,
         }
     }
 }
@@ -600,6 +668,8 @@ impl Tx {
 struct TxOutcome {
     periods: Vec<Option<PeriodStats>>,
     latency: Option<TxLatency>,
+    late_sends: Vec<LateSend>,
+    late_sends_not_recorded: u64,
 }
 
 fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>, shared: &Shared) {

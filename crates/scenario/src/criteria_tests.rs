@@ -79,6 +79,7 @@ fn stalled_at(t: f64) -> RunFacts {
             length_s: 0.002,
             max_lag_ms: 8.0,
             timeouts_crossed: vec!["BENCH_ClutchFb 6 ms".into()],
+            ..BenchFault::default()
         }],
         ..facts()
     }

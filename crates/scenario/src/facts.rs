@@ -59,14 +59,33 @@ pub struct PhaseFacts {
 /// what it did next says nothing about the TCU.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct BenchFault {
-    /// Simulated time of the tick whose lag first crossed the shortest TCU timeout, s.
+    /// Simulated time of the tick whose lag first crossed the shortest TCU timeout (for a
+    /// [`BenchFaultSource::Link`] fault: of the tick that queued the first late frame), s.
     pub start_s: f64,
-    /// How long (simulated s) the lag stayed over that timeout.
+    /// How long (simulated s) the lag stayed over that timeout (for a link fault: until
+    /// the last late frame reached the bus).
     pub length_s: f64,
-    /// The largest lag in the episode, ms of simulated time.
+    /// The largest lag in the episode, ms of simulated time (for a link fault: how late
+    /// its latest frame reached the bus).
     pub max_lag_ms: f64,
     /// Each TCU timeout the lag crossed, e.g. `"BENCH_ClutchFb 6 ms"`.
     pub timeouts_crossed: Vec<String>,
+    /// Where the bench was late.
+    #[serde(default)]
+    pub source: BenchFaultSource,
+}
+
+/// Where a [`BenchFault`] arose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BenchFaultSource {
+    /// The sim thread's ticks started late (their frames with them).
+    #[default]
+    Tick,
+    /// The ticks were on time, within what the TCU tolerates, but their frames reached the
+    /// bus later than that, or never (the interface was lost): the link's doing, or a
+    /// smaller lag and the link's wait together.
+    Link,
 }
 
 /// What a run measured, for the verdicts. Lockstep runs have no deadlines and no bus

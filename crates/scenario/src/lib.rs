@@ -17,7 +17,7 @@ pub mod verdict;
 
 pub use criteria::{judge_all, CriterionKind, CriterionSpec};
 pub use driver::{Driver, DriverProfile, DriverSample};
-pub use facts::{BenchFault, LaunchFacts, PhaseFacts, RunFacts, ShiftFacts};
+pub use facts::{BenchFault, BenchFaultSource, LaunchFacts, PhaseFacts, RunFacts, ShiftFacts};
 pub use faults::ScenarioFaults;
 pub use load::{load_toml, ConfigError, FileSources, Sources};
 pub use quality::{QualitySettings, ShiftQuality};

@@ -4,6 +4,8 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
+use crate::supervision::PeerTimeout;
+
 /// Queue sizes and timings of the link threads (scenario config; unknown fields rejected).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -36,6 +38,15 @@ pub struct LinkConfig {
     /// The threads are named `<prefix>-rx`, `<prefix>-tx`, `<prefix>-log` (15 bytes at most
     /// in all: the kernel's limit), so a run's per-thread CPU report tells the links apart.
     pub thread_prefix: String,
+    /// The peer's supervision of the frames this link sends (e.g. from
+    /// [`peer_timeouts`](crate::peer_timeouts)): a frame queued with
+    /// [`SimPort::try_send_due`](crate::SimPort::try_send_due) that reaches the bus its
+    /// message's [`tolerated_lag_us`](crate::PeerTimeout::tolerated_lag_us) (× `time_scale`)
+    /// or more after it was due, or never does, is reported in
+    /// [`LinkReport::late_sends`](crate::LinkReport::late_sends). Empty: nothing is judged.
+    /// Not read from config files: the bench sets it from the TCU's supervision.
+    #[serde(skip)]
+    pub peer_timeouts: Vec<PeerTimeout>,
 }
 
 /// How the link's tx thread waits for the next frame.
@@ -74,6 +85,7 @@ impl Default for LinkConfig {
             tx_poll_us: 100.0,
             time_scale: 1.0,
             thread_prefix: "can".into(),
+            peer_timeouts: Vec::new(),
         }
     }
 }
