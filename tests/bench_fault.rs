@@ -3,8 +3,9 @@
 //! as long as the test says. A lag just under what the TCU's fastest timeout tolerates
 //! (4 ms: 6 ms timeout less the 2 ms cycle of `BENCH_ClutchFb`) keeps the TCU's verdicts;
 //! one just over makes them INVALID and the run a bench fault. The bench's own deadline
-//! criterion is judged either way. On the same clock: the sim task tells its link when the
-//! next bench frames come.
+//! criterion is judged either way. Frames the link holds past that tolerance, with every
+//! tick on time, are a bench fault too. On the same clock: the sim task tells its link when
+//! the next bench frames come.
 
 use dct_bench::frames::BenchFrames;
 use dct_bench::plant_core::PlantCore;
@@ -165,7 +166,17 @@ fn a_stall_just_over_the_tcu_timeout_invalidates_the_tcu_verdicts() {
     assert!((e.start_s - 0.1001).abs() < 1e-9, "{e:?}");
     assert!((e.max_lag_ms - 4.01).abs() < 1e-9, "{e:?}");
     assert_eq!(e.timeouts_crossed, vec!["BENCH_ClutchFb 6 ms".to_string()]);
-    let f = facts(&stalls);
+    let line = tcu_verdicts_are_invalid(&stalls);
+    assert!(
+        line.starts_with("this machine could not hold 10 kHz (longest stall 4.0 ms"),
+        "{line}"
+    );
+}
+
+/// Judges the run of `faults`: every TCU criterion INVALID, the bench's own PASS, the run
+/// a bench fault and its closing line no PASS; returns that line.
+fn tcu_verdicts_are_invalid(faults: &StallLog) -> String {
+    let f = facts(faults);
     let v = judge_all(&criteria(), &f);
     for v in &v {
         let want = match v.judges {
@@ -176,11 +187,8 @@ fn a_stall_just_over_the_tcu_timeout_invalidates_the_tcu_verdicts() {
     }
     assert_eq!(ScenarioOutcome::of(&v), ScenarioOutcome::BenchFault);
     let line = verdicts::closing_line(&f, &v, 10_000.0, None);
-    assert!(
-        line.starts_with("this machine could not hold 10 kHz (longest stall 4.0 ms"),
-        "{line}"
-    );
-    assert!(!line.contains("PASS"));
+    assert!(!line.contains("PASS"), "{line}");
+    line
 }
 
 /// The sim task tells its link when the next bench frames come, in wall time: the release
@@ -350,17 +358,7 @@ fn frames_held_in_the_link_past_the_tcu_timeout_are_a_bench_fault_with_ticks_on_
     assert!((e.start_s - 0.05).abs() < 1e-9, "{e:?}");
     assert!((4.1 - 1e-9..=4.2 + 1e-9).contains(&e.max_lag_ms), "{e:?}");
     assert_eq!(e.timeouts_crossed, vec!["BENCH_ClutchFb 6 ms".to_string()]);
-    let f = facts(&faults);
-    let v = judge_all(&criteria(), &f);
-    for v in &v {
-        let want = match v.judges {
-            Judges::Tcu => Outcome::Invalid,
-            Judges::Bench => Outcome::Pass,
-        };
-        assert_eq!(v.outcome, want, "{v:?}");
-    }
-    assert_eq!(ScenarioOutcome::of(&v), ScenarioOutcome::BenchFault);
-    let line = verdicts::closing_line(&f, &v, 10_000.0, None);
+    let line = tcu_verdicts_are_invalid(&faults);
     assert!(
         line.starts_with("the bench's ticks were on time but its frames reached the bus up to 4."),
         "{line}"
