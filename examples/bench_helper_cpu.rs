@@ -3,8 +3,9 @@
 //! the built-in TCU on the in-process virtual bus, the bench's and the TCU's link threads,
 //! the writer, the watchdog, the stall sampler) for the same wall time at each time scale
 //! and prints every thread's share of one CPU from the run's timing.json `thread_cpu`
-//! (schedstat of /proc/self/task/TID over the tick loop), and each link's queue-to-bus
-//! latency (summary.json `tx_latency`). Prints figures; asserts nothing.
+//! (schedstat of /proc/self/task/TID over the tick loop), each link's queue-to-bus latency
+//! (summary.json `tx_latency`) and the TCU frames' wait from arrival to the tick that
+//! applies them (`bus.rx_latency`). Prints figures; asserts nothing.
 //!
 //! cargo run --release --example bench_helper_cpu [-- [--wall-s S] [--scales 1,50]
 //!     [--scenario PATH] [--rt] [--out DIR]]
@@ -103,11 +104,19 @@ fn one_run(a: &Args, scenario: &Scenario, scale: f64) -> anyhow::Result<ThreadCp
     if let Some(tcu) = &bus.tcu {
         print_tx_latency("TCU's link", tcu.link.tx_latency);
     }
+    match bus.rx_latency {
+        Some(l) => println!(
+            "TCU frames, arrival to the tick that applies them: p50 {:.1} us, p99 {:.1} us, \
+             p99.9 {:.1} us, max {:.0} us",
+            l.p50_us, l.p99_us, l.p999_us, l.max_us
+        ),
+        None => println!("no TCU frame applied"),
+    }
     Ok(r.timing.thread_cpu)
 }
 
 /// A link's queue-to-bus latency (summary.json `bus.link.tx_latency`).
-fn print_tx_latency(link: &str, latency: Option<dct_can::TxLatency>) {
+fn print_tx_latency(link: &str, latency: Option<dct_can::FrameLatency>) {
     match latency {
         Some(l) => println!(
             "{link}: {} frames, queue to bus p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.0} us",

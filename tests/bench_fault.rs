@@ -364,3 +364,62 @@ fn frames_held_in_the_link_past_the_tcu_timeout_are_a_bench_fault_with_ticks_on_
         "{line}"
     );
 }
+
+/// The sim task measures how long the TCU's frames waited from their arrival (the bus's
+/// timestamp, here the hand-driven clock) to the start of the tick that applied them.
+#[test]
+fn the_tcu_frames_wait_from_their_arrival_to_the_tick_that_applies_them() {
+    struct SendsAfter<T> {
+        inner: T,
+        tcu: dct_can::VirtualNode,
+        link: LinkHandle,
+        at: u64,
+        frame: dct_signals::Frame,
+    }
+    impl<T: TickTask> TickTask for SendsAfter<T> {
+        fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
+            let o = self.inner.tick(ctx);
+            if ctx.tick == self.at {
+                // Arrives at this tick's time, after its frames were drained: the next
+                // tick applies it, a period later.
+                self.tcu.send(&self.frame).expect("virtual bus");
+                let start = Instant::now();
+                while self.link.counts().rx_frames == 0 && start.elapsed() < Duration::from_secs(10)
+                {
+                    std::thread::sleep(Duration::from_micros(20));
+                }
+                // Counted before it is queued: give the rx thread time to queue it.
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            o
+        }
+        fn enter_safe_state(&mut self) {
+            self.inner.enter_safe_state()
+        }
+    }
+    let clock = ManualClock::new(0);
+    let shared = RtShared::new();
+    let vbus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
+    let bench = Arc::new(vbus.node(4096));
+    let (task, link) = sim_task_on(&clock, 1.0, shared.clone(), bench, LinkConfig::default());
+    let codec = dct_signals::Codec::embedded().expect("embedded DBC");
+    let cmd = codec
+        .messages()
+        .find(|m| m.name() == "TCU_ClutchCmd")
+        .expect("TCU_ClutchCmd");
+    let frame = dct_signals::Frame::new(cmd.def().id, false, false, &[0; 8]).expect("frame");
+    let mut task = SendsAfter {
+        inner: task,
+        tcu: vbus.node(4096),
+        link,
+        at: 10,
+        frame,
+    };
+    run(&mut task, clock, 1.0, shared);
+    let TaskEnd { rx_latency, .. } = task.inner.finish();
+    task.link.stop();
+    let l = rx_latency.expect("one TCU frame applied");
+    assert_eq!(l.frames, 1);
+    // One period (100 us) on this clock, more only if the rx thread was starved.
+    assert!((100.0 - 0.1..=1_000.0).contains(&l.max_us), "{l:?}");
+}

@@ -301,6 +301,7 @@ fn gather<B: BenchSide>(
         records_dropped,
         tx_refused,
         stalls,
+        rx_latency,
     } = task.finish();
     let mut out = writer
         .join()
@@ -315,6 +316,7 @@ fn gather<B: BenchSide>(
         tcu: tcu_report,
         tcu_error,
         tx_refused,
+        rx_latency,
     };
     let journal = JournalSection {
         file: crate::journal::JOURNAL_FILE.into(),

@@ -26,6 +26,10 @@ pub struct BusSection {
     pub tcu_error: Option<String>,
     /// Frames the sim thread could not queue for sending.
     pub tx_refused: u64,
+    /// The TCU's frames, from their arrival (the bus's timestamp: the kernel's for
+    /// SocketCAN) to the start of the tick that applied them, wall µs: the bench's input
+    /// latency. None when none came (or in virtual time, where the master applies them).
+    pub rx_latency: Option<dct_can::FrameLatency>,
 }
 
 /// The `watchdog` section of summary.json.

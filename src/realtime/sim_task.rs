@@ -9,7 +9,7 @@ use crate::plant_core::PlantCore;
 use crate::realtime::stall_watch::{StallLog, StallWatch};
 use crate::tick_record::TickRecord;
 use crossbeam_channel::{Sender, TrySendError};
-use dct_can::{PeerHealth, SimPort};
+use dct_can::{FrameLatency, LatencyRecorder, PeerHealth, SimPort};
 use dct_rt::{RtShared, TickContext, TickOutcome, TickTask};
 use dct_signals::Frame;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
@@ -79,6 +79,8 @@ pub struct TaskEnd<B: BenchSide> {
     pub tx_refused: u64,
     /// The bench faults: ticks late past what the TCU's timeouts tolerate.
     pub stalls: StallLog,
+    /// The TCU's frames, from their arrival to the tick that applied them.
+    pub rx_latency: Option<FrameLatency>,
 }
 
 /// The sim thread's task.
@@ -103,6 +105,9 @@ pub struct SimTask<B: BenchSide> {
     tick_s: f64,
     /// The wall time last announced to the link for the next bench frames, ns.
     announced_ns: u64,
+    /// From each TCU frame's arrival (its bus timestamp) to the start of the tick that
+    /// applied it.
+    rx_latency: LatencyRecorder,
 }
 
 impl<B: BenchSide> SimTask<B> {
@@ -132,6 +137,7 @@ impl<B: BenchSide> SimTask<B> {
             stall,
             tick_s: 0.0,
             announced_ns: 0,
+            rx_latency: LatencyRecorder::new(),
         }
     }
 
@@ -181,6 +187,7 @@ impl<B: BenchSide> SimTask<B> {
             records_dropped: self.records_dropped,
             tx_refused: self.tx_refused,
             stalls: self.stall.finish(self.tick_s),
+            rx_latency: self.rx_latency.report(),
         }
     }
 }
@@ -189,6 +196,7 @@ impl<B: BenchSide> TickTask for SimTask<B> {
     fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
         let k = ctx.tick;
         while let Some(rx) = self.port.try_recv() {
+            self.rx_latency.record(rx.timestamp_ns, ctx.wake_ns);
             self.core.apply(k, &rx.frame);
             self.push(Record::Frame {
                 tick: k,

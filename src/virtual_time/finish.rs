@@ -58,6 +58,7 @@ pub fn finish<B: BenchSide>(
         tcu,
         tcu_error,
         tx_refused: 0,
+        rx_latency: None,
     };
     let journal = JournalSection {
         file: crate::journal::JOURNAL_FILE.into(),

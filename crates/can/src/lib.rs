@@ -32,7 +32,8 @@ pub use error::BusError;
 pub use fault::{FaultConfig, FaultConfigError, FaultKind, FaultSpec};
 pub use flood::{spawn_flood_on, FloodConfig, FloodHandle};
 pub use link::{
-    Due, LateSend, LinkConfig, LinkHandle, LinkReport, SimPort, TxLatency, TxWait, MAX_LATE_SENDS,
+    Due, FrameLatency, LateSend, LatencyRecorder, LinkConfig, LinkHandle, LinkReport, SimPort,
+    TxWait, MAX_LATE_SENDS,
 };
 pub use period::{PeriodReport, PeriodStats};
 pub use schedule::TxSchedule;

@@ -28,8 +28,7 @@ mod latency;
 pub use config::{LinkConfig, TxWait};
 use late::LateWatch;
 pub use late::{Due, LateSend, MAX_LATE_SENDS};
-pub use latency::TxLatency;
-use latency::TxLatencyRecorder;
+pub use latency::{FrameLatency, LatencyRecorder};
 
 /// Counters of the link (all threads), readable at any time.
 #[derive(Debug, Default)]
@@ -161,7 +160,7 @@ impl Shared {
     }
 }
 
-/// A frame in the tx queue, stamped when it was queued (for [`TxLatency`]), with when it
+/// A frame in the tx queue, stamped when it was queued (for [`FrameLatency`]), with when it
 /// was meant to leave (for [`LateSend`]).
 struct Queued {
     frame: Frame,
@@ -247,7 +246,7 @@ pub struct LinkReport {
     /// How long the frames sent waited in the link, from the sender's `try_send` to the
     /// bus; None when none was sent, or without link threads (virtual time: the master
     /// sends itself).
-    pub tx_latency: Option<TxLatency>,
+    pub tx_latency: Option<FrameLatency>,
     /// Frames that reached the bus later than the peer tolerates, or never did (sent with
     /// [`SimPort::try_send_due`], judged against [`LinkConfig::peer_timeouts`]), in the
     /// order the link saw them; at most [`MAX_LATE_SENDS`].
@@ -605,7 +604,7 @@ impl Tx {
                     .map(|c| PeriodStats::new(u64::from(c) * 1_000_000))
             })
             .collect();
-        let mut latency = TxLatencyRecorder::new();
+        let mut latency = LatencyRecorder::new();
         while let Some(Queued {
             frame,
             queued_ns,
@@ -667,7 +666,7 @@ impl Tx {
 #[derive(Default)]
 struct TxOutcome {
     periods: Vec<Option<PeriodStats>>,
-    latency: Option<TxLatency>,
+    latency: Option<FrameLatency>,
     late_sends: Vec<LateSend>,
     late_sends_not_recorded: u64,
 }

@@ -1,6 +1,7 @@
-//! How long a link's frames wait between the sender's `try_send` and the bus taking them:
-//! the link's own share of the bench's output latency (the sim thread's share, a tick that
-//! ends late, is in the timing report).
+//! How long frames wait on their way: the link's from the sender's `try_send` to the bus
+//! taking them (its share of the bench's output latency; the sim thread's share, a tick
+//! that ends late, is in the timing report), the bench's from a frame's arrival to the tick
+//! that applies it.
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
@@ -8,12 +9,13 @@ use serde::Serialize;
 /// Latencies above this are recorded as this (10 s: far past any peer's timeout).
 const HIGHEST_NS: u64 = 10_000_000_000;
 
-/// Queue-to-bus latency of the frames a link sent, µs: from [`super::SimPort::try_send`] to
-/// the bus's `send` returning (for SocketCAN: the frame is in the kernel's queue), on the
-/// link's clock. Percentiles over every frame sent, to the histogram's 3 significant digits.
+/// How long frames waited, µs of the clock that stamped both ends: for a link's sent
+/// frames ([`super::LinkReport::tx_latency`]) from [`super::SimPort::try_send`] to the bus's
+/// `send` returning (for SocketCAN: the frame is in the kernel's queue). Percentiles over
+/// every frame measured, to the histogram's 3 significant digits.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct TxLatency {
-    /// Frames measured (those the bus took).
+pub struct FrameLatency {
+    /// Frames measured.
     pub frames: u64,
     pub p50_us: f64,
     pub p99_us: f64,
@@ -21,34 +23,40 @@ pub struct TxLatency {
     pub max_us: f64,
 }
 
-/// The tx thread's record of [`TxLatency`]. Allocates once, when made (about 300 KB);
-/// `record` never allocates.
-pub(super) struct TxLatencyRecorder {
+/// The record of a [`FrameLatency`]. Allocates once, when made (about 300 KB); `record`
+/// never allocates, so a real-time thread may call it.
+pub struct LatencyRecorder {
     /// None only if the histogram could not be made (it cannot with these bounds): then
     /// nothing is measured, and the report says so by having no latency.
     hist: Option<Histogram<u64>>,
 }
 
-impl TxLatencyRecorder {
-    pub(super) fn new() -> Self {
+impl Default for LatencyRecorder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LatencyRecorder {
+    pub fn new() -> Self {
         Self {
             hist: Histogram::new_with_bounds(1, HIGHEST_NS, 3).ok(),
         }
     }
 
-    /// A frame queued at `queued_ns` that the bus took at `sent_ns` (a clock that went
-    /// backwards counts 0).
-    pub(super) fn record(&mut self, queued_ns: u64, sent_ns: u64) {
+    /// A frame that left one end at `from_ns` and reached the other at `to_ns` (a clock
+    /// that went backwards counts 0).
+    pub fn record(&mut self, from_ns: u64, to_ns: u64) {
         if let Some(h) = &mut self.hist {
-            h.saturating_record(sent_ns.saturating_sub(queued_ns).min(HIGHEST_NS));
+            h.saturating_record(to_ns.saturating_sub(from_ns).min(HIGHEST_NS));
         }
     }
 
-    /// The figures; None when no frame was sent.
-    pub(super) fn report(&self) -> Option<TxLatency> {
+    /// The figures; None when no frame was measured.
+    pub fn report(&self) -> Option<FrameLatency> {
         let h = self.hist.as_ref().filter(|h| !h.is_empty())?;
         let us = |ns: u64| ns as f64 / 1e3;
-        Some(TxLatency {
+        Some(FrameLatency {
             frames: h.len(),
             p50_us: us(h.value_at_quantile(0.5)),
             p99_us: us(h.value_at_quantile(0.99)),
@@ -64,7 +72,7 @@ mod tests {
 
     #[test]
     fn the_percentiles_are_of_every_recorded_frame() {
-        let mut r = TxLatencyRecorder::new();
+        let mut r = LatencyRecorder::new();
         assert_eq!(r.report(), None, "nothing sent, nothing to report");
         // 1000 frames: 989 of them 20 us, 10 of them 300 us, one 4 ms.
         for _ in 0..989 {
@@ -85,7 +93,7 @@ mod tests {
 
     #[test]
     fn a_clock_that_goes_back_counts_zero_and_a_huge_wait_the_ceiling() {
-        let mut r = TxLatencyRecorder::new();
+        let mut r = LatencyRecorder::new();
         r.record(2_000, 1_000);
         let l = r.report().expect("one frame");
         assert_eq!((l.frames, l.max_us), (1, 0.0));
