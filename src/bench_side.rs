@@ -2,7 +2,7 @@
 //! real-time run and its replay build the bench's: [`bench_frames_with`].
 
 use crate::frames::{BenchCommands, BenchFrames, BenchFramesSummary, BenchStatus};
-use dct_can::{FaultConfig, PeerHealth, SupervisionConfig};
+use dct_can::{FaultConfig, PeerHealth, PeerTimeout, SupervisionConfig};
 use dct_model::DriveLineOutputs;
 use dct_scenario::{DriverSample, Scenario};
 use dct_signals::{Codec, Frame};
@@ -41,6 +41,11 @@ pub trait BenchSide: Send {
     fn bus_report(&self) -> Option<BenchFramesSummary> {
         None
     }
+    /// The TCU's cyclic messages as this bench side supervises them, with their frame ids
+    /// (may allocate: called before the run); empty when it supervises none.
+    fn supervised(&self) -> Vec<(PeerTimeout, u32, bool)> {
+        Vec::new()
+    }
 }
 
 impl BenchSide for BenchFrames {
@@ -71,6 +76,9 @@ impl BenchSide for BenchFrames {
     }
     fn bus_report(&self) -> Option<BenchFramesSummary> {
         Some(self.summary())
+    }
+    fn supervised(&self) -> Vec<(PeerTimeout, u32, bool)> {
+        BenchFrames::supervised(self)
     }
 }
 

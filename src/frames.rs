@@ -317,6 +317,19 @@ impl BenchFrames {
         self.health.clone()
     }
 
+    /// The TCU's cyclic messages as the bench times them out, with their frame ids
+    /// (identifier, extended).
+    pub fn supervised(&self) -> Vec<(dct_can::PeerTimeout, u32, bool)> {
+        self.rx
+            .peer_timeouts()
+            .into_iter()
+            .filter_map(|t| {
+                let m = self.codec.messages().find(|m| m.name() == t.message)?;
+                Some((t, m.def().id, m.def().extended))
+            })
+            .collect()
+    }
+
     /// The watchdog's safe-state policy: while set, the safe state is in force whatever
     /// the TCU sends.
     pub fn set_forced_safe(&mut self, on: bool) {

@@ -329,8 +329,12 @@ pub fn closing_line(
             .map(|f| f.max_lag_ms)
             .fold(None, |m: Option<f64>, x| Some(m.map_or(x, |m| m.max(x))))
     };
-    let (stall, late_frames) = (worst(BenchFaultSource::Tick), worst(BenchFaultSource::Link));
-    let outcome = if verdicts.is_empty() && stall.or(late_frames).is_some() {
+    let (stall, late_frames, late_receipts) = (
+        worst(BenchFaultSource::Tick),
+        worst(BenchFaultSource::Link),
+        worst(BenchFaultSource::Receive),
+    );
+    let outcome = if verdicts.is_empty() && !facts.bench_faults.is_empty() {
         ScenarioOutcome::BenchFault
     } else {
         ScenarioOutcome::of(verdicts)
@@ -341,34 +345,39 @@ pub fn closing_line(
             t.timeout_ms, t.tolerated_lag_ms
         )
     });
-    match (outcome, stall, late_frames) {
-        (ScenarioOutcome::Fail, _, _) => format!(
+    match (outcome, stall, late_frames, late_receipts) {
+        (ScenarioOutcome::Fail, ..) => format!(
             "FAIL: the TCU failed {} of {} criteria (see above)",
             verdicts.iter().filter(|v| v.fails_scenario()).count(),
             verdicts.len()
         ),
-        (_, Some(stall_ms), _) => format!(
+        (_, Some(stall_ms), _, _) => format!(
             "this machine could not hold {rate} (longest stall {stall_ms:.1} ms, the TCU's \
              timeout {tolerance}); {invalid} verdicts INVALID; {advice}"
         ),
-        (_, None, Some(late_ms)) => format!(
+        (_, None, Some(late_ms), _) => format!(
             "the bench's ticks were on time but its frames reached the bus up to {late_ms:.1} \
              ms late (the TCU's timeout {tolerance}); {invalid} verdicts INVALID; {advice}"
         ),
-        (ScenarioOutcome::BenchFault, None, None) => format!(
+        (_, None, None, Some(late_ms)) => format!(
+            "the bench's ticks were on time but it applied the TCU's frames up to {late_ms:.1} \
+             ms after they arrived, past its own timeouts of them; {invalid} verdicts INVALID; \
+             {advice}"
+        ),
+        (ScenarioOutcome::BenchFault, None, None, None) => format!(
             "this machine could not hold {rate} ({} deadline misses, over the scenario's \
              limit); {advice}",
             facts.deadline_misses
         ),
-        (ScenarioOutcome::Pass, None, None) if verdicts.is_empty() => {
+        (ScenarioOutcome::Pass, None, None, None) if verdicts.is_empty() => {
             "done: the scenario has no criteria to judge".into()
         }
-        (ScenarioOutcome::Pass, None, None)
+        (ScenarioOutcome::Pass, None, None, None)
             if verdicts.iter().all(|v| v.outcome == Outcome::Skipped) =>
         {
             "NOTHING JUDGED: no criterion applies to this run".into()
         }
-        (ScenarioOutcome::Pass, None, None) => "PASS".into(),
+        (ScenarioOutcome::Pass, None, None, None) => "PASS".into(),
     }
 }
 

@@ -149,7 +149,12 @@ fn a_stall_just_under_the_tcu_timeout_keeps_the_verdicts() {
     assert_eq!(stalls.tolerated_lag_ms, Some(4.0));
     assert!((stalls.max_lag_ms - 3.99).abs() < 1e-9, "{stalls:?}");
     assert!(stalls.episodes.is_empty(), "{stalls:?}");
-    let f = facts(&stalls);
+    verdicts_pass(&stalls);
+}
+
+/// Judges the run of `faults`: every verdict PASS, and the closing line says so.
+fn verdicts_pass(faults: &StallLog) {
+    let f = facts(faults);
     let v = judge_all(&criteria(), &f);
     assert!(v.iter().all(|v| v.outcome == Outcome::Pass), "{v:?}");
     assert_eq!(ScenarioOutcome::of(&v), ScenarioOutcome::Pass);
@@ -243,14 +248,22 @@ fn the_sim_task_announces_the_release_of_the_next_tick_with_bench_frames() {
     }
 }
 
-/// A bus that takes no frame while the hand-driven clock is in `[from_ns, until_ns)`: a
-/// send started then waits (in real time) until the clock has reached `until_ns`, as a
-/// tx thread that lost its CPU would. 10 s at most: a hang, not a result.
+/// A bus that takes no frame while the hand-driven clock is in `sends`: a send started
+/// then waits (in real time) until the clock has left it, as a tx thread that lost its CPU
+/// would (10 s at most: a hang, not a result); and that hands over no frame received
+/// while the clock is in `receipts` before the clock has left it, as a starved rx thread
+/// would (the frames keep their arrival time).
 struct HeldBus {
     inner: dct_can::VirtualNode,
     clock: ManualClock,
-    from_ns: u64,
-    until_ns: u64,
+    sends: std::ops::Range<u64>,
+    receipts: std::ops::Range<u64>,
+}
+
+impl HeldBus {
+    fn held(&self, hold: &std::ops::Range<u64>) -> bool {
+        hold.contains(&dct_rt::Clock::now_ns(&self.clock))
+    }
 }
 
 impl Bus for HeldBus {
@@ -261,16 +274,15 @@ impl Bus for HeldBus {
         self.inner.fd_capable()
     }
     fn send(&self, frame: &dct_signals::Frame) -> Result<(), BusError> {
-        let start = Instant::now();
-        while (self.from_ns..self.until_ns).contains(&dct_rt::Clock::now_ns(&self.clock))
-            && start.elapsed() < Duration::from_secs(10)
-        {
-            std::thread::sleep(Duration::from_micros(20));
-        }
+        wait_until(|| !self.held(&self.sends));
         self.inner.send(frame)
     }
     fn recv(&self, timeout: Duration) -> Result<Option<RxFrame>, BusError> {
-        self.inner.recv(timeout)
+        let got = self.inner.recv(timeout)?;
+        if got.is_some() {
+            wait_until(|| !self.held(&self.receipts));
+        }
+        Ok(got)
     }
     fn reconnect(&self) -> Result<(), BusError> {
         self.inner.reconnect()
@@ -291,11 +303,7 @@ impl<T: TickTask> TickTask for InStepWithLink<T> {
     fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
         let o = self.inner.tick(ctx);
         if !self.hold_ns.contains(&dct_rt::Clock::now_ns(&self.clock)) {
-            let start = Instant::now();
-            while self.link.counts().tx_in_queue() > 0 && start.elapsed() < Duration::from_secs(10)
-            {
-                std::thread::sleep(Duration::from_micros(20));
-            }
+            wait_until(|| self.link.counts().tx_in_queue() == 0);
         }
         o
     }
@@ -314,8 +322,8 @@ fn run_with_link_held(hold_us: u64) -> StallLog {
     let held = HeldBus {
         inner: vbus.node(4096),
         clock: clock.clone(),
-        from_ns,
-        until_ns,
+        sends: from_ns..until_ns,
+        receipts: 0..0,
     };
     let link_config = LinkConfig {
         peer_timeouts: dct_bench::realtime::reference_tcu_timeouts().expect("TCU timeouts"),
@@ -341,9 +349,7 @@ fn frames_held_in_the_link_just_under_the_tcu_timeout_keep_the_verdicts() {
     // leaves 3.9-4.0 ms late: under the 4 ms BENCH_ClutchFb tolerates.
     let faults = run_with_link_held(3_990);
     assert!(faults.episodes.is_empty(), "{faults:?}");
-    let f = facts(&faults);
-    let v = judge_all(&criteria(), &f);
-    assert_eq!(verdicts::closing_line(&f, &v, 10_000.0, None), "PASS");
+    verdicts_pass(&faults);
 }
 
 #[test]
@@ -383,13 +389,7 @@ fn the_tcu_frames_wait_from_their_arrival_to_the_tick_that_applies_them() {
                 // Arrives at this tick's time, after its frames were drained: the next
                 // tick applies it, a period later.
                 self.tcu.send(&self.frame).expect("virtual bus");
-                let start = Instant::now();
-                while self.link.counts().rx_frames == 0 && start.elapsed() < Duration::from_secs(10)
-                {
-                    std::thread::sleep(Duration::from_micros(20));
-                }
-                // Counted before it is queued: give the rx thread time to queue it.
-                std::thread::sleep(Duration::from_millis(20));
+                until_received(&self.link);
             }
             o
         }
@@ -402,12 +402,7 @@ fn the_tcu_frames_wait_from_their_arrival_to_the_tick_that_applies_them() {
     let vbus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
     let bench = Arc::new(vbus.node(4096));
     let (task, link) = sim_task_on(&clock, 1.0, shared.clone(), bench, LinkConfig::default());
-    let codec = dct_signals::Codec::embedded().expect("embedded DBC");
-    let cmd = codec
-        .messages()
-        .find(|m| m.name() == "TCU_ClutchCmd")
-        .expect("TCU_ClutchCmd");
-    let frame = dct_signals::Frame::new(cmd.def().id, false, false, &[0; 8]).expect("frame");
+    let frame = tcu_clutch_cmd();
     let mut task = SendsAfter {
         inner: task,
         tcu: vbus.node(4096),
@@ -422,4 +417,116 @@ fn the_tcu_frames_wait_from_their_arrival_to_the_tick_that_applies_them() {
     assert_eq!(l.frames, 1);
     // One period (100 us) on this clock, more only if the rx thread was starved.
     assert!((100.0 - 0.1..=1_000.0).contains(&l.max_us), "{l:?}");
+}
+
+/// Runs the first 0.2 s of runup_a with every tick on time, a TCU frame arriving at 50 ms
+/// and the bench's receive path holding it for `hold_us`; returns the bench faults.
+fn run_with_receipt_held(hold_us: u64) -> StallLog {
+    /// Sends the TCU frame after tick `at`; after the hold, waits (real time) until the
+    /// link has received it, so that the next tick applies it.
+    struct TcuSendsOnce<T> {
+        inner: T,
+        tcu: dct_can::VirtualNode,
+        link: LinkHandle,
+        at: u64,
+        until_ns: u64,
+        frame: dct_signals::Frame,
+        waited: bool,
+    }
+    impl<T: TickTask> TickTask for TcuSendsOnce<T> {
+        fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
+            let o = self.inner.tick(ctx);
+            if ctx.tick == self.at {
+                self.tcu.send(&self.frame).expect("virtual bus");
+            }
+            if ctx.release_ns >= self.until_ns && !self.waited {
+                self.waited = true;
+                until_received(&self.link);
+            }
+            o
+        }
+        fn enter_safe_state(&mut self) {
+            self.inner.enter_safe_state()
+        }
+    }
+    let clock = ManualClock::new(0);
+    let shared = RtShared::new();
+    let (from_ns, until_ns) = (50_000_000, 50_000_000 + hold_us * 1000);
+    let vbus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
+    let held = HeldBus {
+        inner: vbus.node(4096),
+        clock: clock.clone(),
+        sends: 0..0,
+        receipts: from_ns..until_ns,
+    };
+    let (task, link) = sim_task_on(
+        &clock,
+        1.0,
+        shared.clone(),
+        Arc::new(held),
+        LinkConfig::default(),
+    );
+    let mut task = TcuSendsOnce {
+        inner: task,
+        tcu: vbus.node(4096),
+        link,
+        at: 500,
+        until_ns,
+        frame: tcu_clutch_cmd(),
+        waited: false,
+    };
+    run(&mut task, clock, 1.0, shared);
+    let TaskEnd { stalls, .. } = task.inner.finish();
+    task.link.stop();
+    assert!(stalls.max_lag_ms < 1e-9, "every tick on time: {stalls:?}");
+    stalls
+}
+
+#[test]
+fn a_tcu_frame_the_bench_applies_just_under_its_tolerance_late_keeps_the_verdicts() {
+    // Sent at tick 500, applied the tick after the first release past the hold: 3.5 ms
+    // and up to two ticks more, under the 4 ms (6 ms timeout of a 2 ms cycle) tolerated.
+    let faults = run_with_receipt_held(3_500);
+    assert!(faults.episodes.is_empty(), "{faults:?}");
+    verdicts_pass(&faults);
+}
+
+#[test]
+fn a_tcu_frame_the_bench_applies_past_its_tolerance_late_is_a_bench_fault() {
+    let faults = run_with_receipt_held(4_200);
+    assert_eq!(faults.episodes.len(), 1, "{faults:?}");
+    let e = &faults.episodes[0];
+    assert_eq!(e.source, BenchFaultSource::Receive, "{e:?}");
+    assert!((4.2 - 1e-9..=4.4 + 1e-9).contains(&e.max_lag_ms), "{e:?}");
+    assert_eq!(e.timeouts_crossed, vec!["TCU_ClutchCmd 6 ms".to_string()]);
+    let line = tcu_verdicts_are_invalid(&faults);
+    assert!(
+        line.starts_with("the bench's ticks were on time but it applied the TCU's frames up to 4."),
+        "{line}"
+    );
+}
+
+/// Waits (real time, 20 us naps) until `done`; 10 s at most: a hang, not a result.
+fn wait_until(done: impl Fn() -> bool) {
+    let start = Instant::now();
+    while !done() && start.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_micros(20));
+    }
+}
+
+/// Waits until `link` has received a frame, and a little more: it is counted before it is
+/// queued for the sim thread.
+fn until_received(link: &LinkHandle) {
+    wait_until(|| link.counts().rx_frames > 0);
+    std::thread::sleep(Duration::from_millis(20));
+}
+
+/// A `TCU_ClutchCmd` frame (its payload is not what these tests look at).
+fn tcu_clutch_cmd() -> dct_signals::Frame {
+    let codec = dct_signals::Codec::embedded().expect("embedded DBC");
+    let cmd = codec
+        .messages()
+        .find(|m| m.name() == "TCU_ClutchCmd")
+        .expect("TCU_ClutchCmd");
+    dct_signals::Frame::new(cmd.def().id, false, false, &[0; 8]).expect("frame")
 }

@@ -8,6 +8,7 @@
 //! - [`report`]: `summary.json`'s sections, the status line, the hang report;
 //! - [`tcu_node`]: where the TCU is, and the built-in one.
 
+pub mod late_receipts;
 pub mod report;
 pub mod setup;
 pub mod sim_task;

@@ -174,6 +174,11 @@ fn state_lines(
                 "the bench's frames reached the bus {:.1} ms late (its ticks on time)",
                 first.max_lag_ms
             ),
+            BenchFaultSource::Receive => format!(
+                "the bench applied the TCU's frames {:.1} ms after they arrived (its ticks on \
+                 time)",
+                first.max_lag_ms
+            ),
         };
         lines.push(format!(
             "  BENCH FAULT: from {:.3} s {late}, past the TCU's timeouts ({}); {} such \

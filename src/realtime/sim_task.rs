@@ -6,6 +6,7 @@
 use crate::bench_side::BenchSide;
 use crate::frames::{BenchState, BenchStatus};
 use crate::plant_core::PlantCore;
+use crate::realtime::late_receipts::LateReceipts;
 use crate::realtime::stall_watch::{StallLog, StallWatch};
 use crate::tick_record::TickRecord;
 use crossbeam_channel::{Sender, TrySendError};
@@ -108,6 +109,8 @@ pub struct SimTask<B: BenchSide> {
     /// From each TCU frame's arrival (its bus timestamp) to the start of the tick that
     /// applied it.
     rx_latency: LatencyRecorder,
+    /// The TCU frames applied later than the bench's supervision tolerates.
+    late_receipts: LateReceipts,
 }
 
 impl<B: BenchSide> SimTask<B> {
@@ -121,6 +124,7 @@ impl<B: BenchSide> SimTask<B> {
         stall: StallWatch,
     ) -> Self {
         let health = core.bench().health();
+        let supervised = core.bench().supervised();
         SimTask {
             core,
             port,
@@ -138,12 +142,14 @@ impl<B: BenchSide> SimTask<B> {
             tick_s: 0.0,
             announced_ns: 0,
             rx_latency: LatencyRecorder::new(),
+            late_receipts: LateReceipts::new(&supervised, 1.0),
         }
     }
 
     /// The run's time scale (wall / simulated), to judge its lags in simulated time.
     pub fn with_time_scale(mut self, time_scale: f64) -> Self {
         self.time_scale = time_scale;
+        self.late_receipts = LateReceipts::new(&self.core.bench().supervised(), time_scale);
         self
     }
 
@@ -182,11 +188,14 @@ impl<B: BenchSide> SimTask<B> {
     /// Closes the record queue (the writer then finishes) and gives back the parts.
     pub fn finish(mut self) -> TaskEnd<B> {
         self.records = None;
+        let stalls = self.stall.finish(self.tick_s);
+        let (late_receipts, not_recorded) =
+            self.late_receipts.finish(self.tick_s, &stalls.episodes);
         TaskEnd {
             core: self.core,
             records_dropped: self.records_dropped,
             tx_refused: self.tx_refused,
-            stalls: self.stall.finish(self.tick_s),
+            stalls: stalls.with_late_receipts(late_receipts, not_recorded),
             rx_latency: self.rx_latency.report(),
         }
     }
@@ -197,6 +206,8 @@ impl<B: BenchSide> TickTask for SimTask<B> {
         let k = ctx.tick;
         while let Some(rx) = self.port.try_recv() {
             self.rx_latency.record(rx.timestamp_ns, ctx.wake_ns);
+            self.late_receipts
+                .on_frame(k, &rx.frame, rx.timestamp_ns, ctx.wake_ns);
             self.core.apply(k, &rx.frame);
             self.push(Record::Frame {
                 tick: k,

@@ -104,6 +104,7 @@ impl StallWatch {
                 .collect(),
             episodes_not_recorded: self.not_recorded,
             late_sends_not_recorded: 0,
+            late_receipts_not_recorded: 0,
         }
     }
 }
@@ -171,6 +172,9 @@ pub struct StallLog {
     /// Late frames the link could not list ([`dct_can::MAX_LATE_SENDS`]), so not in
     /// `episodes`.
     pub late_sends_not_recorded: u64,
+    /// TCU frames applied too late past [`super::late_receipts::MAX_LATE_RECEIPTS`], so
+    /// not in `episodes`.
+    pub late_receipts_not_recorded: u64,
 }
 
 impl StallLog {
@@ -184,6 +188,7 @@ impl StallLog {
             episodes: Vec::new(),
             episodes_not_recorded: 0,
             late_sends_not_recorded: 0,
+            late_receipts_not_recorded: 0,
         }
     }
 
@@ -223,11 +228,23 @@ impl StallLog {
                 }),
             }
         }
+        self.add(faults);
+        self.late_sends_not_recorded += not_recorded;
+        self
+    }
+
+    /// Adds the TCU frames the bench applied too late
+    /// ([`super::late_receipts::LateReceipts::finish`]); the episodes stay in time order.
+    pub fn with_late_receipts(mut self, faults: Vec<BenchFault>, not_recorded: u64) -> StallLog {
+        self.add(faults);
+        self.late_receipts_not_recorded += not_recorded;
+        self
+    }
+
+    fn add(&mut self, faults: Vec<BenchFault>) {
         self.episodes.extend(faults);
         self.episodes
             .sort_by(|a, b| a.start_s.total_cmp(&b.start_s));
-        self.late_sends_not_recorded += not_recorded;
-        self
     }
 
     /// `"BENCH_ClutchFb 6 ms"`: the message with the TCU's timeout of it.

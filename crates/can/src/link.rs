@@ -16,7 +16,7 @@ use serde::Serialize;
 
 use dct_signals::{Codec, Frame};
 
-use crate::bus::{Bus, RxFrame};
+use crate::bus::{Bus, RxFrame, TimestampSource};
 use crate::candump::CandumpWriter;
 use crate::clock::Clock;
 use crate::error::BusError;
@@ -478,6 +478,7 @@ impl Rx {
             }
             match bus.recv(self.poll) {
                 Ok(Some(f)) => {
+                    let f = on_link_clock(f, clock, realtime_ns());
                     inc(&shared.counters.rx_frames);
                     to_log(self.log.as_ref(), shared, f.timestamp_ns, f.frame);
                     if self
@@ -506,6 +507,31 @@ impl Rx {
             }
         }
     }
+}
+
+/// `f` with its timestamp on the link's clock. A socket stamps frames with the system's
+/// realtime clock, which NTP may slew or step during a run, while the link's clock (the
+/// run's) advances monotonically from the realtime it read at start: so the frame's age by
+/// the realtime clock, `realtime_now_ns` less its stamp, is carried over to the link's
+/// clock as it is read. Then its wait until the sim thread applies it is measured on one
+/// clock. The virtual bus stamps frames with the link's clock already.
+fn on_link_clock(f: RxFrame, clock: &dyn Clock, realtime_now_ns: u64) -> RxFrame {
+    match f.source {
+        TimestampSource::Virtual => f,
+        TimestampSource::Kernel | TimestampSource::User => {
+            let age_ns = realtime_now_ns.saturating_sub(f.timestamp_ns);
+            RxFrame {
+                timestamp_ns: clock.now_ns().saturating_sub(age_ns),
+                ..f
+            }
+        }
+    }
+}
+
+fn realtime_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// How the tx thread waits on an empty queue.
@@ -695,8 +721,39 @@ fn log_loop(out: Box<dyn Write + Send>, iface: &str, queue: &Receiver<LogEntry>,
 
 #[cfg(test)]
 mod tests {
-    use super::announced_nap;
+    use super::{announced_nap, on_link_clock};
+    use crate::bus::{RxFrame, TimestampSource};
+    use crate::clock::ManualClock;
+    use dct_signals::Frame;
     use std::time::Duration;
+
+    #[test]
+    fn a_socket_stamp_is_carried_to_the_links_clock_by_its_age() {
+        let clock = ManualClock::new(5_000_000);
+        let f = |timestamp_ns, source| RxFrame {
+            frame: Frame::new(0x100, false, false, &[0; 8]).expect("frame"),
+            timestamp_ns,
+            source,
+        };
+        // Stamped 100 us before it was read, by a realtime clock far from the link's.
+        let read = on_link_clock(
+            f(1_000_500_000, TimestampSource::Kernel),
+            &clock,
+            1_000_600_000,
+        );
+        assert_eq!(read.timestamp_ns, 4_900_000);
+        assert_eq!(read.source, TimestampSource::Kernel);
+        // A stamp ahead of the realtime clock (it stepped back): no age.
+        let read = on_link_clock(
+            f(2_000_000_000, TimestampSource::User),
+            &clock,
+            1_000_000_000,
+        );
+        assert_eq!(read.timestamp_ns, 5_000_000);
+        // The virtual bus stamps on the link's clock already.
+        let read = on_link_clock(f(123, TimestampSource::Virtual), &clock, 1_000_000_000);
+        assert_eq!(read.timestamp_ns, 123);
+    }
 
     #[test]
     fn an_announcing_sender_lets_the_tx_thread_sleep_until_its_next_frame() {

@@ -281,6 +281,11 @@ impl RxSupervisor {
         self.health.clone()
     }
 
+    /// The peer's cyclic messages as this supervisor times them out.
+    pub fn peer_timeouts(&self) -> Vec<PeerTimeout> {
+        peer_timeouts(&self.codec, &self.peer, &self.config)
+    }
+
     fn grace_us(&self) -> u64 {
         (self.config.startup_grace_ms.max(0.0) * 1000.0) as u64
     }

@@ -86,6 +86,10 @@ pub enum BenchFaultSource {
     /// bus later than that, or never (the interface was lost): the link's doing, or a
     /// smaller lag and the link's wait together.
     Link,
+    /// The ticks were on time, within what the TCU tolerates, but the TCU's frames reached
+    /// the sim thread later than the bench's own supervision tolerates: the bench may have
+    /// judged the TCU silent for its own delay (its rx thread's, or a smaller lag's).
+    Receive,
 }
 
 /// What a run measured, for the verdicts. Lockstep runs have no deadlines and no bus
