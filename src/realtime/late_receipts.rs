@@ -9,6 +9,7 @@
 //! measured from the frame's bus timestamp (its arrival) to the start of the tick that
 //! applied it. [`LateReceipts`] runs on the sim thread: preallocated, it never allocates.
 
+use crate::realtime::stall_watch::{faults_of_late_frames, in_tick_fault, LateFrame};
 use dct_can::PeerTimeout;
 use dct_scenario::{BenchFault, BenchFaultSource};
 use dct_signals::Frame;
@@ -100,38 +101,21 @@ impl LateReceipts {
     /// of the one before, leaving out those applied in a tick of `tick_faults` (the tick's
     /// own lateness explains them); and the receipts past [`MAX_LATE_RECEIPTS`].
     pub fn finish(&self, tick_s: f64, tick_faults: &[BenchFault]) -> (Vec<BenchFault>, u64) {
-        let in_tick_fault = |at_s: f64| {
-            tick_faults
-                .iter()
-                .any(|e| at_s >= e.start_s - 1e-9 && at_s <= e.start_s + e.length_s + 1e-9)
-        };
-        let mut faults: Vec<BenchFault> = Vec::new();
-        for l in &self.late {
+        let frames = self.late.iter().filter_map(|l| {
             let at_s = l.tick as f64 * tick_s;
-            if in_tick_fault(at_s) {
-                continue;
+            if in_tick_fault(tick_faults, at_s) {
+                return None;
             }
             let delay_ms = l.delay_ns as f64 / 1e6 / self.time_scale;
-            // It arrived `delay` before it was applied: the bench's delay began then.
-            let start_s = (at_s - delay_ms / 1e3).max(0.0);
-            let name = &self.watched[l.watched].name;
-            match faults.last_mut() {
-                Some(f) if start_s <= f.start_s + f.length_s => {
-                    f.length_s = f.length_s.max(at_s - f.start_s);
-                    f.max_lag_ms = f.max_lag_ms.max(delay_ms);
-                    if !f.timeouts_crossed.contains(name) {
-                        f.timeouts_crossed.push(name.clone());
-                    }
-                }
-                _ => faults.push(BenchFault {
-                    start_s,
-                    length_s: at_s - start_s,
-                    max_lag_ms: delay_ms,
-                    timeouts_crossed: vec![name.clone()],
-                    source: BenchFaultSource::Receive,
-                }),
-            }
-        }
+            Some(LateFrame {
+                // It arrived `delay` before it was applied: the bench's delay began then.
+                start_s: (at_s - delay_ms / 1e3).max(0.0),
+                end_s: at_s,
+                late_ms: delay_ms,
+                crossed: self.watched[l.watched].name.clone(),
+            })
+        });
+        let faults = faults_of_late_frames(frames, BenchFaultSource::Receive);
         (faults, self.not_recorded)
     }
 }

@@ -156,6 +156,53 @@ fn fault_of(e: &StallEpisode, timeouts: &[PeerTimeout], tick_s: f64) -> BenchFau
     }
 }
 
+/// Whether the tick at simulated `at_s` lies in one of the tick faults among `episodes`:
+/// then the tick's own lateness explains a frame it sent or applied late.
+pub fn in_tick_fault(episodes: &[BenchFault], at_s: f64) -> bool {
+    episodes.iter().any(|e| {
+        e.source == BenchFaultSource::Tick
+            && at_s >= e.start_s - 1e-9
+            && at_s <= e.start_s + e.length_s + 1e-9
+    })
+}
+
+/// A frame of the bench's I/O, late: when the delay began and ended (simulated s), how
+/// late it was (simulated ms), and the timeout it crossed (`"BENCH_ClutchFb 6 ms"`).
+pub struct LateFrame {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub late_ms: f64,
+    pub crossed: String,
+}
+
+/// Late frames, in the order given, as bench faults of `source`: a frame whose delay
+/// began before the fault ahead of it ended joins that fault.
+pub fn faults_of_late_frames(
+    frames: impl IntoIterator<Item = LateFrame>,
+    source: BenchFaultSource,
+) -> Vec<BenchFault> {
+    let mut faults: Vec<BenchFault> = Vec::new();
+    for l in frames {
+        match faults.last_mut() {
+            Some(f) if l.start_s <= f.start_s + f.length_s => {
+                f.length_s = f.length_s.max(l.end_s - f.start_s);
+                f.max_lag_ms = f.max_lag_ms.max(l.late_ms);
+                if !f.timeouts_crossed.contains(&l.crossed) {
+                    f.timeouts_crossed.push(l.crossed);
+                }
+            }
+            _ => faults.push(BenchFault {
+                start_s: l.start_s,
+                length_s: l.end_s - l.start_s,
+                max_lag_ms: l.late_ms,
+                timeouts_crossed: vec![l.crossed],
+                source,
+            }),
+        }
+    }
+    faults
+}
+
 /// The `bench_faults` section of summary.json.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct StallLog {
@@ -198,36 +245,18 @@ impl StallLog {
     /// frames whose due times fall within the previous one's lateness are one fault. The
     /// episodes stay in time order.
     pub fn with_late_sends(mut self, late: &[LateSend], not_recorded: u64) -> StallLog {
-        let by_tick = |l: &LateSend| {
-            self.episodes.iter().any(|e| {
-                e.source == BenchFaultSource::Tick
-                    && l.due_s >= e.start_s - 1e-9
-                    && l.due_s <= e.start_s + e.length_s + 1e-9
-            })
-        };
-        let mut rest: Vec<&LateSend> = late.iter().filter(|l| !by_tick(l)).collect();
+        let mut rest: Vec<&LateSend> = late
+            .iter()
+            .filter(|l| !in_tick_fault(&self.episodes, l.due_s))
+            .collect();
         rest.sort_by(|a, b| a.due_s.total_cmp(&b.due_s));
-        let mut faults: Vec<BenchFault> = Vec::new();
-        for l in rest {
-            let end_s = l.due_s + l.late_ms / 1e3;
-            let crossed = self.timeout_name(&l.message);
-            match faults.last_mut() {
-                Some(f) if l.due_s <= f.start_s + f.length_s => {
-                    f.length_s = f.length_s.max(end_s - f.start_s);
-                    f.max_lag_ms = f.max_lag_ms.max(l.late_ms);
-                    if !f.timeouts_crossed.contains(&crossed) {
-                        f.timeouts_crossed.push(crossed);
-                    }
-                }
-                _ => faults.push(BenchFault {
-                    start_s: l.due_s,
-                    length_s: end_s - l.due_s,
-                    max_lag_ms: l.late_ms,
-                    timeouts_crossed: vec![crossed],
-                    source: BenchFaultSource::Link,
-                }),
-            }
-        }
+        let frames = rest.into_iter().map(|l| LateFrame {
+            start_s: l.due_s,
+            end_s: l.due_s + l.late_ms / 1e3,
+            late_ms: l.late_ms,
+            crossed: self.timeout_name(&l.message),
+        });
+        let faults = faults_of_late_frames(frames, BenchFaultSource::Link);
         self.add(faults);
         self.late_sends_not_recorded += not_recorded;
         self
