@@ -15,8 +15,8 @@ use dct_bench::verdicts;
 use dct_can::{Bus, BusError, LinkConfig, LinkHandle, RxFrame, TxSchedule, VirtualBus};
 use dct_rt::{ManualClock, RtConfig, RtShared, TickContext, TickLoop, TickOutcome, TickTask};
 use dct_scenario::{
-    judge_all, BenchFaultSource, CriterionKind, CriterionSpec, Judges, Outcome, RunFacts, Scenario,
-    ScenarioOutcome,
+    judge_all, BenchFault, BenchFaultSource, CriterionKind, CriterionSpec, Judges, Outcome,
+    RunFacts, Scenario, ScenarioOutcome,
 };
 use std::path::Path;
 use std::sync::Arc;
@@ -148,12 +148,13 @@ fn a_stall_just_under_the_tcu_timeout_keeps_the_verdicts() {
     let stalls = run_with_lag(3_990);
     assert_eq!(stalls.tolerated_lag_ms, Some(4.0));
     assert!((stalls.max_lag_ms - 3.99).abs() < 1e-9, "{stalls:?}");
-    assert!(stalls.episodes.is_empty(), "{stalls:?}");
     verdicts_pass(&stalls);
 }
 
-/// Judges the run of `faults`: every verdict PASS, and the closing line says so.
+/// Judges the run of `faults`: no bench fault, every verdict PASS, and the closing line
+/// says so.
 fn verdicts_pass(faults: &StallLog) {
+    assert!(faults.episodes.is_empty(), "{faults:?}");
     let f = facts(faults);
     let v = judge_all(&criteria(), &f);
     assert!(v.iter().all(|v| v.outcome == Outcome::Pass), "{v:?}");
@@ -164,8 +165,7 @@ fn verdicts_pass(faults: &StallLog) {
 #[test]
 fn a_stall_just_over_the_tcu_timeout_invalidates_the_tcu_verdicts() {
     let stalls = run_with_lag(4_010);
-    assert_eq!(stalls.episodes.len(), 1, "{stalls:?}");
-    let e = &stalls.episodes[0];
+    let e = the_one_fault(&stalls, BenchFaultSource::Tick);
     // Tick 1001 (0.1001 s) started 4.01 ms late; the catch-up ticks after it start 100 µs
     // less late each (they cost nothing on this clock), so one tick was over 4 ms.
     assert!((e.start_s - 0.1001).abs() < 1e-9, "{e:?}");
@@ -176,6 +176,14 @@ fn a_stall_just_over_the_tcu_timeout_invalidates_the_tcu_verdicts() {
         line.starts_with("this machine could not hold 10 kHz (longest stall 4.0 ms"),
         "{line}"
     );
+}
+
+/// The one bench fault of `faults`, of `source`.
+fn the_one_fault(faults: &StallLog, source: BenchFaultSource) -> &BenchFault {
+    assert_eq!(faults.episodes.len(), 1, "{faults:?}");
+    let e = &faults.episodes[0];
+    assert_eq!(e.source, source, "{e:?}");
+    e
 }
 
 /// Judges the run of `faults`: every TCU criterion INVALID, the bench's own PASS, the run
@@ -312,34 +320,72 @@ impl<T: TickTask> TickTask for InStepWithLink<T> {
     }
 }
 
-/// Runs the first 0.2 s of runup_a with every tick on time, but the bench's link holding
-/// its frames from 50 ms for `hold_us`; returns the bench faults, ticks' and link's.
-fn run_with_link_held(hold_us: u64) -> StallLog {
+/// A sim task and its link on a hand-driven clock, the link's bus a [`HeldBus`] on the
+/// virtual bus `vbus` (for a TCU node to join).
+struct HeldRig {
+    clock: ManualClock,
+    shared: Arc<RtShared>,
+    vbus: VirtualBus,
+    task: SimTask<BenchFrames>,
+    link: LinkHandle,
+}
+
+/// The rig of the held-bus tests: the bus holds its sends in `sends` and its receipts in
+/// `receipts` (ns of the hand-driven clock).
+fn held_rig(
+    sends: std::ops::Range<u64>,
+    receipts: std::ops::Range<u64>,
+    link_config: LinkConfig,
+) -> HeldRig {
     let clock = ManualClock::new(0);
     let shared = RtShared::new();
-    let (from_ns, until_ns) = (50_000_000, 50_000_000 + hold_us * 1000);
     let vbus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
     let held = HeldBus {
         inner: vbus.node(4096),
         clock: clock.clone(),
-        sends: from_ns..until_ns,
-        receipts: 0..0,
+        sends,
+        receipts,
     };
+    let (task, link) = sim_task_on(&clock, 1.0, shared.clone(), Arc::new(held), link_config);
+    HeldRig {
+        clock,
+        shared,
+        vbus,
+        task,
+        link,
+    }
+}
+
+/// The hold of the held-bus tests: from 50 ms, `hold_us` long (ns of the hand-driven clock).
+fn hold_from_50_ms(hold_us: u64) -> std::ops::Range<u64> {
+    50_000_000..50_000_000 + hold_us * 1000
+}
+
+/// The stall log of a finished held-bus run, whose ticks must all have been on time.
+fn ticks_on_time(task: SimTask<BenchFrames>) -> StallLog {
+    let TaskEnd { stalls, .. } = task.finish();
+    assert!(stalls.max_lag_ms < 1e-9, "every tick on time: {stalls:?}");
+    stalls
+}
+
+/// Runs the first 0.2 s of runup_a with every tick on time, but the bench's link holding
+/// its frames from 50 ms for `hold_us`; returns the bench faults, ticks' and link's.
+fn run_with_link_held(hold_us: u64) -> StallLog {
+    let hold = hold_from_50_ms(hold_us);
     let link_config = LinkConfig {
         peer_timeouts: dct_bench::realtime::reference_tcu_timeouts().expect("TCU timeouts"),
         ..LinkConfig::default()
     };
-    let (task, link) = sim_task_on(&clock, 1.0, shared.clone(), Arc::new(held), link_config);
+    let rig = held_rig(hold.clone(), 0..0, link_config);
     let mut in_step = InStepWithLink {
-        inner: task,
-        link,
-        clock: clock.clone(),
-        hold_ns: from_ns..until_ns,
+        inner: rig.task,
+        link: rig.link,
+        clock: rig.clock.clone(),
+        hold_ns: hold,
     };
-    run(&mut in_step, clock, 1.0, shared);
-    let TaskEnd { stalls, .. } = in_step.inner.finish();
+    run(&mut in_step, rig.clock, 1.0, rig.shared);
+    let stalls = ticks_on_time(in_step.inner);
     let report = in_step.link.stop();
-    assert!((stalls.max_lag_ms) < 1e-9, "every tick on time: {stalls:?}");
     stalls.with_late_sends(&report.late_sends, report.late_sends_not_recorded)
 }
 
@@ -348,16 +394,13 @@ fn frames_held_in_the_link_just_under_the_tcu_timeout_keep_the_verdicts() {
     // The frame due at 50 ms is released up to a tick after the hold begins, so it
     // leaves 3.9-4.0 ms late: under the 4 ms BENCH_ClutchFb tolerates.
     let faults = run_with_link_held(3_990);
-    assert!(faults.episodes.is_empty(), "{faults:?}");
     verdicts_pass(&faults);
 }
 
 #[test]
 fn frames_held_in_the_link_past_the_tcu_timeout_are_a_bench_fault_with_ticks_on_time() {
     let faults = run_with_link_held(4_200);
-    assert_eq!(faults.episodes.len(), 1, "{faults:?}");
-    let e = &faults.episodes[0];
-    assert_eq!(e.source, BenchFaultSource::Link, "{e:?}");
+    let e = the_one_fault(&faults, BenchFaultSource::Link);
     // BENCH_ClutchFb (2 ms) is due at 50 ms, released up to a tick after the hold began,
     // and leaves 4.1-4.2 ms late, past its 4 ms; the slower messages held with it stay
     // within theirs.
@@ -449,36 +492,21 @@ fn run_with_receipt_held(hold_us: u64) -> StallLog {
             self.inner.enter_safe_state()
         }
     }
-    let clock = ManualClock::new(0);
-    let shared = RtShared::new();
-    let (from_ns, until_ns) = (50_000_000, 50_000_000 + hold_us * 1000);
-    let vbus = VirtualBus::with_clock("vbench", Arc::new(clock.clone()));
-    let held = HeldBus {
-        inner: vbus.node(4096),
-        clock: clock.clone(),
-        sends: 0..0,
-        receipts: from_ns..until_ns,
-    };
-    let (task, link) = sim_task_on(
-        &clock,
-        1.0,
-        shared.clone(),
-        Arc::new(held),
-        LinkConfig::default(),
-    );
+    let hold = hold_from_50_ms(hold_us);
+    let until_ns = hold.end;
+    let rig = held_rig(0..0, hold, LinkConfig::default());
     let mut task = TcuSendsOnce {
-        inner: task,
-        tcu: vbus.node(4096),
-        link,
+        inner: rig.task,
+        tcu: rig.vbus.node(4096),
+        link: rig.link,
         at: 500,
         until_ns,
         frame: tcu_clutch_cmd(),
         waited: false,
     };
-    run(&mut task, clock, 1.0, shared);
-    let TaskEnd { stalls, .. } = task.inner.finish();
+    run(&mut task, rig.clock, 1.0, rig.shared);
+    let stalls = ticks_on_time(task.inner);
     task.link.stop();
-    assert!(stalls.max_lag_ms < 1e-9, "every tick on time: {stalls:?}");
     stalls
 }
 
@@ -487,16 +515,13 @@ fn a_tcu_frame_the_bench_applies_just_under_its_tolerance_late_keeps_the_verdict
     // Sent at tick 500, applied the tick after the first release past the hold: 3.5 ms
     // and up to two ticks more, under the 4 ms (6 ms timeout of a 2 ms cycle) tolerated.
     let faults = run_with_receipt_held(3_500);
-    assert!(faults.episodes.is_empty(), "{faults:?}");
     verdicts_pass(&faults);
 }
 
 #[test]
 fn a_tcu_frame_the_bench_applies_past_its_tolerance_late_is_a_bench_fault() {
     let faults = run_with_receipt_held(4_200);
-    assert_eq!(faults.episodes.len(), 1, "{faults:?}");
-    let e = &faults.episodes[0];
-    assert_eq!(e.source, BenchFaultSource::Receive, "{e:?}");
+    let e = the_one_fault(&faults, BenchFaultSource::Receive);
     assert!((4.2 - 1e-9..=4.4 + 1e-9).contains(&e.max_lag_ms), "{e:?}");
     assert_eq!(e.timeouts_crossed, vec!["TCU_ClutchCmd 6 ms".to_string()]);
     let line = tcu_verdicts_are_invalid(&faults);

@@ -22,7 +22,9 @@ pub const MAX_LATE_RECEIPTS: usize = 256;
 struct Watched {
     id: u32,
     extended: bool,
-    /// How late (wall ns) the bench may apply its frame.
+    /// How late (simulated us) the bench may apply its frame.
+    tolerated_us: u64,
+    /// The same in wall ns, at the run's time scale.
     tolerated_ns: u64,
     /// `"TCU_ClutchCmd 6 ms"`: the message and the bench's timeout of it.
     name: String,
@@ -54,7 +56,8 @@ impl LateReceipts {
             .map(|(t, id, extended)| Watched {
                 id: *id,
                 extended: *extended,
-                tolerated_ns: (t.tolerated_lag_us() as f64 * 1e3 * time_scale) as u64,
+                tolerated_us: t.tolerated_lag_us(),
+                tolerated_ns: 0,
                 name: format!("{} {} ms", t.message, t.timeout_us as f64 / 1e3),
             })
             .collect::<Vec<_>>();
@@ -63,11 +66,21 @@ impl LateReceipts {
         } else {
             MAX_LATE_RECEIPTS
         };
-        LateReceipts {
+        let mut receipts = LateReceipts {
             watched,
             late: Vec::with_capacity(capacity),
             not_recorded: 0,
-            time_scale,
+            time_scale: 1.0,
+        };
+        receipts.set_time_scale(time_scale);
+        receipts
+    }
+
+    /// Judges against the tolerances stretched by `time_scale` (wall / simulated) from now on.
+    pub fn set_time_scale(&mut self, time_scale: f64) {
+        self.time_scale = time_scale;
+        for w in &mut self.watched {
+            w.tolerated_ns = (w.tolerated_us as f64 * 1e3 * time_scale) as u64;
         }
     }
 
@@ -176,5 +189,13 @@ mod tests {
         }
         assert_eq!(w.finish(1e-4, &[]).1, 2);
         assert!(LateReceipts::new(&[], 1.0).late.capacity() == 0);
+        // Built at scale 1, then told the run's scale: the same 150 ms is tolerated.
+        let mut w = LateReceipts::new(&supervised, 1.0);
+        w.set_time_scale(50.0);
+        w.on_frame(100, &frame, 0, 150_000_000);
+        assert!(w.finish(1e-4, &[]).0.is_empty());
+        w.on_frame(200, &frame, 0, 250_000_000);
+        let (faults, _) = w.finish(1e-4, &[]);
+        assert!((faults[0].max_lag_ms - 5.0).abs() < 1e-9, "{faults:?}");
     }
 }

@@ -149,7 +149,7 @@ impl<B: BenchSide> SimTask<B> {
     /// The run's time scale (wall / simulated), to judge its lags in simulated time.
     pub fn with_time_scale(mut self, time_scale: f64) -> Self {
         self.time_scale = time_scale;
-        self.late_receipts = LateReceipts::new(&self.core.bench().supervised(), time_scale);
+        self.late_receipts.set_time_scale(time_scale);
         self
     }
 

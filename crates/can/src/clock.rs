@@ -2,7 +2,7 @@
 //! virtual bus stamp frames with [`Clock::now_ns`]; candump logs want UNIX time, which
 //! [`SystemClock`] (the wall-anchored [`dct_clock::WallClock`]) gives.
 
-pub use dct_clock::{Clock, ManualClock, WallClock};
+pub use dct_clock::{unix_ns, Clock, ManualClock, WallClock};
 
 /// The clock buses use by default: nanoseconds since the UNIX epoch, read once at start and
 /// advanced by the monotonic clock.

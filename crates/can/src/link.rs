@@ -9,7 +9,7 @@ use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
-use std::time::Duration;
+use std::time::{Duration, SystemTime};
 
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TryRecvError, TrySendError};
 use serde::Serialize;
@@ -18,7 +18,7 @@ use dct_signals::{Codec, Frame};
 
 use crate::bus::{Bus, RxFrame, TimestampSource};
 use crate::candump::CandumpWriter;
-use crate::clock::Clock;
+use crate::clock::{unix_ns, Clock};
 use crate::error::BusError;
 use crate::period::{PeriodReport, PeriodStats};
 
@@ -478,7 +478,7 @@ impl Rx {
             }
             match bus.recv(self.poll) {
                 Ok(Some(f)) => {
-                    let f = on_link_clock(f, clock, realtime_ns());
+                    let f = on_link_clock(f, clock, unix_ns(SystemTime::now()));
                     inc(&shared.counters.rx_frames);
                     to_log(self.log.as_ref(), shared, f.timestamp_ns, f.frame);
                     if self
@@ -526,12 +526,6 @@ fn on_link_clock(f: RxFrame, clock: &dyn Clock, realtime_now_ns: u64) -> RxFrame
             }
         }
     }
-}
-
-fn realtime_ns() -> u64 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos() as u64)
 }
 
 /// How the tx thread waits on an empty queue.

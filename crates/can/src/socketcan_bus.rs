@@ -3,7 +3,7 @@
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{PoisonError, RwLock};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, SystemTime};
 
 use dct_signals::Frame;
 use socketcan::id::FdFlags;
@@ -13,6 +13,7 @@ use socketcan::{
 };
 
 use crate::bus::{Bus, RxFrame, TimestampSource};
+use crate::clock::unix_ns;
 use crate::error::BusError;
 
 /// MTU of a CAN FD capable interface (struct canfd_frame); classic ones have 16.
@@ -199,12 +200,6 @@ fn from_fd(f: &CanFdFrame) -> Option<Frame> {
     Some(out)
 }
 
-fn wall_ns(t: SystemTime) -> u64 {
-    t.duration_since(UNIX_EPOCH)
-        .map(|d| d.as_nanos() as u64)
-        .unwrap_or(0)
-}
-
 impl Bus for SocketCanBus {
     fn name(&self) -> &str {
         &self.iface
@@ -279,8 +274,8 @@ impl Bus for SocketCanBus {
         match read {
             Ok((Some(frame), ts)) => {
                 let (timestamp_ns, source) = match ts.socket {
-                    Some(t) => (wall_ns(t), TimestampSource::Kernel),
-                    None => (wall_ns(SystemTime::now()), TimestampSource::User),
+                    Some(t) => (unix_ns(t), TimestampSource::Kernel),
+                    None => (unix_ns(SystemTime::now()), TimestampSource::User),
                 };
                 Ok(Some(RxFrame {
                     frame,

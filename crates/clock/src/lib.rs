@@ -71,6 +71,13 @@ impl Clock for MonotonicClock {
     }
 }
 
+/// `t` as nanoseconds since the UNIX epoch (CLOCK_REALTIME: the clock of the kernel's socket
+/// timestamps and of candump logs); 0 before the epoch.
+pub fn unix_ns(t: SystemTime) -> u64 {
+    t.duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
 /// Nanoseconds since the UNIX epoch: the wall time read once at start, advanced by the
 /// monotonic clock, so that periods and outage durations stay honest when NTP steps the
 /// wall clock during a run. candump logs are stamped with it.
@@ -82,13 +89,9 @@ pub struct WallClock {
 
 impl WallClock {
     pub fn new() -> Self {
-        let start_wall_ns = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
         WallClock {
             start_monotonic_ns: monotonic_ns(),
-            start_wall_ns,
+            start_wall_ns: unix_ns(SystemTime::now()),
         }
     }
 }
