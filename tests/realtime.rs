@@ -123,6 +123,15 @@ fn a_run_writes_every_report_and_logs_both_directions() {
     assert!(s["bus"]["link"]["tx_frames"].as_u64().unwrap() > 100);
     assert!(!s["bus"]["tcu"].is_null(), "the built-in TCU's report");
     assert!(!s["phases"].as_array().unwrap().is_empty());
+    // The model's step is part of every tick: none of its figures exceeds exec_us's.
+    let exec = &timing.exec_us;
+    for (key, exec_us) in [("p50", exec.p50), ("p99", exec.p99), ("max", exec.max)] {
+        let step_us = s["plant_step_us"][key].as_f64().expect("plant_step_us");
+        assert!(
+            step_us > 0.0 && step_us <= exec_us * 1.001,
+            "plant_step_us.{key} {step_us} against exec_us.{key} {exec_us}"
+        );
+    }
     // The CPU shares of timing.json, in the summary too.
     assert_eq!(s["cpu"]["sim_share"], timing.thread_cpu.sim_share);
     assert_eq!(s["cpu"]["helpers_share"], timing.thread_cpu.helpers_share);

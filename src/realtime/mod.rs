@@ -303,6 +303,7 @@ fn gather<B: BenchSide>(
         tx_refused,
         stalls,
         rx_latency,
+        plant_step_us,
     } = task.finish();
     let mut out = writer
         .join()
@@ -326,7 +327,7 @@ fn gather<B: BenchSide>(
         records_dropped,
         error: journal_error,
     };
-    let summary = report::realtime_summary(
+    let mut summary = report::realtime_summary(
         scenario,
         timing,
         &mut out,
@@ -336,6 +337,7 @@ fn gather<B: BenchSide>(
         journal,
         stalls,
     );
+    summary.plant_step_us = plant_step_us;
     Ok((summary, out.series))
 }
 

@@ -78,6 +78,12 @@ pub struct RealtimeSummary {
     /// Real-time runs: the bench's share of a CPU (every thread in timing.json `thread_cpu`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cpu: Option<CpuSection>,
+    /// Real-time runs: the model's step in each tick (the driver, the commands in force and
+    /// the plant's `DriveLine::step`), wall us, the same figures as timing.json `exec_us`:
+    /// what of the tick's execution is the model; the rest is the bench's own work (frames,
+    /// records). Per tick it is part of the tick, so each figure is at most `exec_us`'s.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_step_us: Option<dct_rt::Summary>,
 }
 
 /// The `cpu` section of summary.json: how much of a CPU the sim thread and the bench's helper
@@ -270,6 +276,7 @@ pub(super) fn realtime_summary(
         safe_state_from_s: out.safe_state_tick.map(|k| k as f64 * scenario.tick_s()),
         step: None,
         cpu: Some(CpuSection::of(&timing.thread_cpu)),
+        plant_step_us: None,
     }
 }
 

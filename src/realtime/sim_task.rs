@@ -11,7 +11,7 @@ use crate::realtime::stall_watch::{StallLog, StallWatch};
 use crate::tick_record::TickRecord;
 use crossbeam_channel::{Sender, TrySendError};
 use dct_can::{FrameLatency, LatencyRecorder, PeerHealth, SimPort};
-use dct_rt::{RtShared, TickContext, TickOutcome, TickTask};
+use dct_rt::{Quantity, RtShared, TickContext, TickOutcome, TickTask};
 use dct_signals::Frame;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::Arc;
@@ -82,6 +82,8 @@ pub struct TaskEnd<B: BenchSide> {
     pub stalls: StallLog,
     /// The TCU's frames, from their arrival to the tick that applied them.
     pub rx_latency: Option<FrameLatency>,
+    /// The plant's step in each tick, wall us on the link's clock; None before any tick.
+    pub plant_step_us: Option<dct_rt::Summary>,
 }
 
 /// The sim thread's task.
@@ -111,6 +113,8 @@ pub struct SimTask<B: BenchSide> {
     rx_latency: LatencyRecorder,
     /// The TCU frames applied later than the bench's supervision tolerates.
     late_receipts: LateReceipts,
+    /// How long the plant's step took in each tick: the model's share of `exec_us`.
+    plant_step: Quantity,
 }
 
 impl<B: BenchSide> SimTask<B> {
@@ -143,6 +147,7 @@ impl<B: BenchSide> SimTask<B> {
             announced_ns: 0,
             rx_latency: LatencyRecorder::new(),
             late_receipts: LateReceipts::new(&supervised, 1.0),
+            plant_step: Quantity::new(),
         }
     }
 
@@ -197,6 +202,7 @@ impl<B: BenchSide> SimTask<B> {
             tx_refused: self.tx_refused,
             stalls: stalls.with_late_receipts(late_receipts, not_recorded),
             rx_latency: self.rx_latency.report(),
+            plant_step_us: (self.plant_step.count() > 0).then(|| self.plant_step.summary()),
         }
     }
 }
@@ -219,7 +225,10 @@ impl<B: BenchSide> TickTask for SimTask<B> {
             self.live.safe_state.store(true, Ordering::Relaxed);
             self.push(Record::SafeState { tick: k });
         }
+        let step_start_ns = self.port.now_ns();
         let step = self.core.step(k);
+        self.plant_step
+            .record(self.port.now_ns().saturating_sub(step_start_ns));
         let state = BenchStatus {
             sim_time_s: ctx.sim_time_s(),
             deadline_misses: self.shared.status().deadline_misses,

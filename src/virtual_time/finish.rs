@@ -87,6 +87,7 @@ pub fn finish<B: BenchSide>(
         step: Some(report),
         // The step report has where the wall time went.
         cpu: None,
+        plant_step_us: None,
     };
     crate::rundir::write_json(&dir.join("summary.json"), &summary).context("summary.json")?;
     crate::rundir::write_json(&dir.join(STEP_FILE), &summary.step).context(STEP_FILE)?;

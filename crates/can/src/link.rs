@@ -219,6 +219,11 @@ impl SimPort {
         self.shared.up.load(Ordering::Acquire)
     }
 
+    /// The link's clock now, ns: the one it stamps frames with (a run's own clock).
+    pub fn now_ns(&self) -> u64 {
+        self.clock.now_ns()
+    }
+
     /// Promises that no frame is queued before `wall_ns` (the link's clock), so that a tx
     /// thread that waits with [`TxWait::Announced`] sleeps until then instead of polling.
     /// Call it after queuing the frames of this tick: a frame queued before the announced

@@ -41,7 +41,7 @@ pub use machine::{MachineInfo, SysRoot};
 pub use report::{TimingReport, TIMING_JSON, TIMING_PNG, TIMING_TXT};
 pub use sched::RtGrants;
 pub use shared::{Condition, LiveStatus, LoopState, RtShared};
-pub use stats::{HistBin, LatencyPoint, Summary};
+pub use stats::{HistBin, LatencyPoint, Quantity, Summary};
 pub use thread_cpu::{ThreadCpu, ThreadCpuReport};
 pub use tick_loop::{StopReason, TickContext, TickLoop, TickOutcome, TickTask};
 pub use watchdog::{PolicyActions, PolicyEvent, Watchdog};

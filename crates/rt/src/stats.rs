@@ -193,23 +193,35 @@ impl LatencySeries {
     }
 }
 
-/// One histogram with exact min, max and mean beside it (hdrhistogram rounds those).
+/// Durations of one kind, one per tick: a histogram with exact min, max and mean beside it
+/// (hdrhistogram rounds those), summed up as a [`Summary`] (what timing.json gives for
+/// `exec_us`). Allocates its fixed table (~256 kB) when made; `record` never allocates, so
+/// the sim thread may time a part of its tick with one.
 #[derive(Debug)]
-struct Quantity {
+pub struct Quantity {
     hist: Histogram<u64>,
     min_ns: u64,
     max_ns: u64,
     sum_ns: u128,
 }
 
+impl Default for Quantity {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
 impl Quantity {
-    fn new() -> Self {
+    pub fn new() -> Self {
         // 1 ns .. 1 h at 3 significant digits: a fixed ~256 kB table, never resized.
-        let hist = match Histogram::new_with_bounds(1, HIST_MAX_NS, 3) {
+        let mut hist = match Histogram::new_with_bounds(1, HIST_MAX_NS, 3) {
             Ok(h) => h,
             // The bounds are constants known to be valid.
             Err(e) => unreachable!("hdrhistogram bounds: {e:?}"),
         };
+        // Touch every page now, so that no record takes a page fault (calloc'd memory is
+        // mapped lazily; with mlockall it is already resident, without it this helps).
+        hist.reset();
         Quantity {
             hist,
             min_ns: u64::MAX,
@@ -218,14 +230,21 @@ impl Quantity {
         }
     }
 
-    fn record(&mut self, v_ns: u64) {
+    /// One duration, ns.
+    pub fn record(&mut self, v_ns: u64) {
         self.hist.saturating_record(v_ns);
         self.min_ns = self.min_ns.min(v_ns);
         self.max_ns = self.max_ns.max(v_ns);
         self.sum_ns += u128::from(v_ns);
     }
 
-    fn summary(&self) -> Summary {
+    /// How many were recorded.
+    pub fn count(&self) -> u64 {
+        self.hist.len()
+    }
+
+    /// The figures, us; all 0 when nothing was recorded.
+    pub fn summary(&self) -> Summary {
         let n = self.hist.len();
         if n == 0 {
             return Summary::default();
@@ -345,11 +364,9 @@ impl TimingRecorder {
     }
 
     /// Touch every page now, so the first ticks take no page faults (calloc'd memory
-    /// is mapped lazily; with mlockall it is already resident, without it this helps).
+    /// is mapped lazily; with mlockall it is already resident, without it this helps). The
+    /// quantities touch their own ([`Quantity::new`]).
     fn prefault(&mut self) {
-        for q in [&mut self.wake, &mut self.exec, &mut self.turnaround] {
-            q.hist.reset();
-        }
         for c in self.cyclic.iter_mut() {
             *c = std::hint::black_box(0);
         }
