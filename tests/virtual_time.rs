@@ -194,7 +194,11 @@ fn bench_frame_faults_reproduce_exactly_in_virtual_time() {
 /// A scripted TCU: Ready, then for each TimeSync(k) the frames `answer(k, counter)` gives
 /// (the counter is the peer's alive counter, advanced by the script); ends on SilFinal.
 fn scripted(answer: impl Fn(u16, &mut u8) -> Vec<Frame> + Send + 'static) -> VirtualTcu {
-    let peer: SilPeer = Box::new(move |node: VirtualNode| {
+    VirtualTcu::InProcess(scripted_peer(answer))
+}
+
+fn scripted_peer(answer: impl Fn(u16, &mut u8) -> Vec<Frame> + Send + 'static) -> SilPeer {
+    Box::new(move |node: VirtualNode| {
         let mut counter = 0u8;
         node.send(&protocol::step_done(Answer::Ready, counter))
             .map_err(|e| e.to_string())?;
@@ -217,8 +221,7 @@ fn scripted(answer: impl Fn(u16, &mut u8) -> Vec<Frame> + Send + 'static) -> Vir
                 node.send(&f).map_err(|e| e.to_string())?;
             }
         }
-    });
-    VirtualTcu::InProcess(peer)
+    })
 }
 
 fn done(step: u16, frames: u16, counter: &mut u8) -> Frame {
@@ -246,6 +249,33 @@ fn scripted_run(duration_s: f64, tcu: VirtualTcu) -> (tempfile::TempDir, Virtual
         assert!(dir.path().join(f).exists(), "{f} not written");
     }
     (dir, r)
+}
+
+/// The in-process TCU's startup wait is the step timeout: it must start once the bench is
+/// set up (its journal and candump log open), not before, or a VM that stretches the
+/// bench's setup to seconds leaves it waiting out its timeout before step 0 (seen in CI:
+/// 97 Ready frames, then no answer to TimeSync(0)).
+#[test]
+fn the_in_process_tcu_starts_once_the_bench_is_set_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("candump.log");
+    let was_set_up = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let seen = was_set_up.clone();
+    let inner = scripted_peer(|k, c| vec![done(k, 0, c)]);
+    let peer: SilPeer = Box::new(move |node: VirtualNode| {
+        *seen.lock().unwrap() = Some(log.exists());
+        inner(node)
+    });
+    let s = scenario("runup_a");
+    let r = run_with(
+        dir.path(),
+        &s,
+        0.01,
+        VirtualTcu::InProcess(peer),
+        Duration::from_secs(5),
+    );
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(*was_set_up.lock().unwrap(), Some(true));
 }
 
 #[test]

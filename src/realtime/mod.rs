@@ -43,6 +43,10 @@ pub const CANDUMP_FILE: &str = "candump.log";
 /// and locked at start), so a writer delayed by a loaded machine catches up instead of
 /// the journal losing ticks (a dropped record ends what replay can check).
 pub const RECORD_QUEUE: usize = 50_000;
+/// The same queue in virtual time, where the master blocks on a full queue (nobody is late
+/// there): it only smooths the writer's naps and flushes. The real-time queue's 58 MB took
+/// 57 ms to initialise natively and seconds in a loaded TCG VM, on every run of a campaign.
+pub const VIRTUAL_RECORD_QUEUE: usize = 4_096;
 
 /// The executive's settings for a bench run when the scenario has no `[rt]` table: the
 /// executive's defaults, but a warning on deadline misses and the safe state when the TCU

@@ -156,7 +156,7 @@ where
     let scenario = &prepared.recorded.scenario;
     let initial = *core.outputs();
     let (bus, peer) = open_bus(tcu)?;
-    let (rec_tx, rec_rx) = crossbeam_channel::bounded(crate::realtime::RECORD_QUEUE);
+    let (rec_tx, rec_rx) = crossbeam_channel::bounded(crate::realtime::VIRTUAL_RECORD_QUEUE);
     let writer = writer::start_writer(
         &dir,
         scenario,
@@ -183,6 +183,10 @@ where
         rt.watchdog.silent_tcu.policy,
     )
     .map_err(anyhow::Error::msg)?;
+    // The in-process TCU starts only now, with the bench ready for its first Ready: its
+    // startup wait (the step timeout) must not be spent on the bench's own setup, which a
+    // loaded VM can stretch to seconds.
+    let peer = peer.map(start_peer).transpose()?;
     let (stop_reason, error) = drive(&mut master, &shared);
     let wall = started.elapsed();
     let done = finish::Ended {
@@ -194,19 +198,21 @@ where
     finish::finish(&dir, scenario, &opts.base, master, writer, &initial, done)
 }
 
-/// The in-process virtual bus with the peer's thread on its own node, or the interface.
-fn open_bus(tcu: VirtualTcu) -> anyhow::Result<(Arc<dyn Bus>, Option<PeerThread>)> {
+/// The in-process TCU, not yet started: its node of the virtual bus and its loop.
+struct WaitingPeer {
+    node: VirtualNode,
+    peer: SilPeer,
+}
+
+/// The in-process virtual bus with a node for the peer, or the interface.
+fn open_bus(tcu: VirtualTcu) -> anyhow::Result<(Arc<dyn Bus>, Option<WaitingPeer>)> {
     match tcu {
         VirtualTcu::InProcess(peer) => {
             // Timestamps of the virtual bus are not used: the log is stamped in simulated time.
             let vbus = VirtualBus::with_clock("vbus0", Arc::new(dct_can::ManualClock::new(0)));
             let buffer = dct_can::virtual_bus::DEFAULT_NODE_BUFFER;
-            let (tcu_node, bench_node) = (vbus.node(buffer), vbus.node(buffer));
-            let t = std::thread::Builder::new()
-                .name("dct-sil-tcu".into())
-                .spawn(move || peer(tcu_node))
-                .context("cannot start the TCU thread")?;
-            Ok((Arc::new(bench_node), Some(t)))
+            let (node, bench_node) = (vbus.node(buffer), vbus.node(buffer));
+            Ok((Arc::new(bench_node), Some(WaitingPeer { node, peer })))
         }
         VirtualTcu::Interface(iface) => {
             // `unix:NAME`: the host-only datagram pair of dct_sil (a TCU process on a host
@@ -216,6 +222,15 @@ fn open_bus(tcu: VirtualTcu) -> anyhow::Result<(Arc<dyn Bus>, Option<PeerThread>
             Ok((bus, None))
         }
     }
+}
+
+/// The in-process TCU's thread, on its node.
+fn start_peer(p: WaitingPeer) -> anyhow::Result<PeerThread> {
+    let WaitingPeer { node, peer } = p;
+    std::thread::Builder::new()
+        .name("dct-sil-tcu".into())
+        .spawn(move || peer(node))
+        .context("cannot start the TCU thread")
 }
 
 /// The handshake and every step; the final TimeSync in every case (the TCU then ends).

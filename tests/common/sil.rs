@@ -113,11 +113,13 @@ impl PairRun {
     pub fn assert_same_as_in_process(&self, sc: &Path, dir: &Path) {
         let in_process = dir.join("in-process");
         let o = bench(sc, &in_process, None);
+        // stderr too: the in-process TCU's own error is a warning there.
         assert_eq!(
             o.status.code(),
             Some(0),
-            "{}",
-            String::from_utf8_lossy(&o.stdout)
+            "{}\n{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
         );
         assert_same_run(&self.out, &in_process);
     }
