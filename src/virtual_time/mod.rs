@@ -66,7 +66,7 @@ impl VirtualTcu {
 /// The built-in TCU under the step protocol (`bench_timeout`: how long it waits for the
 /// bench's next TimeSync; `poll`: how long it polls before blocking): the very loop `dct-tcu --clock virtual` runs, on a node of the
 /// in-process virtual bus, so an in-process run and a run over an interface step the TCU
-/// the same way (tests/virtual_time.rs compares their journals).
+/// the same way (tests/integration/virtual_time.rs compares their journals).
 pub fn builtin_peer(
     tcu: dct_tcu::can_tcu::CanTcu,
     bench_timeout: Duration,

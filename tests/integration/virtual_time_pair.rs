@@ -1,10 +1,10 @@
 //! `dct-bench run --clock virtual` and `dct-tcu --clock virtual` as two processes over a
 //! host-only Unix datagram pair (`--iface unix:NAME`): the run steps exactly as the same run
 //! with the built-in TCU in process (the same journal, so every tick's digest; the same
-//! candump log apart from the wall-timed Ready frames). tests/vcan_e2e.rs checks the same
+//! candump log apart from the wall-timed Ready frames). tests/integration/vcan_e2e.rs checks the same
 //! over vcan0 in the VM.
 
-mod common;
+use crate::common;
 
 use common::sil;
 use std::process::Command;

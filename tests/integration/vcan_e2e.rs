@@ -19,12 +19,12 @@
 //!     10 s run-up with strategy (a), (b): each shifts 1-2, 2-3, 3-4, ends in 4th (bench and
 //!     TCU), passes every criterion, never enters the safe state, never loses the bench, and
 //!     rattles (Σ over the phases of rattle_index_w × duration, printed). That the same run
-//!     rattles as in lockstep is checked on the host (tests/virtual_time.rs).
+//!     rattles as in lockstep is checked on the host (tests/integration/virtual_time.rs).
 //!   - `vcan_virtual_time_c_example_tcu_runs_to_the_final_step`: the C example TCU (vcan4).
 //!
-//! By hand: `scripts/vcan-vm/nextest -p dct-bench --test vcan_e2e -- --run-ignored only`.
+//! By hand: `scripts/vcan-vm/nextest -p dct-bench --test integration -- --run-ignored only -E 'test(/^vcan_e2e::/)'`.
 
-mod common;
+use crate::common;
 
 use common::child;
 use common::sil::{self, configs, runup};
@@ -250,7 +250,7 @@ struct RunUp {
     iface: &'static str,
     wall_s: f64,
     steps_per_s: f64,
-    /// Σ rattle_index_w × duration over all phases (J): the figure tests/paper_results.rs prints.
+    /// Σ rattle_index_w × duration over all phases (J): the figure tests/integration/paper_results.rs prints.
     rattle_energy_j: f64,
     /// The same over the shift phases only (synchronising, preselect, crossing, inertia).
     shift_rattle_energy_j: f64,
@@ -357,7 +357,7 @@ impl RunUp {
 /// The paper's run-up over SocketCAN in virtual time, strategy (a) (and (b) below): a full
 /// 10 s run-up to 4th with dct-tcu as a separate process. That it rattles as the lockstep
 /// run does is checked on the host for the same virtual-time run in process
-/// (tests/virtual_time.rs; a lockstep run costs ~1 min of the VM's emulated floating
+/// (tests/integration/virtual_time.rs; a lockstep run costs ~1 min of the VM's emulated floating
 /// point), and that the vcan run steps exactly as the in-process one by
 /// `vcan_virtual_time_runs_repeat_and_step_as_in_process`.
 #[test]

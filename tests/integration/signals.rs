@@ -3,7 +3,7 @@
 //! is never judged on the part that ran (exit 6, every verdict NOT JUDGED). In virtual time
 //! the other side is told (the bench's final TimeSync) or names what it was left waiting for.
 
-mod common;
+use crate::common;
 
 use common::{child, sil};
 use std::path::{Path, PathBuf};

@@ -2,7 +2,7 @@
 //! simulated time: the plant (bench-configs/dct_paper.toml, scenario runup_a) on one node,
 //! a `CanTcu` on the other. Also: E2E faults noticed by the TCU, a silent TCU noticed by the
 //! bench, the bus path against the direct lockstep path (the `dct-tcu` node and binary:
-//! tests/tcu_node.rs).
+//! tests/integration/tcu_node.rs).
 
 use std::sync::Arc;
 use std::time::Duration;
@@ -20,10 +20,7 @@ use dct_signals::Codec;
 use dct_tcu::can_tcu::{silent_from, BenchLink, CanTcu, CanTcuConfig};
 use dct_tcu::{ShiftPhase, Tcu, TcuOutputs};
 
-#[global_allocator]
-static GLOBAL: dct_testkit::CountingAlloc = dct_testkit::CountingAlloc;
-
-mod common;
+use crate::common;
 use common::{codec, driveline, scenario};
 
 /// Plant and bench frames on one node, the CAN TCU on another, one 100 µs tick at a time.

@@ -3,7 +3,7 @@
 //! a virtual-time run, and every protocol fault with a scripted TCU peer on the in-process
 //! virtual bus. Nothing here asserts a speed: the benchmark is examples/bench_virtual_time.rs.
 
-mod common;
+use crate::common;
 
 use common::sil::read;
 use dct_bench::realtime::{self, RealtimeOptions};
@@ -435,7 +435,7 @@ fn a_frame_count_mismatch_names_what_was_expected_and_seen() {
 /// The full 10 s run-ups (a) and (b) in virtual time, built-in TCU in process: the lockstep
 /// run's shifts, and its rattle impact energy within a factor of 2 (the TCU's frames arrive
 /// one 1 ms step later than in lockstep, and rattle is chaotic). The same runs over vcan0
-/// (tests/vcan_e2e.rs, in the VM) step exactly as these (the journals are compared there).
+/// (tests/integration/vcan_e2e.rs, in the VM) step exactly as these (the journals are compared there).
 #[test]
 fn virtual_time_runups_shift_and_rattle_as_in_lockstep() {
     for name in ["runup_a", "runup_b"] {

@@ -14,7 +14,7 @@
 //! configs changes them: update the golden files with
 //!
 //! ```sh
-//! DCT_UPDATE_GOLDEN=1 cargo nextest run --test golden
+//! DCT_UPDATE_GOLDEN=1 cargo nextest run --test integration -E 'test(/^golden::/)'
 //! ```
 //!
 //! and commit them with the change, saying in the message why the run-up changed (the diff
@@ -94,8 +94,8 @@ fn digests_text(series: u64, summary: &str) -> String {
     let mut h = Fnv::new();
     h.bytes(summary.as_bytes());
     let mut out = String::from(
-        "# Golden digests of the lockstep run-up (a): see tests/golden.rs.\n\
-         # Update: DCT_UPDATE_GOLDEN=1 cargo nextest run --test golden\n",
+        "# Golden digests of the lockstep run-up (a): see tests/integration/golden.rs.\n\
+         # Update: DCT_UPDATE_GOLDEN=1 cargo nextest run --test integration -E 'test(/^golden::/)'\n",
     );
     let _ = writeln!(out, "series {series:016x}");
     let _ = writeln!(out, "summary {:016x}", h.0);
@@ -113,7 +113,7 @@ fn check(name: &str, got: &str) -> Result<(), String> {
     }
     let want = std::fs::read_to_string(&path).map_err(|e| {
         format!(
-            "{}: {e}; create it with {UPDATE_ENV}=1 cargo nextest run --test golden",
+            "{}: {e}; create it with {UPDATE_ENV}=1 cargo nextest run --test integration -E 'test(/^golden::/)'",
             path.display()
         )
     })?;
@@ -129,7 +129,7 @@ fn check(name: &str, got: &str) -> Result<(), String> {
         .unwrap_or_else(|| "the files differ in length".into());
     Err(format!(
         "{} changed ({first}). If the change is meant, run {UPDATE_ENV}=1 cargo nextest run \
-         --test golden and commit the golden files, saying why the run-up changed",
+         --test integration -E 'test(/^golden::/)' and commit the golden files, saying why the run-up changed",
         path.display()
     ))
 }

@@ -49,7 +49,7 @@ fn sim_path(p: &Path, out: &Path) -> (i32, String, String) {
 /// bus, stepped by the bench, fault windows and supervision on simulated time. Deterministic
 /// whatever the load of the machine (in real time these runs turned into bench faults when
 /// the shared cores stalled the sim thread); the real-time path has its own tests in
-/// tests/realtime.rs and tests/bench_fault.rs.
+/// tests/integration/realtime.rs and tests/integration/bench_fault.rs.
 fn run(path: &Path, out: &Path) -> (i32, String, String) {
     bench(
         &[

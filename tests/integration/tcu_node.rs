@@ -1,6 +1,6 @@
 //! The `dct-tcu` node against a paced bench in process on threads, and the binary's errors for
 //! a missing interface and bad arguments or configs. (dct-tcu as a process over vcan0, stopped
-//! by SIGTERM, is tests/vcan_e2e.rs's wall-clock smoke test.)
+//! by SIGTERM, is tests/integration/vcan_e2e.rs's wall-clock smoke test.)
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -11,11 +11,8 @@ use dct_can::{Bus, FaultConfig, SupervisionConfig, VirtualBus};
 use dct_tcu::can_tcu::node::{run_node, NodeOptions};
 use dct_tcu::can_tcu::{CanTcu, CanTcuConfig};
 
-mod common;
+use crate::common;
 use common::{codec, driveline, root, scenario};
-
-#[global_allocator]
-static GLOBAL: dct_testkit::CountingAlloc = dct_testkit::CountingAlloc;
 
 /// What a bench paced on the wall clock saw of the TCU.
 struct PacedBench {
