@@ -12,14 +12,18 @@
 //! - `vcan_virtual_time_*` run in virtual time (docs/bus.md, "Virtual time"): no time scale,
 //!   no wall clock on the simulation path, so a loaded VM cannot corrupt the run; each on an
 //!   interface of its own, two at a time.
-//!   - `vcan_virtual_time_runs_repeat_and_step_as_in_process`: two runs over vcan3 give the
-//!     same journal (every tick's digest) and candump log, and both equal the same run with the
-//!     built-in TCU on the in-process virtual bus.
-//!   - `vcan_virtual_time_full_runup_a_reaches_4th` (vcan1), `..._b_...` (vcan2): the paper's
-//!     10 s run-up with strategy (a), (b): each shifts 1-2, 2-3, 3-4, ends in 4th (bench and
-//!     TCU), passes every criterion, never enters the safe state, never loses the bench, and
-//!     rattles (Σ over the phases of rattle_index_w × duration, printed). That the same run
-//!     rattles as in lockstep is checked on the host (tests/integration/virtual_time.rs).
+//!   - `vcan_virtual_time_runs_repeat_and_step_as_in_process`: two runs of strategy (b) over
+//!     vcan3 give the same journal (every tick's digest) and candump log, and both equal the
+//!     same run with the built-in TCU on the in-process virtual bus.
+//!   - `vcan_virtual_time_full_runup_a_reaches_4th` (vcan1): the paper's 10 s run-up with
+//!     strategy (a): it shifts 1-2, 2-3, 3-4, ends in 4th (bench and TCU), passes every
+//!     criterion, never enters the safe state, never loses the bench, and rattles (Σ over the
+//!     phases of rattle_index_w × duration, printed). That the same run rattles as in lockstep
+//!     is checked on the host (tests/integration/virtual_time.rs), for (b) too.
+//!
+//!   Strategy (b)'s full run-up is not repeated over vcan: the determinism test shows its
+//!   steps over vcan are the in-process run's, tick for tick, and the host runs the whole
+//!   in-process (b). Over vcan it cost the VM phase about 100 s of CI's wall time.
 //!   - `vcan_virtual_time_c_example_tcu_runs_to_the_final_step`: the C example TCU (vcan4).
 //!
 //! By hand: `scripts/vcan-vm/nextest -p dct-bench --test integration -- --run-ignored only -E 'test(/^vcan_e2e::/)'`.
@@ -38,7 +42,6 @@ use std::process::{Child, Command, Stdio};
 /// wall-clock test runs alone (.config/nextest.toml), dct-can's exchange test uses vcan0.
 const WALL_IFACE: &str = "vcan0";
 const RUNUP_A_IFACE: &str = "vcan1";
-const RUNUP_B_IFACE: &str = "vcan2";
 const REPEAT_IFACE: &str = "vcan3";
 const C_EXAMPLE_IFACE: &str = "vcan4";
 /// The bench's IDs (BENCH_ClutchFb, BENCH_TransSpeeds, BENCH_Engine) and the TCU's
@@ -354,7 +357,7 @@ impl RunUp {
     }
 }
 
-/// The paper's run-up over SocketCAN in virtual time, strategy (a) (and (b) below): a full
+/// The paper's run-up over SocketCAN in virtual time, strategy (a): a full
 /// 10 s run-up to 4th with dct-tcu as a separate process. That it rattles as the lockstep
 /// run does is checked on the host for the same virtual-time run in process
 /// (tests/integration/virtual_time.rs; a lockstep run costs ~1 min of the VM's emulated floating
@@ -368,20 +371,12 @@ fn vcan_virtual_time_full_runup_a_reaches_4th() {
     }
 }
 
-#[test]
-#[ignore = "needs vcan: run by scripts/test-all in the VM"]
-fn vcan_virtual_time_full_runup_b_reaches_4th() {
-    if vcan_available(RUNUP_B_IFACE) {
-        full_runup("b", RUNUP_B_IFACE).check_rattles();
-    }
-}
-
 /// Determinism over a real CAN socket: `dct-bench run --clock virtual` against `dct-tcu
 /// --clock virtual` over vcan3, twice, then the same scenario with the built-in TCU on the
 /// in-process virtual bus. All three journals (every TCU frame applied at its tick, every
 /// tick's digest) and candump logs (simulated-time stamps; the wall-timed Ready frames left
-/// out) are identical. The run-up's first 3 s: the launch and the 1-2 shift, every
-/// criterion passed.
+/// out) are identical. The first 3 s of run-up (b): the launch, the 1-2 shift and the 3rd
+/// gear preselected while running in 2nd, every criterion passed.
 #[test]
 #[ignore = "needs vcan: run by scripts/test-all in the VM"]
 fn vcan_virtual_time_runs_repeat_and_step_as_in_process() {
@@ -389,8 +384,8 @@ fn vcan_virtual_time_runs_repeat_and_step_as_in_process() {
         return;
     }
     let d = tempfile::tempdir().expect("temp dir");
-    let sc = runup(d.path(), "a", 3.0, 2);
-    let runs = ["first", "second"].map(|name| sil::pair(d.path(), name, &sc, REPEAT_IFACE, "a"));
+    let sc = runup(d.path(), "b", 3.0, 2);
+    let runs = ["first", "second"].map(|name| sil::pair(d.path(), name, &sc, REPEAT_IFACE, "b"));
     for p in &runs {
         p.assert_passed_to_the_final_step();
         check_candump(&p.out, REPEAT_IFACE);
