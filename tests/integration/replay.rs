@@ -143,7 +143,14 @@ fn a_corrupted_journal_fails_replay_naming_the_tick() {
         .chain(1..clutch.len() / 2)
         .find(|&i| changes(i))
         .map(|i| *clutch[i])
-        .expect("a clutch command that changes");
+        .unwrap_or_else(|| {
+            // Seen once under load (the message was lost): say what the recorded run held.
+            panic!(
+                "no clutch command that changes, alone in its tick, before the safe state \
+                 (tick {safe_from}): {} clutch commands in the journal",
+                clutch.len()
+            )
+        });
     let gone = tmp.path().join("frame-dropped");
     copy_run(tmp.path(), &gone);
     let mut body = String::new();
@@ -158,9 +165,9 @@ fn a_corrupted_journal_fails_replay_naming_the_tick() {
     });
     assert!(removed);
     let o = replay::replay_run_dir(&gone, replay::bench_frames_for).unwrap();
-    let m = o
-        .first_mismatch
-        .expect("a missing command frame must change the plant");
+    let m = o.first_mismatch.unwrap_or_else(|| {
+        panic!("the clutch command dropped at tick {tick} ({line}) did not change the plant")
+    });
     assert!(
         m.tick >= tick,
         "mismatch at {} before the frame's tick {tick}",
