@@ -44,8 +44,9 @@ pub const CANDUMP_FILE: &str = "candump.log";
 /// the journal losing ticks (a dropped record ends what replay can check).
 pub const RECORD_QUEUE: usize = 50_000;
 /// The same queue in virtual time, where the master blocks on a full queue (nobody is late
-/// there): it only smooths the writer's naps and flushes. The real-time queue's 58 MB took
-/// 57 ms to initialise natively and seconds in a loaded TCG VM, on every run of a campaign.
+/// there): it only smooths the writer's naps and flushes. With the real-time queue's 58 MB
+/// a 0.1 s virtual-time run took 99 ms of wall time natively, with this one 37-50 ms (medians
+/// of 15 runs each), and a loaded TCG VM spent seconds in that set-up, on every run.
 pub const VIRTUAL_RECORD_QUEUE: usize = 4_096;
 
 /// The executive's settings for a bench run when the scenario has no `[rt]` table: the

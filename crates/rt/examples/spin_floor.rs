@@ -26,6 +26,11 @@ struct Args {
     /// CPU to pin to (default: the last allowed CPU).
     #[arg(long)]
     cpu: Option<usize>,
+    /// Hold the 0 us PM QoS request on /dev/cpu_dma_latency meanwhile (root), as `dct-bench
+    /// run` does by default: every idle CPU polls. On a VM whose host caps its CPU time the
+    /// polling vCPUs count as busy, and the floor then shows what that costs this CPU.
+    #[arg(long)]
+    idle_poll: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -46,8 +51,20 @@ fn main() -> anyhow::Result<()> {
         cpu: a.cpu,
         ..RtConfig::default()
     };
+    let (grant, _hold) = if a.idle_poll {
+        dct_rt::idle_poll::hold(std::path::Path::new(dct_rt::idle_poll::CPU_DMA_LATENCY), 0)
+    } else {
+        (dct_rt::sched::Grant::default(), None)
+    };
+    anyhow::ensure!(
+        !a.idle_poll || grant.granted,
+        "--idle-poll: {}",
+        grant.detail
+    );
     // The interval is the period of the rate (whole Hz), as the executive's.
     let f = spin_floor(&cfg, a.duration_s)?;
-    println!("{}", serde_json::to_string(&f)?);
+    let mut out = serde_json::to_value(&f)?;
+    out["idle_poll"] = a.idle_poll.into();
+    println!("{}", serde_json::to_string(&out)?);
     Ok(())
 }
