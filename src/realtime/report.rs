@@ -338,6 +338,9 @@ pub fn print_console_summary(r: &super::RealtimeRun) {
         t.queue_overflows
     );
     println!("  {}", t.thread_cpu.summary_line());
+    if let Some(r) = &t.recurring_stalls {
+        println!("  recurring stalls: {}", r.detail);
+    }
     println!("{}", final_line(s));
     for line in bench_state_lines(s) {
         println!("{line}");

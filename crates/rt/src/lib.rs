@@ -23,6 +23,7 @@ pub mod executive;
 pub mod hang_guard;
 pub mod idle_poll;
 pub mod machine;
+pub mod recurring;
 pub mod report;
 pub mod sched;
 pub mod shared;

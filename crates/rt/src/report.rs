@@ -12,6 +12,7 @@ use crate::config::RtConfig;
 use crate::doctor::MachineCheck;
 use crate::error::RtError;
 use crate::machine::MachineInfo;
+use crate::recurring::RecurringStalls;
 use crate::sched::RtGrants;
 use crate::stats::{CatchUp, CyclicHistogram, HistBin, LatencyPoint, Summary};
 use crate::thread_cpu::ThreadCpuReport;
@@ -69,6 +70,10 @@ pub struct TimingReport {
     /// The longest stall and what the machine showed about it (steal, IRQs, run-queue wait).
     #[serde(default)]
     pub stalls: StallReport,
+    /// Stalls of about one length that began at one phase of a 100 ms grid, when the run had
+    /// them: a periodic stop from outside the guest ([`crate::recurring`]).
+    #[serde(default)]
+    pub recurring_stalls: Option<RecurringStalls>,
     /// Each thread's share of a CPU over the loop: the bench's helper threads beside the sim
     /// thread (what is left on the machine for a TCU).
     #[serde(default)]
@@ -149,6 +154,7 @@ impl TimingReport {
             grants: ctx.grants,
             sim_thread_tid: ctx.sim_thread_tid,
             stalls: ctx.stalls,
+            recurring_stalls: crate::recurring::find(r.miss_ticks(), wall_period_us),
             thread_cpu: ctx.thread_cpu,
             machine_check: None,
             tuning: None,
@@ -298,6 +304,47 @@ mod tests {
                 thread_cpu: Default::default(),
             },
         )
+    }
+
+    /// Stalls of 2.8 ms at tick 284 of every 1 000 (100 ms), as a host's CPU cap makes them.
+    struct CappedHost(ManualClock);
+    impl TickTask for CappedHost {
+        fn tick(&mut self, ctx: &TickContext) -> TickOutcome {
+            let stalled = ctx.tick % 1_000 == 284;
+            self.0.advance_ns(if stalled { 2_800_000 } else { 5_000 });
+            TickOutcome::Continue
+        }
+        fn enter_safe_state(&mut self) {}
+    }
+
+    #[test]
+    fn stalls_on_a_100_ms_grid_are_reported_as_recurring() {
+        let clock = ManualClock::new(0);
+        let cfg = RtConfig {
+            max_ticks: Some(6_000),
+            ..RtConfig::default()
+        };
+        let mut lp = TickLoop::new(&cfg, clock.clone(), RtShared::new()).unwrap();
+        lp.run(&mut CappedHost(clock));
+        let ctx = ReportContext {
+            policy_actions: PolicyActions::default(),
+            grants: RtGrants::none(),
+            machine: MachineInfo::detect(),
+            queue_overflows: 0,
+            sim_thread_tid: 1,
+            stalls: StallReport::default(),
+            thread_cpu: Default::default(),
+        };
+        let r = TimingReport::build(&cfg, &lp.finish(), ctx);
+        let rec = r.recurring_stalls.as_ref().expect("a recurring pattern");
+        assert_eq!(rec.on_grid, 6, "{rec:?}");
+        assert_eq!(rec.start_ticks[0], 284);
+        assert!((rec.length_ms - 2.8).abs() < 0.15, "{rec:?}");
+        assert!(rec.drift_ppm.abs() < 1e-9, "the guest's own clock: {rec:?}");
+        let v: serde_json::Value = serde_json::from_str(&r.to_json().unwrap()).unwrap();
+        assert_eq!(v["recurring_stalls"]["on_grid"], 6);
+        // The report without such stalls has none.
+        assert_eq!(report(100).recurring_stalls, None);
     }
 
     #[test]
