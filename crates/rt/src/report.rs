@@ -291,19 +291,20 @@ mod tests {
         let mut grants = RtGrants::none();
         grants.sched_fifo.granted = true;
         grants.sched_fifo.detail = "priority 80".into();
-        TimingReport::build(
-            &cfg,
-            &summary,
-            ReportContext {
-                policy_actions: PolicyActions::default(),
-                grants,
-                machine: MachineInfo::detect(),
-                queue_overflows: task.queue_overflows(),
-                sim_thread_tid: 4242,
-                stalls: StallReport::default(),
-                thread_cpu: Default::default(),
-            },
-        )
+        TimingReport::build(&cfg, &summary, context(grants, task.queue_overflows()))
+    }
+
+    /// A report's inputs besides the loop: nothing sampled, this machine's facts.
+    fn context(grants: RtGrants, queue_overflows: u64) -> ReportContext {
+        ReportContext {
+            policy_actions: PolicyActions::default(),
+            grants,
+            machine: MachineInfo::detect(),
+            queue_overflows,
+            sim_thread_tid: 4242,
+            stalls: StallReport::default(),
+            thread_cpu: Default::default(),
+        }
     }
 
     /// Stalls of 2.8 ms at tick 284 of every 1 000 (100 ms), as a host's CPU cap makes them.
@@ -326,16 +327,7 @@ mod tests {
         };
         let mut lp = TickLoop::new(&cfg, clock.clone(), RtShared::new()).unwrap();
         lp.run(&mut CappedHost(clock));
-        let ctx = ReportContext {
-            policy_actions: PolicyActions::default(),
-            grants: RtGrants::none(),
-            machine: MachineInfo::detect(),
-            queue_overflows: 0,
-            sim_thread_tid: 1,
-            stalls: StallReport::default(),
-            thread_cpu: Default::default(),
-        };
-        let r = TimingReport::build(&cfg, &lp.finish(), ctx);
+        let r = TimingReport::build(&cfg, &lp.finish(), context(RtGrants::none(), 0));
         let rec = r.recurring_stalls.as_ref().expect("a recurring pattern");
         assert_eq!(rec.on_grid, 6, "{rec:?}");
         assert_eq!(rec.start_ticks[0], 284);
