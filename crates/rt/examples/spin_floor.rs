@@ -49,13 +49,11 @@ fn main() -> anyhow::Result<()> {
         mlockall: true,
         pin_cpu: true,
         cpu: a.cpu,
+        idle_poll: a.idle_poll,
         ..RtConfig::default()
     };
-    let (grant, _hold) = if a.idle_poll {
-        dct_rt::idle_poll::hold(std::path::Path::new(dct_rt::idle_poll::CPU_DMA_LATENCY), 0)
-    } else {
-        (dct_rt::sched::Grant::default(), None)
-    };
+    // The request a run with this cfg holds: none unless --idle-poll.
+    let (grant, _hold) = dct_rt::idle_poll::hold_for(&cfg);
     anyhow::ensure!(
         !a.idle_poll || grant.granted,
         "--idle-poll: {}",

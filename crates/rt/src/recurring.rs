@@ -73,8 +73,8 @@ fn centred(x: f64, p: f64) -> f64 {
 }
 
 /// The stalls (indices into `long`) within `tol` ticks of the phase line through stalls `i` and
-/// `j`, with that line's slope in ticks of phase per tick; None when the slope is too steep.
-fn on_line(long: &[Stall], i: usize, j: usize, period: f64, tol: f64) -> Option<(Vec<usize>, f64)> {
+/// `j`; None when that line slips faster than [`MAX_DRIFT_PPM`].
+fn on_line(long: &[Stall], i: usize, j: usize, period: f64, tol: f64) -> Option<Vec<usize>> {
     let (a, b) = (long[i].start_tick as f64, long[j].start_tick as f64);
     let slope = centred(b - a, period) / (b - a);
     if slope.abs() > MAX_DRIFT_PPM * 1e-6 {
@@ -86,12 +86,12 @@ fn on_line(long: &[Stall], i: usize, j: usize, period: f64, tol: f64) -> Option<
             centred(t - a - slope * (t - a), period).abs() <= tol
         })
         .collect();
-    Some((members, slope))
+    Some(members)
 }
 
 /// The phase's slip over all of `kept` (ticks per tick, a line through the first), not just the
-/// two stalls that found it; `fallback` when they all start together.
-fn least_squares_slope(kept: &[Stall], period: f64, fallback: f64) -> f64 {
+/// two stalls that found it. `kept` holds distinct starts (0 for fewer than two).
+fn least_squares_slope(kept: &[Stall], period: f64) -> f64 {
     let t0 = kept[0].start_tick as f64;
     let (mut sxy, mut sxx) = (0.0, 0.0);
     for s in kept {
@@ -104,7 +104,7 @@ fn least_squares_slope(kept: &[Stall], period: f64, fallback: f64) -> f64 {
     if sxx > 0.0 {
         sxy / sxx
     } else {
-        fallback
+        0.0
     }
 }
 
@@ -125,17 +125,17 @@ pub fn find(miss_ticks: &[u64], wall_period_us: f64) -> Option<RecurringStalls> 
         .filter(|s| s.ticks >= min_ticks)
         .collect();
     let tol = PHASE_TOLERANCE_US / wall_period_us;
-    let mut best: Option<(Vec<usize>, f64)> = None;
+    let mut best: Option<Vec<usize>> = None;
     for i in 0..long.len() {
         for j in i + 1..long.len() {
-            if let Some((m, slope)) = on_line(&long, i, j, period, tol) {
-                if best.as_ref().is_none_or(|(b, _)| m.len() > b.len()) {
-                    best = Some((m, slope));
+            if let Some(m) = on_line(&long, i, j, period, tol) {
+                if best.as_ref().is_none_or(|b| m.len() > b.len()) {
+                    best = Some(m);
                 }
             }
         }
     }
-    let (members, slope) = best?;
+    let members = best?;
     // Stalls of one cause last about as long: keep those near the members' median length.
     let mut lengths: Vec<u64> = members.iter().map(|&k| long[k].ticks).collect();
     lengths.sort_unstable();
@@ -151,7 +151,7 @@ pub fn find(miss_ticks: &[u64], wall_period_us: f64) -> Option<RecurringStalls> 
     }
     let first = kept[0].start_tick as f64;
     let ms = |ticks: f64| ticks * wall_period_us / 1e3;
-    let (length_ms, drift_ppm) = (ms(median), least_squares_slope(&kept, period, slope) * 1e6);
+    let (length_ms, drift_ppm) = (ms(median), least_squares_slope(&kept, period) * 1e6);
     Some(RecurringStalls {
         period_ms: GRID_MS,
         on_grid: kept.len(),
