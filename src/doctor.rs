@@ -199,7 +199,8 @@ pub fn main(a: &DoctorArgs) -> anyhow::Result<i32> {
     }
     let cpu = doctor::candidate_cpu(&cfg);
     let mut tuning = if a.apply {
-        Some(tune::Tuning::apply(&root, cpu).map_err(anyhow::Error::msg)?)
+        let req = tune::TuneRequest::for_run(&cfg);
+        Some(tune::Tuning::apply(&root, &req).map_err(anyhow::Error::msg)?)
     } else {
         None
     };

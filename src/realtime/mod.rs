@@ -254,7 +254,7 @@ fn tune_for_run(
     opts.tune
         .as_ref()
         .map(|root| {
-            dct_rt::tune::Tuning::apply(root, dct_rt::doctor::candidate_cpu(rt))
+            dct_rt::tune::Tuning::apply(root, &dct_rt::tune::TuneRequest::for_run(rt))
                 .map_err(anyhow::Error::msg)
         })
         .transpose()

@@ -134,3 +134,64 @@ fn a_stopped_run_restores_the_tuning_and_records_it_in_timing_json() {
         "{rec:?}"
     );
 }
+
+#[test]
+fn sim_cpu_polling_is_tuned_for_the_run_put_back_after_it_and_recorded() {
+    let (root, _) = fake_root();
+    let cpus = dct_rt::sched::process_cpus();
+    let sim_cpu = *cpus.last().expect("an allowed CPU");
+    let latency = dct_rt::idle_poll::resume_latency_path(sim_cpu);
+    put(root.path(), &latency, "0\n");
+    put(
+        root.path(),
+        "sys/devices/system/cpu/cpuidle/current_driver",
+        "haltpoll\n",
+    );
+    put(root.path(), dct_rt::idle_poll::HALT_POLL_NS, "0\n");
+    let out = tempfile::tempdir().unwrap();
+    let scenario = runup();
+    let opts = options(out.path(), root.path(), 0.1);
+    let mut rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
+    rt.idle_poll = dct_rt::idle_poll::IdlePoll::SimCpu;
+    rt.halt_poll_us = 150;
+    let tcu = TcuPlacement::Virtual(realtime::builtin_tcu(&scenario, 1.0).unwrap());
+    let run = realtime::run(
+        &scenario,
+        &rt,
+        &opts,
+        tcu,
+        replay::bench_frames_for,
+        RtShared::new(),
+    )
+    .expect("the run");
+    assert_eq!(read(root.path(), &latency), "0");
+    assert_eq!(read(root.path(), dct_rt::idle_poll::HALT_POLL_NS), "0");
+    let t = TimingReport::read_json(&run.dir.join(dct_rt::TIMING_JSON)).unwrap();
+    let rec = t.tuning.expect("timing.json records the tuning");
+    let made = |what: &str| {
+        rec.changes
+            .iter()
+            .find(|c| c.what == what)
+            .map(|c| (c.to.clone(), c.applied, c.restored))
+    };
+    assert_eq!(
+        made("the sim CPU polls when idle"),
+        Some(("n/a".into(), true, Some(true))),
+        "{rec:?}"
+    );
+    assert_eq!(
+        made("the other CPUs poll before they halt"),
+        Some(("150000".into(), true, Some(true))),
+        "{rec:?}"
+    );
+    // This run is not pinned (unprivileged), so the sim CPU's own setting cannot be its
+    // guarantee: the grant says so and every CPU polls instead.
+    assert!(
+        t.grants
+            .idle_poll
+            .detail
+            .starts_with("sim_cpu not in force"),
+        "{:?}",
+        t.grants.idle_poll
+    );
+}

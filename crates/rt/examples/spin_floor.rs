@@ -10,6 +10,7 @@
 
 use clap::Parser;
 use dct_rt::doctor::probe::spin_floor;
+use dct_rt::idle_poll::IdlePoll;
 use dct_rt::RtConfig;
 
 #[derive(Parser, Debug)]
@@ -49,11 +50,15 @@ fn main() -> anyhow::Result<()> {
         mlockall: true,
         pin_cpu: true,
         cpu: a.cpu,
-        idle_poll: a.idle_poll,
+        idle_poll: if a.idle_poll {
+            IdlePoll::All
+        } else {
+            IdlePoll::Off
+        },
         ..RtConfig::default()
     };
     // The request a run with this cfg holds: none unless --idle-poll.
-    let (grant, _hold) = dct_rt::idle_poll::hold_for(&cfg);
+    let (grant, _hold) = dct_rt::idle_poll::hold_for(&cfg, cfg.cpu, &dct_rt::SysRoot::system());
     anyhow::ensure!(
         !a.idle_poll || grant.granted,
         "--idle-poll: {}",

@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::RtError;
+use crate::idle_poll::IdlePoll;
 
 /// The tick loop: rate, waiting, scheduling.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,10 +39,15 @@ pub struct RtConfig {
     pub deadline_runtime_share: f64,
     /// Lock all memory (mlockall) so no tick takes a page fault. Default true.
     pub mlockall: bool,
-    /// Hold a 0 us PM QoS wake-up latency request (`/dev/cpu_dma_latency`, root) for the run,
-    /// as cyclictest does: idle CPUs poll instead of halting, so the sleep before each
-    /// release does not end in a vCPU the host has to wake (docs/timing.md). Default true.
-    pub idle_poll: bool,
+    /// How idle CPUs wait during the run, so the sleep before each release does not end in a
+    /// vCPU the host has to wake (docs/timing.md). `true` / `"all"` (default): every idle CPU
+    /// polls (a 0 us PM QoS request on `/dev/cpu_dma_latency`, root, as cyclictest holds it).
+    /// `"sim_cpu"`: with `--tune`, only the sim CPU polls and the others poll
+    /// `halt_poll_us` before they halt; without it, as `"all"`. `false` / `"off"`: no request.
+    pub idle_poll: IdlePoll,
+    /// With `idle_poll = "sim_cpu"` and `--tune`: how long the other CPUs poll before they
+    /// halt, us (haltpoll's `guest_halt_poll_ns`, adaptive up to this), 0..=10000. Default 200.
+    pub halt_poll_us: u32,
     /// Pin the sim thread to one CPU. Default true.
     pub pin_cpu: bool,
     /// The CPU to pin to; `None` = the highest-numbered CPU the process may use.
@@ -72,7 +78,8 @@ impl Default for RtConfig {
             scheduler: None,
             deadline_runtime_share: 0.9,
             mlockall: true,
-            idle_poll: true,
+            idle_poll: IdlePoll::All,
+            halt_poll_us: 200,
             pin_cpu: true,
             cpu: None,
             max_ticks: None,
@@ -176,6 +183,12 @@ impl RtConfig {
             return bad(
                 "histogram_buckets_us",
                 format!("{} is outside 1..=1000000", self.histogram_buckets_us),
+            );
+        }
+        if self.halt_poll_us > 10_000 {
+            return bad(
+                "halt_poll_us",
+                format!("{} is outside 0..=10000", self.halt_poll_us),
             );
         }
         if self.virtual_poll_us > 100_000 {
@@ -418,6 +431,31 @@ mod tests {
         assert!((c.wall_spin_margin_ns() - 50e3 * 37.0).abs() < 1e-6);
         let back: RtConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn idle_poll_takes_a_bool_or_a_mode_and_names_the_choices_when_wrong() {
+        let mode = |v: &str| toml::from_str::<RtConfig>(&format!("idle_poll = {v}"));
+        assert_eq!(mode("true").unwrap().idle_poll, IdlePoll::All);
+        assert_eq!(mode("false").unwrap().idle_poll, IdlePoll::Off);
+        assert_eq!(mode(r#""all""#).unwrap().idle_poll, IdlePoll::All);
+        assert_eq!(mode(r#""sim_cpu""#).unwrap().idle_poll, IdlePoll::SimCpu);
+        assert_eq!(mode(r#""off""#).unwrap().idle_poll, IdlePoll::Off);
+        let e = mode(r#""cpu1""#).unwrap_err().to_string();
+        assert!(e.contains("sim_cpu") && e.contains("cpu1"), "{e}");
+        assert!(mode("3").is_err());
+        let c = RtConfig {
+            idle_poll: IdlePoll::SimCpu,
+            ..RtConfig::default()
+        };
+        let back: RtConfig = toml::from_str(&toml::to_string(&c).unwrap()).unwrap();
+        assert_eq!(back.idle_poll, IdlePoll::SimCpu);
+        let c = RtConfig {
+            halt_poll_us: 10_001,
+            ..RtConfig::default()
+        };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("halt_poll_us"), "{e}");
     }
 
     #[test]

@@ -282,7 +282,8 @@ where
             let _guard = FinishGuard(&shared);
             let mut grants = sched::apply_to_current_thread(cfg);
             // Held until the sim thread ends: the request lasts as long as the loop.
-            let (idle_poll, _idle_poll_hold) = crate::idle_poll::hold_for(cfg);
+            let (idle_poll, _idle_poll_hold) =
+                crate::idle_poll::hold_for(cfg, grants.cpu, &crate::machine::SysRoot::system());
             grants.idle_poll = idle_poll;
             for w in crate::report::setup_warnings(cfg, machine, &grants) {
                 tracing::warn!("{w}");

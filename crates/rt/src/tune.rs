@@ -1,6 +1,7 @@
 //! Reversible machine tuning for the length of a run (`dct-bench run --tune`,
 //! `dct-bench doctor --apply`): RT throttling off, the `performance` governor on the sim
-//! CPU, movable IRQs off it. Every change is written to a state file (the originals)
+//! CPU, movable IRQs off it; with `[rt] idle_poll = "sim_cpu"`, the sim CPU alone polls
+//! when idle and the others poll briefly before they halt. Every change is written to a state file (the originals)
 //! *before* it is made, and undone when the [`Tuning`] is restored or dropped: at the end
 //! of the run, on an error return, after Ctrl-C / SIGTERM (they stop the loop, the run
 //! returns). A SIGKILL or a crash cannot undo anything: the state file stays, the next
@@ -11,11 +12,42 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
+use crate::idle_poll::{resume_latency_path, IdlePoll, HALT_POLL_NS};
 use crate::machine::parse::{cpu_list, format_cpu_list};
 use crate::machine::{SysRoot, RT_RUNTIME};
+use crate::RtConfig;
 
 /// The state file, under the root: /run is a tmpfs, cleared at boot like the settings.
 pub const STATE_FILE: &str = "run/dct-bench/tune.json";
+
+/// What a tuning is for: the sim thread's CPU, and how the idle CPUs are to wait.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TuneRequest {
+    pub cpu: usize,
+    /// `[rt] idle_poll = "sim_cpu"`: the sim CPU's resume latency set to "n/a" and the other
+    /// CPUs' halt poll to this many ns. None: idle CPUs are left alone (the run's own
+    /// `/dev/cpu_dma_latency` request, which needs no restore, covers `"all"`).
+    pub sim_cpu_poll_halt_ns: Option<u64>,
+}
+
+impl TuneRequest {
+    /// The fixed set of changes for a sim thread on `cpu`.
+    pub fn on_cpu(cpu: usize) -> Self {
+        TuneRequest {
+            cpu,
+            sim_cpu_poll_halt_ns: None,
+        }
+    }
+
+    /// What a run with `cfg` asks of `--tune`.
+    pub fn for_run(cfg: &RtConfig) -> Self {
+        TuneRequest {
+            cpu: crate::doctor::candidate_cpu(cfg),
+            sim_cpu_poll_halt_ns: (cfg.idle_poll == IdlePoll::SimCpu && !cfg.unpaced)
+                .then(|| u64::from(cfg.halt_poll_us) * 1000),
+        }
+    }
+}
 
 /// One setting changed for the run.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
@@ -155,10 +187,11 @@ pub fn restore_active() {
 }
 
 impl Tuning {
-    /// Tunes the machine under `root` for a sim thread on `cpu`. Never fails: what cannot
-    /// be done is recorded (`not_available`, or a change with `applied: false` and its error).
+    /// Tunes the machine under `root` for `req`. Never fails: what cannot be done is
+    /// recorded (`not_available`, or a change with `applied: false` and its error).
     /// Refuses (Err) only while another tuned run is alive, whose originals it would lose.
-    pub fn apply(root: &SysRoot, cpu: usize) -> Result<Tuning, String> {
+    pub fn apply(root: &SysRoot, req: &TuneRequest) -> Result<Tuning, String> {
+        let cpu = req.cpu;
         let recovered = match restore_from_state(root)? {
             Some(r) => {
                 tracing::warn!(
@@ -215,7 +248,35 @@ impl Tuning {
             t.set("performance governor", &gov, |_| Some("performance".into()));
         }
         t.move_irqs(cpu);
+        if let Some(halt_ns) = req.sim_cpu_poll_halt_ns {
+            t.poll_sim_cpu_only(cpu, halt_ns);
+        }
         Ok(t)
+    }
+
+    /// `idle_poll = "sim_cpu"`: the sim CPU never halts when idle (no wake-up latency
+    /// tolerated there), the others poll up to `halt_ns` before they halt. Why not every CPU
+    /// polling: to a host that caps the VM's CPU time a polling vCPU is a busy one
+    /// (docs/timing.md, "The 2.7 ms stalls").
+    fn poll_sim_cpu_only(&mut self, cpu: usize, halt_ns: u64) {
+        self.set(
+            "the sim CPU polls when idle",
+            &resume_latency_path(cpu),
+            |_| Some("n/a".into()),
+        );
+        let driver = self
+            .root
+            .read("sys/devices/system/cpu/cpuidle/current_driver");
+        if driver.as_deref() == Some("haltpoll") {
+            self.set("the other CPUs poll before they halt", HALT_POLL_NS, |_| {
+                Some(halt_ns.to_string())
+            });
+        } else {
+            self.record.not_available.push(format!(
+                "the other CPUs' halt poll: the cpuidle driver is {}, not haltpoll",
+                driver.as_deref().unwrap_or("not readable")
+            ));
+        }
     }
 
     /// Records the change (state file first), then writes it. `target` maps the current

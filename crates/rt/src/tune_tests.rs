@@ -64,7 +64,7 @@ fn assert_original(r: &Path) {
 fn apply_changes_what_it_records_and_restore_puts_it_back() {
     let d = fake_machine();
     let r = d.path();
-    let mut t = Tuning::apply(&SysRoot::at(r), 1).unwrap();
+    let mut t = Tuning::apply(&SysRoot::at(r), &TuneRequest::on_cpu(1)).unwrap();
     assert_eq!(read(r, "proc/sys/kernel/sched_rt_runtime_us"), "-1");
     assert_eq!(
         read(r, "sys/devices/system/cpu/cpu1/cpufreq/scaling_governor"),
@@ -105,7 +105,7 @@ fn apply_changes_what_it_records_and_restore_puts_it_back() {
 }
 
 fn failing_run(root: &SysRoot) -> Result<(), String> {
-    let _tuning = Tuning::apply(root, 1)?;
+    let _tuning = Tuning::apply(root, &TuneRequest::on_cpu(1))?;
     assert_eq!(
         root.read("proc/sys/kernel/sched_rt_runtime_us").as_deref(),
         Some("-1")
@@ -125,7 +125,7 @@ fn a_run_that_panics_still_restores_everything() {
     let d = fake_machine();
     let root = SysRoot::at(d.path());
     let r = std::panic::catch_unwind(|| {
-        let _t = Tuning::apply(&root, 1).unwrap();
+        let _t = Tuning::apply(&root, &TuneRequest::on_cpu(1)).unwrap();
         panic!("a plant bug");
     });
     assert!(r.is_err());
@@ -138,7 +138,7 @@ fn after_a_crash_the_state_file_restores_and_the_next_run_recovers_first() {
     let r = d.path();
     let root = SysRoot::at(r);
     // SIGKILL: no destructor runs.
-    std::mem::forget(Tuning::apply(&root, 1).unwrap());
+    std::mem::forget(Tuning::apply(&root, &TuneRequest::on_cpu(1)).unwrap());
     assert_eq!(read(r, "proc/sys/kernel/sched_rt_runtime_us"), "-1");
     let back = restore_from_state(&root).unwrap().expect("a state file");
     assert!(back.all_restored());
@@ -150,8 +150,8 @@ fn after_a_crash_the_state_file_restores_and_the_next_run_recovers_first() {
     );
 
     // A crash, then a new tuned run: it restores the old originals before recording its own.
-    std::mem::forget(Tuning::apply(&root, 1).unwrap());
-    let mut t = Tuning::apply(&root, 1).unwrap();
+    std::mem::forget(Tuning::apply(&root, &TuneRequest::on_cpu(1)).unwrap());
+    let mut t = Tuning::apply(&root, &TuneRequest::on_cpu(1)).unwrap();
     assert_eq!(t.record().recovered_from_earlier_run.len(), 4);
     assert_eq!(t.record().changes[0].from, "950000", "the true original");
     t.restore();
@@ -177,7 +177,7 @@ fn a_live_tuned_run_is_not_overridden() {
     };
     save(&SysRoot::at(r), &other).unwrap();
     std::fs::create_dir_all(r.join("proc/999999")).unwrap();
-    let e = Tuning::apply(&SysRoot::at(r), 1).unwrap_err();
+    let e = Tuning::apply(&SysRoot::at(r), &TuneRequest::on_cpu(1)).unwrap_err();
     assert!(e.contains("999999"), "{e}");
     assert!(restore_from_state(&SysRoot::at(r)).is_err());
     assert_eq!(read(r, "proc/sys/kernel/sched_rt_runtime_us"), "950000");
@@ -187,7 +187,7 @@ fn a_live_tuned_run_is_not_overridden() {
 fn what_the_machine_lacks_is_reported_not_available() {
     let d = tempfile::tempdir().unwrap();
     put(d.path(), "proc/sys/kernel/sched_rt_runtime_us", "-1\n");
-    let mut t = Tuning::apply(&SysRoot::at(d.path()), 1).unwrap();
+    let mut t = Tuning::apply(&SysRoot::at(d.path()), &TuneRequest::on_cpu(1)).unwrap();
     let rec = t.restore();
     assert!(rec.changes.is_empty(), "throttling already off: {rec:?}");
     assert!(
@@ -201,4 +201,90 @@ fn what_the_machine_lacks_is_reported_not_available() {
         .not_available
         .iter()
         .any(|n| n.contains("fair server off")));
+}
+
+#[test]
+fn sim_cpu_polling_is_made_recorded_and_put_back_even_after_a_crash() {
+    let d = fake_machine();
+    let r = d.path();
+    put(
+        r,
+        "sys/devices/system/cpu/cpu1/power/pm_qos_resume_latency_us",
+        "0\n",
+    );
+    put(
+        r,
+        "sys/devices/system/cpu/cpuidle/current_driver",
+        "haltpoll\n",
+    );
+    put(
+        r,
+        "sys/module/haltpoll/parameters/guest_halt_poll_ns",
+        "0\n",
+    );
+    let req = TuneRequest {
+        cpu: 1,
+        sim_cpu_poll_halt_ns: Some(200_000),
+    };
+    let root = SysRoot::at(r);
+    let mut t = Tuning::apply(&root, &req).unwrap();
+    let lat = "sys/devices/system/cpu/cpu1/power/pm_qos_resume_latency_us";
+    let halt = "sys/module/haltpoll/parameters/guest_halt_poll_ns";
+    assert_eq!(read(r, lat), "n/a");
+    assert_eq!(read(r, halt), "200000");
+    let whats: Vec<&str> = t.record().changes.iter().map(|c| c.what.as_str()).collect();
+    assert!(whats.contains(&"the sim CPU polls when idle"), "{whats:?}");
+    assert!(
+        whats.contains(&"the other CPUs poll before they halt"),
+        "{whats:?}"
+    );
+    t.restore();
+    assert_original(r);
+    assert_eq!((read(r, lat), read(r, halt)), ("0".into(), "0".into()));
+
+    // Both outlive the process, unlike the 0 us request: a SIGKILL leaves them for the
+    // state file to put back.
+    std::mem::forget(Tuning::apply(&root, &req).unwrap());
+    assert_eq!(read(r, lat), "n/a");
+    assert!(restore_from_state(&root).unwrap().unwrap().all_restored());
+    assert_eq!((read(r, lat), read(r, halt)), ("0".into(), "0".into()));
+}
+
+#[test]
+fn without_haltpoll_only_the_sim_cpu_is_set_and_the_rest_is_not_available() {
+    let d = fake_machine();
+    let r = d.path();
+    put(
+        r,
+        "sys/devices/system/cpu/cpu1/power/pm_qos_resume_latency_us",
+        "0\n",
+    );
+    put(
+        r,
+        "sys/devices/system/cpu/cpuidle/current_driver",
+        "intel_idle\n",
+    );
+    let req = TuneRequest {
+        cpu: 1,
+        sim_cpu_poll_halt_ns: Some(200_000),
+    };
+    let mut t = Tuning::apply(&SysRoot::at(r), &req).unwrap();
+    let rec = t.restore();
+    assert!(rec
+        .changes
+        .iter()
+        .any(|c| c.what == "the sim CPU polls when idle" && c.restored == Some(true)));
+    assert!(
+        rec.not_available
+            .iter()
+            .any(|n| n.contains("intel_idle, not haltpoll")),
+        "{rec:?}"
+    );
+    // The fixed set alone asks nothing of the idle CPUs.
+    let mut t = Tuning::apply(&SysRoot::at(r), &TuneRequest::on_cpu(1)).unwrap();
+    let rec = t.restore();
+    assert!(
+        !rec.changes.iter().any(|c| c.what.contains("idle")),
+        "{rec:?}"
+    );
 }
