@@ -77,9 +77,15 @@ impl SqueezeFilm {
         }
     }
 
+    /// The film at a gap of `h_m`: never thinner than the flanks' roughness allows (m).
+    #[inline]
+    fn film_m(&self, h_m: f64) -> f64 {
+        h_m.max(self.min_film_m)
+    }
+
     /// Damping coefficient `S` (N s/m) at film thickness `h_m`, by the formula itself.
     pub fn coefficient_exact(&self, h_m: f64) -> f64 {
-        let h = h_m.max(self.min_film_m);
+        let h = self.film_m(h_m);
         self.factor * bracket(self.semi_length_m, self.reduced_radius_m, h) / (h * h.sqrt())
     }
 
@@ -95,7 +101,7 @@ impl SqueezeFilm {
     /// own (one division per mesh and substep instead of three).
     #[inline]
     pub fn coefficient_ratio(&self, h_m: f64) -> (f64, f64) {
-        let h = h_m.max(self.min_film_m);
+        let h = self.film_m(h_m);
         let sqrt_h = h.sqrt();
         let pos = (sqrt_h - self.sqrt_h_first) * self.per_sqrt_m;
         let i = pos as usize;

@@ -21,14 +21,19 @@ pub(super) struct SubstepForces {
     pub road_nm: f64,
 }
 
+/// A torque `t_nm` between two bodies: `−t` on the first, `+t` on the second.
+#[inline]
+fn add_pair(book: &mut [f64; BODY_COUNT], (a, b): (usize, usize), t_nm: f64) {
+    book[a] -= t_nm;
+    book[b] += t_nm;
+}
+
 impl SubstepForces {
     /// A spring-damper's torques: `−t` on `a`, `+t` on `b`.
     #[inline]
     fn add_spring(&mut self, s: &TorsionSpring, spring_nm: f64, damper_nm: f64) {
-        self.conservative_nm[s.a] -= spring_nm;
-        self.conservative_nm[s.b] += spring_nm;
-        self.dissipative_nm[s.a] -= damper_nm;
-        self.dissipative_nm[s.b] += damper_nm;
+        add_pair(&mut self.conservative_nm, (s.a, s.b), spring_nm);
+        add_pair(&mut self.dissipative_nm, (s.a, s.b), damper_nm);
     }
 
     /// A tooth force along the pitch line: `−F r_p` on the pinion, `+F r_w` on the wheel.
@@ -78,9 +83,7 @@ impl Friction {
     #[inline]
     fn add_torques(&self, book: &mut [f64; BODY_COUNT]) {
         for k in 0..self.count {
-            let (a, b) = self.bodies[k];
-            book[a] -= self.torque_nm[k];
-            book[b] += self.torque_nm[k];
+            add_pair(book, self.bodies[k], self.torque_nm[k]);
         }
     }
 
@@ -193,8 +196,7 @@ impl DriveLine {
         for c in 0..2 {
             let hub = CLUTCH_HUB[c];
             let t = self.clutches[c].oil_drag_nm(self.omega[F] - self.omega[hub]);
-            f.dissipative_nm[F] -= t;
-            f.dissipative_nm[hub] += t;
+            add_pair(&mut f.dissipative_nm, (F, hub), t);
         }
     }
 
