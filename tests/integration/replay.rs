@@ -3,9 +3,8 @@
 //! journal bit for bit; a corrupted journal makes replay fail naming the tick.
 
 use dct_bench::journal::{Journal, JOURNAL_FILE};
-use dct_bench::realtime::{self, RealtimeOptions, TcuPlacement};
+use dct_bench::realtime::{self, RealtimeOptions};
 use dct_bench::replay::{self, RecordedConfig, ReplayError, RunSetup};
-use dct_rt::RtShared;
 use dct_scenario::Scenario;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -27,16 +26,7 @@ fn record(dir: &Path, duration_s: f64) -> realtime::RealtimeRun {
         ..RealtimeOptions::default()
     };
     let rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
-    let tcu = TcuPlacement::Virtual(realtime::builtin_tcu(&scenario, 1.0).unwrap());
-    realtime::run(
-        &scenario,
-        &rt,
-        &opts,
-        tcu,
-        replay::bench_frames_for,
-        RtShared::new(),
-    )
-    .unwrap()
+    crate::common::run_with_builtin_tcu(&scenario, &rt, &opts).unwrap()
 }
 
 fn copy_run(from: &Path, to: &Path) {

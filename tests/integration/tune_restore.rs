@@ -154,16 +154,7 @@ fn sim_cpu_polling_is_tuned_for_the_run_put_back_after_it_and_recorded() {
     let mut rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
     rt.idle_poll = dct_rt::idle_poll::IdlePoll::SimCpu;
     rt.halt_poll_us = 150;
-    let tcu = TcuPlacement::Virtual(realtime::builtin_tcu(&scenario, 1.0).unwrap());
-    let run = realtime::run(
-        &scenario,
-        &rt,
-        &opts,
-        tcu,
-        replay::bench_frames_for,
-        RtShared::new(),
-    )
-    .expect("the run");
+    let run = crate::common::run_with_builtin_tcu(&scenario, &rt, &opts).expect("the run");
     assert_eq!(read(root.path(), &latency), "0");
     assert_eq!(read(root.path(), dct_rt::idle_poll::HALT_POLL_NS), "0");
     let t = TimingReport::read_json(&run.dir.join(dct_rt::TIMING_JSON)).unwrap();

@@ -203,29 +203,25 @@ fn what_the_machine_lacks_is_reported_not_available() {
         .any(|n| n.contains("fair server off")));
 }
 
-#[test]
-fn sim_cpu_polling_is_made_recorded_and_put_back_even_after_a_crash() {
+/// [`fake_machine`] with cpu 1's resume latency and haltpoll's poll at 0, the cpuidle driver
+/// `driver`; and a request for the sim CPU alone to poll, the others 200 us.
+fn idle_machine(driver: &str) -> (tempfile::TempDir, TuneRequest) {
     let d = fake_machine();
     let r = d.path();
-    put(
-        r,
-        "sys/devices/system/cpu/cpu1/power/pm_qos_resume_latency_us",
-        "0\n",
-    );
-    put(
-        r,
-        "sys/devices/system/cpu/cpuidle/current_driver",
-        "haltpoll\n",
-    );
-    put(
-        r,
-        "sys/module/haltpoll/parameters/guest_halt_poll_ns",
-        "0\n",
-    );
+    put(r, &resume_latency_path(1), "0\n");
+    put(r, "sys/devices/system/cpu/cpuidle/current_driver", driver);
+    put(r, HALT_POLL_NS, "0\n");
     let req = TuneRequest {
         cpu: 1,
         sim_cpu_poll_halt_ns: Some(200_000),
     };
+    (d, req)
+}
+
+#[test]
+fn sim_cpu_polling_is_made_recorded_and_put_back_even_after_a_crash() {
+    let (d, req) = idle_machine("haltpoll");
+    let r = d.path();
     let root = SysRoot::at(r);
     let mut t = Tuning::apply(&root, &req).unwrap();
     let lat = "sys/devices/system/cpu/cpu1/power/pm_qos_resume_latency_us";
@@ -252,22 +248,8 @@ fn sim_cpu_polling_is_made_recorded_and_put_back_even_after_a_crash() {
 
 #[test]
 fn without_haltpoll_only_the_sim_cpu_is_set_and_the_rest_is_not_available() {
-    let d = fake_machine();
+    let (d, req) = idle_machine("intel_idle");
     let r = d.path();
-    put(
-        r,
-        "sys/devices/system/cpu/cpu1/power/pm_qos_resume_latency_us",
-        "0\n",
-    );
-    put(
-        r,
-        "sys/devices/system/cpu/cpuidle/current_driver",
-        "intel_idle\n",
-    );
-    let req = TuneRequest {
-        cpu: 1,
-        sim_cpu_poll_halt_ns: Some(200_000),
-    };
     let mut t = Tuning::apply(&SysRoot::at(r), &req).unwrap();
     let rec = t.restore();
     assert!(rec
@@ -278,6 +260,10 @@ fn without_haltpoll_only_the_sim_cpu_is_set_and_the_rest_is_not_available() {
         rec.not_available
             .iter()
             .any(|n| n.contains("intel_idle, not haltpoll")),
+        "{rec:?}"
+    );
+    assert!(
+        !rec.changes.iter().any(|c| c.path == HALT_POLL_NS),
         "{rec:?}"
     );
     // The fixed set alone asks nothing of the idle CPUs.

@@ -37,3 +37,21 @@ pub fn driveline(s: &Scenario) -> (DriveLine, TcuConfig) {
 pub fn codec() -> Arc<Codec> {
     Arc::new(Codec::embedded().expect("embedded DBC"))
 }
+
+/// A real-time run of `scenario` with `rt` and `opts`, the built-in TCU on the virtual bus.
+pub fn run_with_builtin_tcu(
+    scenario: &Scenario,
+    rt: &dct_rt::RtConfig,
+    opts: &dct_bench::realtime::RealtimeOptions,
+) -> anyhow::Result<dct_bench::realtime::RealtimeRun> {
+    use dct_bench::realtime::{self, TcuPlacement};
+    let tcu = TcuPlacement::Virtual(realtime::builtin_tcu(scenario, 1.0)?);
+    realtime::run(
+        scenario,
+        rt,
+        opts,
+        tcu,
+        dct_bench::replay::bench_frames_for,
+        dct_rt::RtShared::new(),
+    )
+}
