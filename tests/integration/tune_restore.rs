@@ -154,6 +154,9 @@ fn sim_cpu_polling_is_tuned_for_the_run_put_back_after_it_and_recorded() {
     let mut rt = realtime::rt_config_for(&scenario, realtime::bench_rt_defaults(), &opts);
     rt.idle_poll = dct_rt::idle_poll::IdlePoll::SimCpu;
     rt.halt_poll_us = 150;
+    // Pinned (no privilege needed), as a privileged run is: the setting is for that CPU.
+    rt.pin_cpu = true;
+    rt.cpu = Some(sim_cpu);
     let run = crate::common::run_with_builtin_tcu(&scenario, &rt, &opts).expect("the run");
     assert_eq!(read(root.path(), &latency), "0");
     assert_eq!(read(root.path(), dct_rt::idle_poll::HALT_POLL_NS), "0");
@@ -175,14 +178,15 @@ fn sim_cpu_polling_is_tuned_for_the_run_put_back_after_it_and_recorded() {
         Some(("150000".into(), true, Some(true))),
         "{rec:?}"
     );
-    // This run is not pinned (unprivileged), so the sim CPU's own setting cannot be its
-    // guarantee: the grant says so and every CPU polls instead.
-    assert!(
-        t.grants
-            .idle_poll
-            .detail
-            .starts_with("sim_cpu not in force"),
-        "{:?}",
-        t.grants.idle_poll
-    );
+    // The executive checks the machine's own setting, not the fake root's: unless this
+    // machine's sim CPU polls already, the grant says it was not in force and every CPU
+    // polled instead.
+    let machine = dct_rt::SysRoot::system().read(&latency);
+    let detail = &t.grants.idle_poll.detail;
+    if machine.as_deref() == Some("n/a") {
+        assert!(detail.starts_with(&format!("cpu {sim_cpu} ")), "{detail}");
+    } else {
+        assert!(detail.starts_with("sim_cpu not in force"), "{detail}");
+        assert!(detail.contains(&format!("cpu {sim_cpu}")), "{detail}");
+    }
 }

@@ -39,12 +39,14 @@ impl TuneRequest {
         }
     }
 
-    /// What a run with `cfg` asks of `--tune`.
+    /// What a run with `cfg` asks of `--tune`. The sim CPU's polling only for a paced run
+    /// pinned to that CPU: an unpinned sim thread may run anywhere, so the setting would buy
+    /// nothing (the run then holds the 0 us request instead).
     pub fn for_run(cfg: &RtConfig) -> Self {
+        let sim_cpu_poll = cfg.idle_poll == IdlePoll::SimCpu && cfg.pin_cpu && !cfg.unpaced;
         TuneRequest {
             cpu: crate::doctor::candidate_cpu(cfg),
-            sim_cpu_poll_halt_ns: (cfg.idle_poll == IdlePoll::SimCpu && !cfg.unpaced)
-                .then(|| u64::from(cfg.halt_poll_us) * 1000),
+            sim_cpu_poll_halt_ns: sim_cpu_poll.then(|| u64::from(cfg.halt_poll_us) * 1000),
         }
     }
 }

@@ -1,6 +1,7 @@
 //! Tuning against a fake /proc and /sys: nothing on the machine is read or changed.
 
 use super::*;
+use crate::idle_poll::IdlePoll;
 use std::path::Path;
 
 fn put(root: &Path, rel: &str, text: &str) {
@@ -273,4 +274,34 @@ fn without_haltpoll_only_the_sim_cpu_is_set_and_the_rest_is_not_available() {
         !rec.changes.iter().any(|c| c.what.contains("idle")),
         "{rec:?}"
     );
+}
+
+#[test]
+fn only_a_paced_pinned_sim_cpu_run_asks_for_the_sim_cpu_to_poll() {
+    let sim_cpu = RtConfig {
+        idle_poll: IdlePoll::SimCpu,
+        halt_poll_us: 150,
+        ..RtConfig::default()
+    };
+    assert_eq!(
+        TuneRequest::for_run(&sim_cpu).sim_cpu_poll_halt_ns,
+        Some(150_000)
+    );
+    for cfg in [
+        RtConfig::default(),
+        RtConfig {
+            pin_cpu: false,
+            ..sim_cpu.clone()
+        },
+        RtConfig {
+            unpaced: true,
+            ..sim_cpu.clone()
+        },
+    ] {
+        assert_eq!(
+            TuneRequest::for_run(&cfg).sim_cpu_poll_halt_ns,
+            None,
+            "{cfg:?}"
+        );
+    }
 }
