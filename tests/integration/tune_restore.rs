@@ -142,11 +142,7 @@ fn sim_cpu_polling_is_tuned_for_the_run_put_back_after_it_and_recorded() {
     let sim_cpu = *cpus.last().expect("an allowed CPU");
     let latency = dct_rt::idle_poll::resume_latency_path(sim_cpu);
     put(root.path(), &latency, "0\n");
-    put(
-        root.path(),
-        "sys/devices/system/cpu/cpuidle/current_driver",
-        "haltpoll\n",
-    );
+    put(root.path(), dct_rt::idle_poll::CPUIDLE_DRIVER, "haltpoll\n");
     put(root.path(), dct_rt::idle_poll::HALT_POLL_NS, "0\n");
     let out = tempfile::tempdir().unwrap();
     let scenario = runup();

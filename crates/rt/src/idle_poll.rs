@@ -81,6 +81,9 @@ pub fn resume_latency_path(cpu: usize) -> String {
     format!("sys/devices/system/cpu/cpu{cpu}/power/pm_qos_resume_latency_us")
 }
 
+/// The cpuidle driver in use (`haltpoll` in a KVM guest that has it).
+pub const CPUIDLE_DRIVER: &str = "sys/devices/system/cpu/cpuidle/current_driver";
+
 /// haltpoll's poll before an idle vCPU halts, ns (module parameter, every CPU).
 pub const HALT_POLL_NS: &str = "sys/module/haltpoll/parameters/guest_halt_poll_ns";
 
@@ -143,11 +146,16 @@ fn sim_cpu_polls(cpu: Option<usize>, root: &SysRoot) -> Result<String, String> {
     }
 }
 
-/// What the other CPUs do when idle, for the grant's detail.
+/// What the other CPUs do when idle, for the grant's detail: haltpoll's poll counts only
+/// where haltpoll is the cpuidle driver.
 fn others_wait(root: &SysRoot) -> String {
-    match root.read(HALT_POLL_NS) {
-        Some(ns) => format!("the others poll up to {ns} ns before they halt"),
-        None => "the others as the machine has them (no haltpoll)".into(),
+    let driver = root.read(CPUIDLE_DRIVER);
+    match (driver.as_deref(), root.read(HALT_POLL_NS)) {
+        (Some("haltpoll"), Some(ns)) => format!("the others poll up to {ns} ns before they halt"),
+        (d, _) => format!(
+            "the others as the machine has them (cpuidle driver {})",
+            d.unwrap_or("not readable")
+        ),
     }
 }
 
@@ -210,6 +218,9 @@ mod tests {
         let halt = dir.path().join(HALT_POLL_NS);
         std::fs::create_dir_all(halt.parent().unwrap()).unwrap();
         std::fs::write(&halt, "200000\n").unwrap();
+        let driver = dir.path().join(CPUIDLE_DRIVER);
+        std::fs::create_dir_all(driver.parent().unwrap()).unwrap();
+        std::fs::write(&driver, "haltpoll\n").unwrap();
         let root = SysRoot::at(dir.path());
         let cfg = crate::RtConfig {
             idle_poll: IdlePoll::SimCpu,
@@ -222,6 +233,14 @@ mod tests {
         assert!(grant.detail.contains("cpu 1"), "{}", grant.detail);
         assert!(grant.detail.contains("200000 ns"), "{}", grant.detail);
         assert_eq!(std::fs::read(&device).unwrap(), b"", "no global request");
+        // Another driver: haltpoll's parameter says nothing about how the others wait.
+        std::fs::write(&driver, "acpi_idle\n").unwrap();
+        let (grant, _) = hold_on(&cfg, Some(1), &root, &device);
+        assert!(
+            grant.detail.contains("cpuidle driver acpi_idle"),
+            "{}",
+            grant.detail
+        );
 
         // Not tuned (or not pinned): every CPU polls, and the grant says why.
         std::fs::write(&latency, "0\n").unwrap();

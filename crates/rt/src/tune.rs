@@ -12,7 +12,7 @@ use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use crate::idle_poll::{resume_latency_path, IdlePoll, HALT_POLL_NS};
+use crate::idle_poll::{resume_latency_path, IdlePoll, CPUIDLE_DRIVER, HALT_POLL_NS};
 use crate::machine::parse::{cpu_list, format_cpu_list};
 use crate::machine::{SysRoot, RT_RUNTIME};
 use crate::RtConfig;
@@ -266,9 +266,7 @@ impl Tuning {
             &resume_latency_path(cpu),
             |_| Some("n/a".into()),
         );
-        let driver = self
-            .root
-            .read("sys/devices/system/cpu/cpuidle/current_driver");
+        let driver = self.root.read(CPUIDLE_DRIVER);
         if driver.as_deref() == Some("haltpoll") {
             self.set("the other CPUs poll before they halt", HALT_POLL_NS, |_| {
                 Some(halt_ns.to_string())

@@ -210,7 +210,7 @@ fn idle_machine(driver: &str) -> (tempfile::TempDir, TuneRequest) {
     let d = fake_machine();
     let r = d.path();
     put(r, &resume_latency_path(1), "0\n");
-    put(r, "sys/devices/system/cpu/cpuidle/current_driver", driver);
+    put(r, CPUIDLE_DRIVER, driver);
     put(r, HALT_POLL_NS, "0\n");
     let req = TuneRequest {
         cpu: 1,

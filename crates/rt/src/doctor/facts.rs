@@ -228,10 +228,10 @@ impl Facts {
                 .read(&format!("{cpufreq}/scaling_available_governors"))
                 .map(|s| s.split_whitespace().map(String::from).collect())
                 .unwrap_or_default(),
-            idle_driver: root.read("sys/devices/system/cpu/cpuidle/current_driver"),
+            idle_driver: root.read(crate::idle_poll::CPUIDLE_DRIVER),
             idle_states: idle_states(root, cpu),
             guest_halt_poll_ns: root
-                .read("sys/module/haltpoll/parameters/guest_halt_poll_ns")
+                .read(crate::idle_poll::HALT_POLL_NS)
                 .and_then(|s| s.parse().ok()),
             // Opening it is a request only while it is open: closed again at once.
             may_request_idle_poll: std::fs::OpenOptions::new()
