@@ -146,16 +146,23 @@ fn sim_cpu_polls(cpu: Option<usize>, root: &SysRoot) -> Result<String, String> {
     }
 }
 
-/// What the other CPUs do when idle, for the grant's detail: haltpoll's poll counts only
-/// where haltpoll is the cpuidle driver.
+/// Whether haltpoll is the cpuidle driver under `root` (its poll counts only then); the
+/// driver there, or "not readable", when it is not.
+pub fn haltpoll_in_use(root: &SysRoot) -> Result<(), String> {
+    match root.read(CPUIDLE_DRIVER) {
+        Some(d) if d == "haltpoll" => Ok(()),
+        d => Err(d.unwrap_or_else(|| "not readable".into())),
+    }
+}
+
+/// What the other CPUs do when idle, for the grant's detail.
 fn others_wait(root: &SysRoot) -> String {
-    let driver = root.read(CPUIDLE_DRIVER);
-    match (driver.as_deref(), root.read(HALT_POLL_NS)) {
-        (Some("haltpoll"), Some(ns)) => format!("the others poll up to {ns} ns before they halt"),
-        (d, _) => format!(
-            "the others as the machine has them (cpuidle driver {})",
-            d.unwrap_or("not readable")
-        ),
+    match (haltpoll_in_use(root), root.read(HALT_POLL_NS)) {
+        (Ok(()), Some(ns)) => format!("the others poll up to {ns} ns before they halt"),
+        (in_use, _) => {
+            let driver = in_use.err().unwrap_or_else(|| "haltpoll".into());
+            format!("the others as the machine has them (cpuidle driver {driver})")
+        }
     }
 }
 

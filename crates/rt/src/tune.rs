@@ -1,18 +1,19 @@
 //! Reversible machine tuning for the length of a run (`dct-bench run --tune`,
 //! `dct-bench doctor --apply`): RT throttling off, the `performance` governor on the sim
 //! CPU, movable IRQs off it; with `[rt] idle_poll = "sim_cpu"`, the sim CPU alone polls
-//! when idle and the others poll briefly before they halt. Every change is written to a state file (the originals)
-//! *before* it is made, and undone when the [`Tuning`] is restored or dropped: at the end
-//! of the run, on an error return, after Ctrl-C / SIGTERM (they stop the loop, the run
-//! returns). A SIGKILL or a crash cannot undo anything: the state file stays, the next
-//! `dct-bench run --tune` / `doctor` says so and `dct-bench doctor --restore` puts the
-//! originals back. Every path is under a [`SysRoot`], so tests tune a fake tree.
+//! when idle and the others poll briefly before they halt. Every change is written to a
+//! state file (the originals) *before* it is made, and undone when the [`Tuning`] is
+//! restored or dropped: at the end of the run, on an error return, after Ctrl-C / SIGTERM
+//! (they stop the loop, the run returns). A SIGKILL or a crash cannot undo anything: the
+//! state file stays, the next `dct-bench run --tune` / `doctor` says so and
+//! `dct-bench doctor --restore` puts the originals back. Every path is under a [`SysRoot`],
+//! so tests tune a fake tree.
 
 use std::sync::Mutex;
 
 use serde::{Deserialize, Serialize};
 
-use crate::idle_poll::{resume_latency_path, IdlePoll, CPUIDLE_DRIVER, HALT_POLL_NS};
+use crate::idle_poll::{haltpoll_in_use, resume_latency_path, IdlePoll, HALT_POLL_NS};
 use crate::machine::parse::{cpu_list, format_cpu_list};
 use crate::machine::{SysRoot, RT_RUNTIME};
 use crate::RtConfig;
@@ -266,16 +267,13 @@ impl Tuning {
             &resume_latency_path(cpu),
             |_| Some("n/a".into()),
         );
-        let driver = self.root.read(CPUIDLE_DRIVER);
-        if driver.as_deref() == Some("haltpoll") {
-            self.set("the other CPUs poll before they halt", HALT_POLL_NS, |_| {
+        match haltpoll_in_use(&self.root) {
+            Ok(()) => self.set("the other CPUs poll before they halt", HALT_POLL_NS, |_| {
                 Some(halt_ns.to_string())
-            });
-        } else {
-            self.record.not_available.push(format!(
-                "the other CPUs' halt poll: the cpuidle driver is {}, not haltpoll",
-                driver.as_deref().unwrap_or("not readable")
-            ));
+            }),
+            Err(driver) => self.record.not_available.push(format!(
+                "the other CPUs' halt poll: the cpuidle driver is {driver}, not haltpoll"
+            )),
         }
     }
 

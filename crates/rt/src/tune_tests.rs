@@ -1,7 +1,7 @@
 //! Tuning against a fake /proc and /sys: nothing on the machine is read or changed.
 
 use super::*;
-use crate::idle_poll::IdlePoll;
+use crate::idle_poll::{IdlePoll, CPUIDLE_DRIVER};
 use std::path::Path;
 
 fn put(root: &Path, rel: &str, text: &str) {
